@@ -1,0 +1,1 @@
+"""`stairs` subcommands provided by the simulator (registered as entry points)."""

@@ -1,0 +1,1 @@
+"""The stairs runtime: daemons and their pure algorithms (mapping, planning, gait)."""

@@ -1,0 +1,107 @@
+"""The swing-foot path: one function shared by the planner's R3 check and the gait.
+
+The thesis builds the swing as a second-degree polynomial (a parabola along
+the straight line between the footholds). Crossing a riser with short steps
+puts the support toe within a few centimetres of it, so a foot that moves
+forward while it rises hits the riser edge. This path therefore separates the
+two motions in phase ``s`` (0 = lift-off, 1 = touch-down):
+
+- vertical: quintic rise from the start height to the apex over
+  ``s in [0, 1/2]``, quintic descent to the end height over ``[1/2, 1]``;
+- horizontal (x, y, yaw): no motion for ``s < LIFT_FRACTION`` and
+  ``s > 1 - LIFT_FRACTION``, a quintic blend in between.
+
+Both profiles are quintic smoothsteps, so the foot has zero velocity and zero
+acceleration at lift-off and touch-down and lands exactly on the target pose.
+The planner (R3) checks exactly these samples; the gait executes exactly
+this function with ``s = t / t_ss``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+LIFT_FRACTION = 0.25  # [-] share of the swing at each end with no horizontal motion
+
+Pose = npt.ArrayLike  # (x [m], y [m], z [m], yaw [rad])
+
+
+def _smoothstep5(u: np.ndarray) -> np.ndarray:
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+
+
+def _smoothstep5_d(u: np.ndarray) -> np.ndarray:
+    inside = (u > 0.0) & (u < 1.0)
+    return np.where(inside, 30.0 * u * u * (1.0 - u) ** 2, 0.0)
+
+
+def _wrap(angle: np.ndarray | float) -> np.ndarray:
+    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def apex_height(start: Pose, end: Pose, apex: float) -> float:
+    """Absolute apex height [m]: ``apex`` [m] above the higher of the two footholds."""
+    return float(max(np.asarray(start)[2], np.asarray(end)[2]) + apex)
+
+
+def swing_path(start: Pose, end: Pose, apex: float, s: npt.ArrayLike) -> np.ndarray:
+    """Sole-centre pose along the swing.
+
+    Args:
+        start: Lift-off pose (x, y, z, yaw) of the sole centre [m, rad].
+        end: Touch-down pose (x, y, z, yaw) [m, rad].
+        apex: Swing height [m] above the higher foothold (thesis h).
+        s: Phase samples in [0, 1] (clipped).
+
+    Returns:
+        Array [len(s), 4] of (x, y, z, yaw).
+    """
+    p0 = np.asarray(start, dtype=np.float64)
+    p1 = np.asarray(end, dtype=np.float64)
+    phase = np.clip(np.atleast_1d(np.asarray(s, dtype=np.float64)), 0.0, 1.0)
+    z_top = apex_height(p0, p1, apex)
+    horizontal = _smoothstep5((phase - LIFT_FRACTION) / (1.0 - 2.0 * LIFT_FRACTION))
+    rising = phase < 0.5
+    z = np.where(rising,
+                 p0[2] + (z_top - p0[2]) * _smoothstep5(phase / 0.5),
+                 z_top + (p1[2] - z_top) * _smoothstep5((phase - 0.5) / 0.5))
+    dyaw = float(_wrap(p1[3] - p0[3]))
+    out = np.empty((phase.size, 4))
+    out[:, 0] = p0[0] + (p1[0] - p0[0]) * horizontal
+    out[:, 1] = p0[1] + (p1[1] - p0[1]) * horizontal
+    out[:, 2] = z
+    out[:, 3] = p0[3] + dyaw * horizontal
+    return out
+
+
+def swing_velocity(start: Pose, end: Pose, apex: float, s: npt.ArrayLike) -> np.ndarray:
+    """Derivative of :func:`swing_path` with respect to the phase ``s`` [m, rad per unit s].
+
+    Divide by the single-support duration to get a velocity in time.
+    """
+    p0 = np.asarray(start, dtype=np.float64)
+    p1 = np.asarray(end, dtype=np.float64)
+    phase = np.clip(np.atleast_1d(np.asarray(s, dtype=np.float64)), 0.0, 1.0)
+    z_top = apex_height(p0, p1, apex)
+    span = 1.0 - 2.0 * LIFT_FRACTION
+    dh = _smoothstep5_d((phase - LIFT_FRACTION) / span) / span
+    rising = phase < 0.5
+    dz = np.where(rising,
+                  (z_top - p0[2]) * _smoothstep5_d(phase / 0.5) / 0.5,
+                  (p1[2] - z_top) * _smoothstep5_d((phase - 0.5) / 0.5) / 0.5)
+    dyaw = float(_wrap(p1[3] - p0[3]))
+    out = np.empty((phase.size, 4))
+    out[:, 0] = (p1[0] - p0[0]) * dh
+    out[:, 1] = (p1[1] - p0[1]) * dh
+    out[:, 2] = dz
+    out[:, 3] = dyaw * dh
+    return out
+
+
+def sample_phases(samples: int) -> np.ndarray:
+    """``samples`` evenly spaced phases from lift-off (0) to touch-down (1) inclusive."""
+    if samples < 2:
+        raise ValueError(f"samples: need at least 2, got {samples}")
+    return np.linspace(0.0, 1.0, samples)
