@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import zipfile
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -172,7 +173,7 @@ def load_map(path: str | os.PathLike[str]) -> GridMap:
 def save_map(path: str | os.PathLike[str], grid: GridMap) -> None:
     """Write ``grid`` as a DESIGN 4.1 ``.npz`` (atomically: temp file then rename)."""
     validate_grid(grid)
-    arrays: dict[str, np.ndarray] = {
+    arrays: dict[str, Any] = {
         "elevation": grid.elevation.astype(np.float32),
         "resolution": np.float64(grid.resolution),
         "origin": grid.origin.astype(np.float64),

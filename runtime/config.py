@@ -96,7 +96,7 @@ def _coerce(value: Any, tp: Any, key: str, source: str) -> Any:
     if is_dataclass(tp):
         if not isinstance(value, dict):
             raise ConfigError("must be a table", field=key, source=source)
-        return _build(tp, value, key, source)
+        return _build(tp, value, key, source)  # type: ignore[arg-type]
     raise ConfigError(f"unsupported type {_type_name(tp)}", field=key, source=source)
 
 

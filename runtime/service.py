@@ -1,0 +1,290 @@
+"""The small base every daemon stands on: lifecycle, sd_notify, signals, logging, bus.
+
+- sd_notify without libsystemd: ``READY=1``, ``STATUS=...``, ``WATCHDOG=1`` at
+  half of ``WATCHDOG_USEC`` and ``STOPPING=1`` as datagrams to ``$NOTIFY_SOCKET``
+  (a leading ``@`` names an abstract socket).
+- The watchdog is fed only while the daemon's own loop reports progress
+  (:meth:`Service.alive`): a hung loop stops the pings and systemd restarts it.
+- SIGTERM and SIGINT set a stop event; :meth:`Service.run` then tears down and
+  returns within :data:`STOP_TIMEOUT_S`.
+- Logs go to stderr, one line per event; under journald (``JOURNAL_STREAM``)
+  each line carries its syslog priority prefix instead of a timestamp.
+- The Zenoh session is opened from the daemon's ``[bus]`` configuration.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import socket
+import sys
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from types import FrameType
+from typing import Any
+
+from protocol.errors import ConfigError
+from runtime.config import param
+
+STOP_TIMEOUT_S = 2.0  # [s] SIGTERM to exit, systemd's TimeoutStopSec is larger
+
+_SYSLOG_PRIORITY = {logging.DEBUG: 7, logging.INFO: 6, logging.WARNING: 4,
+                    logging.ERROR: 3, logging.CRITICAL: 2}
+
+
+class SdNotifier:
+    """Send sd_notify datagrams to ``$NOTIFY_SOCKET`` (silently a no-op without one)."""
+
+    def __init__(self, environ: Mapping[str, str] | None = None) -> None:
+        env = os.environ if environ is None else environ
+        path = env.get("NOTIFY_SOCKET", "")
+        self._address: str | bytes | None = None
+        if path:
+            self._address = ("\0" + path[1:]) if path.startswith("@") else path
+        self._socket: socket.socket | None = None
+        self._lock = threading.Lock()
+        usec = env.get("WATCHDOG_USEC", "")
+        pid = env.get("WATCHDOG_PID", "")
+        self.watchdog_usec: int | None = None
+        if usec.isdigit() and int(usec) > 0 and (not pid or pid == str(os.getpid())):
+            self.watchdog_usec = int(usec)
+
+    @property
+    def enabled(self) -> bool:
+        """Whether a notify socket was given."""
+        return self._address is not None
+
+    @property
+    def watchdog_interval_s(self) -> float | None:
+        """Ping period [s]: half of ``WATCHDOG_USEC``, or None when no watchdog is set."""
+        return None if self.watchdog_usec is None else self.watchdog_usec / 2e6
+
+    def send(self, *lines: str) -> bool:
+        """Send one datagram of ``KEY=VALUE`` lines; False when it could not be sent."""
+        if self._address is None:
+            return False
+        payload = "\n".join(lines).encode()
+        with self._lock:
+            try:
+                if self._socket is None:
+                    self._socket = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+                self._socket.sendto(payload, self._address)
+            except OSError:
+                return False
+        return True
+
+    def ready(self, status: str = "") -> bool:
+        """Tell systemd start-up is complete."""
+        return self.send("READY=1", *([f"STATUS={status}"] if status else []))
+
+    def status(self, text: str) -> bool:
+        """Set the status line shown by ``systemctl status``."""
+        return self.send(f"STATUS={text}")
+
+    def watchdog(self) -> bool:
+        """Feed the watchdog."""
+        return self.send("WATCHDOG=1")
+
+    def stopping(self) -> bool:
+        """Tell systemd the daemon is shutting down."""
+        return self.send("STOPPING=1")
+
+    def close(self) -> None:
+        """Close the socket."""
+        with self._lock:
+            if self._socket is not None:
+                self._socket.close()
+                self._socket = None
+
+
+class _LineFormatter(logging.Formatter):
+    def __init__(self, journald: bool) -> None:
+        super().__init__()
+        self.journald = journald
+
+    def format(self, record: logging.LogRecord) -> str:
+        message = record.getMessage().replace("\n", " | ")
+        if record.exc_info:
+            message += " | " + self.formatException(record.exc_info).replace("\n", " | ")
+        if self.journald:
+            priority = _SYSLOG_PRIORITY.get(record.levelno, 6)
+            return f"<{priority}>{record.name}: {message}"
+        stamp = time.strftime("%H:%M:%S", time.localtime(record.created))
+        return f"{stamp}.{int(record.msecs):03d} {record.levelname:<7} {record.name}: {message}"
+
+
+def setup_logging(level: str = "INFO") -> None:
+    """One line per event on stderr; journald priority prefixes when under journald."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_LineFormatter(journald=bool(os.environ.get("JOURNAL_STREAM"))))
+    root = logging.getLogger()
+    root.handlers[:] = [handler]
+    root.setLevel(level.upper())
+
+
+@dataclass
+class BusConfig:
+    """Where a daemon's Zenoh session connects (the ``[bus]`` table of every daemon config)."""
+
+    robot: str = param("nao", doc="robot name, the <robot> segment of every key expression")
+    zenoh_config: str = param("", doc="path to a Zenoh json5 config; '' = the settings below")
+    mode: str = param("peer", choices=("peer", "client", "router"))
+    listen: tuple[str, ...] = param(default_factory=tuple, doc="e.g. tcp/127.0.0.1:7447")
+    connect: tuple[str, ...] = param(default_factory=tuple, doc="e.g. tcp/127.0.0.1:7447")
+    multicast_scouting: bool = param(False, doc="off: only loopback/explicit endpoints")
+    shared_memory: bool = param(True, doc="zero-copy between processes on one host")
+
+    def validate(self) -> None:
+        """Check endpoint syntax."""
+        for name in ("listen", "connect"):
+            for endpoint in getattr(self, name):
+                proto, _, address = endpoint.partition("/")
+                if proto not in ("tcp", "udp", "unixsock-stream", "tls", "quic") or not address:
+                    raise ConfigError(f"bad endpoint {endpoint!r} (want e.g. tcp/127.0.0.1:7447)",
+                                      field=name)
+
+
+def zenoh_config(bus: BusConfig, base_dir: str = "") -> Any:
+    """Build a ``zenoh.Config`` from the bus settings (file first, then the fields)."""
+    import json
+
+    import zenoh
+
+    if bus.zenoh_config:
+        path = bus.zenoh_config
+        if base_dir and not os.path.isabs(path):
+            path = os.path.join(base_dir, path)
+        try:
+            config = zenoh.Config.from_file(path)
+        except Exception as exc:  # zenoh raises its own ZError with a message
+            raise ConfigError(f"cannot load Zenoh config {path}: {exc}",
+                              field="bus.zenoh_config") from None
+    else:
+        config = zenoh.Config()
+        config.insert_json5("mode", json.dumps(bus.mode))
+        config.insert_json5("scouting/multicast/enabled", json.dumps(bus.multicast_scouting))
+        config.insert_json5("transport/shared_memory/enabled", json.dumps(bus.shared_memory))
+    if bus.listen:
+        config.insert_json5("listen/endpoints", json.dumps(list(bus.listen)))
+    if bus.connect:
+        config.insert_json5("connect/endpoints", json.dumps(list(bus.connect)))
+    return config
+
+
+def open_session(bus: BusConfig, base_dir: str = "") -> Any:
+    """Open the Zenoh session described by ``bus``."""
+    import zenoh
+
+    return zenoh.open(zenoh_config(bus, base_dir))
+
+
+class Service:
+    """Lifecycle of one daemon: start, READY, loop with watchdog, clean stop.
+
+    Subclasses override :meth:`setup` (declare publishers/subscribers, using
+    ``self.session``), :meth:`step` (one iteration of the main loop, called
+    until stop; it must return within a watchdog period and should call
+    :meth:`alive`) and :meth:`teardown`.
+    """
+
+    def __init__(self, name: str, bus: BusConfig | None = None, *, base_dir: str = "",
+                 notifier: SdNotifier | None = None,
+                 session_factory: Callable[[BusConfig, str], Any] | None = open_session) -> None:
+        self.name = name
+        self.bus = bus if bus is not None else BusConfig()
+        self.base_dir = base_dir
+        self.log = logging.getLogger(name)
+        self.notifier = notifier if notifier is not None else SdNotifier()
+        self.stop_event = threading.Event()
+        self.session: Any = None
+        self._session_factory = session_factory
+        self._last_alive = time.monotonic()
+        self._watchdog_thread: threading.Thread | None = None
+        self.started_at = time.monotonic()
+
+    # --- for subclasses -------------------------------------------------
+    def setup(self) -> None:
+        """Declare the daemon's bus entities (after the session is open)."""
+
+    def step(self) -> None:
+        """One iteration of the main loop; the default waits for the stop event."""
+        self.stop_event.wait(0.1)
+
+    def teardown(self) -> None:
+        """Release what :meth:`setup` declared (the session is closed afterwards)."""
+
+    # --- lifecycle ------------------------------------------------------
+    def alive(self) -> None:
+        """Report progress of the main loop (feeds the watchdog)."""
+        self._last_alive = time.monotonic()
+
+    def request_stop(self, reason: str = "") -> None:
+        """Ask the main loop to end (thread- and signal-safe)."""
+        if reason and not self.stop_event.is_set():
+            self.log.info("stopping: %s", reason)
+        self.stop_event.set()
+
+    def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
+        self.request_stop(signal.Signals(signum).name)
+
+    def _watchdog_loop(self, interval_s: float) -> None:
+        while not self.stop_event.wait(interval_s):
+            # Feed only while the loop makes progress within the full period.
+            if time.monotonic() - self._last_alive < 2.0 * interval_s:
+                self.notifier.watchdog()
+            else:
+                self.log.warning("main loop stalled for %.1f s: watchdog not fed",
+                                 time.monotonic() - self._last_alive)
+
+    def install_signal_handlers(self) -> None:
+        """Route SIGTERM and SIGINT to :meth:`request_stop` (main thread only)."""
+        signal.signal(signal.SIGTERM, self._on_signal)
+        signal.signal(signal.SIGINT, self._on_signal)
+
+    def run(self) -> int:
+        """Run until SIGTERM/SIGINT or :meth:`request_stop`; return the exit code."""
+        if threading.current_thread() is threading.main_thread():
+            self.install_signal_handlers()
+        exit_code = 0
+        try:
+            if self._session_factory is not None:
+                self.session = self._session_factory(self.bus, self.base_dir)
+            self.setup()
+            interval = self.notifier.watchdog_interval_s
+            if interval is not None:
+                self._watchdog_thread = threading.Thread(
+                    target=self._watchdog_loop, args=(interval,), name="watchdog", daemon=True)
+                self._watchdog_thread.start()
+            self.notifier.ready(status=f"{self.name} running")
+            self.log.info("ready (robot %s)", self.bus.robot)
+            while not self.stop_event.is_set():
+                self.step()
+                self.alive()
+        except Exception:
+            self.log.exception("fatal error")
+            exit_code = 1
+        finally:
+            self.stop_event.set()
+            self.notifier.stopping()
+            self._shutdown()
+        return exit_code
+
+    def _shutdown(self) -> None:
+        deadline = time.monotonic() + STOP_TIMEOUT_S
+        try:
+            self.teardown()
+        except Exception:
+            self.log.exception("teardown failed")
+        if self.session is not None:
+            closer = threading.Thread(target=self.session.close, daemon=True)
+            closer.start()
+            closer.join(max(0.0, deadline - time.monotonic()))
+            if closer.is_alive():
+                self.log.warning("zenoh session did not close in time")
+        if self._watchdog_thread is not None:
+            self._watchdog_thread.join(0.1)
+        self.log.info("stopped after %.1f s", time.monotonic() - self.started_at)
+        self.notifier.close()
