@@ -1,0 +1,73 @@
+"""Configuration: defaults < file < --set, and one-line errors naming key and file."""
+
+from dataclasses import dataclass
+
+import pytest
+
+from protocol.errors import ConfigError
+from runtime.config import load_config, param, parse_override
+from runtime.service import BusConfig
+
+
+@dataclass
+class Mpc:
+    omega: float = param(6.68, unit="1/s", gt=0.0)
+    horizon_steps: int = param(16, ge=1, le=100)
+    solver: str = param("piqp", choices=("piqp", "osqp"))
+
+
+@dataclass
+class Daemon:
+    mpc: Mpc = param(default_factory=Mpc)
+    bus: BusConfig = param(default_factory=BusConfig)
+    box: tuple[float, float, float] = param((0.05, 0.05, 0.05), unit="m")
+    enabled: bool = True
+
+
+def write(tmp_path, text):
+    path = tmp_path / "daemon.toml"
+    path.write_text(text)
+    return path
+
+
+def test_precedence_defaults_file_override(tmp_path):
+    assert load_config(Daemon).mpc.omega == 6.68
+    path = write(tmp_path, "[mpc]\nomega = 7.0\nhorizon_steps = 20\n")
+    from_file = load_config(Daemon, path)
+    assert (from_file.mpc.omega, from_file.mpc.horizon_steps) == (7.0, 20)
+    both = load_config(Daemon, path, ["mpc.omega=8", "bus.robot=nao2", "box=[0.04,0.04,0.03]"])
+    assert both.mpc.omega == 8.0 and both.mpc.horizon_steps == 20
+    assert both.bus.robot == "nao2" and both.box == (0.04, 0.04, 0.03)
+
+
+@pytest.mark.parametrize(("text", "needle"), [
+    ("[mpc]\nomgea = 7.0\n", "mpc.omgea: unknown key"),
+    ("[mpc]\nomega = 'fast'\n", "mpc.omega: must be a number"),
+    ("[mpc]\nomega = -1.0\n", "mpc.omega: must be > 0.0"),
+    ("[mpc]\nhorizon_steps = 2.5\n", "mpc.horizon_steps: must be an integer"),
+    ("[mpc]\nsolver = 'qpoases'\n", "mpc.solver: must be one of"),
+    ("enabled = 1\n", "enabled: must be true or false"),
+    ("box = [0.1, 0.1]\n", "box: must have 3 items"),
+    ("[bus]\nlisten = ['127.0.0.1:7447']\n", "listen: bad endpoint"),
+    ("[mpc\n", "not valid TOML"),
+])
+def test_bad_file_is_one_line_error_naming_key_and_file(tmp_path, text, needle):
+    path = write(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        load_config(Daemon, path)
+    message = str(info.value)
+    assert needle in message
+    assert str(path) in message
+    assert "\n" not in message
+
+
+def test_bad_override_names_the_key():
+    with pytest.raises(ConfigError, match=r"--set: mpc.omega: must be > 0.0"):
+        load_config(Daemon, None, ["mpc.omega=0"])
+    with pytest.raises(ConfigError, match="expected key=value"):
+        parse_override("mpc.omega")
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="no such file"):
+        load_config(Daemon, tmp_path / "absent.toml")
