@@ -105,7 +105,7 @@ def test_stalled_loop_stops_feeding_the_watchdog(notify, free_port):
 
 def test_failing_setup_exits_nonzero_and_says_why(notify, free_port):
     proc = start("fail", free_port, notify)
-    out, err = proc.communicate(timeout=20)
+    _out, err = proc.communicate(timeout=20)
     assert proc.returncode == 1
     assert "setup failed on purpose" in err
     assert not [m for m in notify.messages if "READY=1" in m]
