@@ -1,0 +1,225 @@
+"""Variable-height CoM IS-MPC (thesis Ch. 4.3-4.5, Algorithm 2), solved with piqp.
+
+Per axis a in (x, y, z) the state is (CoM c_a, CoM velocity cd_a, ZMP z_a) and
+the input the ZMP velocity, piecewise constant over ``delta`` (4.13):
+
+    d/dt (c, cd, z) = [[0, 1, 0], [w^2, 0, -w^2], [0, 0, 0]] (c, cd, z)
+                      + (0, 0, 1) zd  [+ (0, -g, 0) on the z axis].
+
+Each control period (10 ms) the QP over the N inputs of the horizon starting
+*now* is solved: the prediction grid is t_k + i delta, i = 1..N, anchored at
+the current control instant (not at a fixed 60 ms grid), so the box centres
+are sampled from the footstep timeline at exactly those instants and the
+stability constraints (4.22)/(4.23), which assume N uniform intervals from
+t_k, hold as written. The first input is applied over one control period and
+(4.13) integrated exactly over it (matrix exponential), Algorithm 2.
+
+The rotation of (4.18) is dropped as on NAO (Ch. 4.6), so the three axes are
+independent QPs of N variables each: cost (Ch. 4.5)
+sum zd_i^2 + beta (z_{k+i} - f_{k+i})^2, box (4.18)/(4.19) on the predicted
+ZMP, one equality (4.22) (x, y; periodic tail) or (4.23) (z; truncated tail).
+The Hessian, the box matrix and the stability rows never change: each solver
+is set up once and only its vectors are updated per tick.
+
+A QP that fails is counted and the previous solution, shifted to the current
+time, is used; the state never becomes NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import piqp
+import scipy.linalg
+
+from runtime.gait.params import MpcParams
+
+AXES = 3
+
+
+@dataclass
+class MpcState:
+    """Model state, one row per axis (x, y, z): columns CoM [m], CoM velocity [m/s], ZMP [m]."""
+
+    values: np.ndarray = field(default_factory=lambda: np.zeros((AXES, 3)))
+
+    @property
+    def com(self) -> np.ndarray:
+        """CoM position [m], shape (3,)."""
+        return self.values[:, 0].copy()
+
+    @property
+    def com_velocity(self) -> np.ndarray:
+        """CoM velocity [m/s], shape (3,)."""
+        return self.values[:, 1].copy()
+
+    @property
+    def zmp(self) -> np.ndarray:
+        """ZMP position [m], shape (3,)."""
+        return self.values[:, 2].copy()
+
+
+@dataclass
+class MpcStats:
+    """Counters a daemon reports."""
+
+    solves: int = 0
+    failures: int = 0
+    last_status: str = ""
+
+
+def discretise(omega: float, gravity: float, dt: float) -> tuple[np.ndarray, np.ndarray,
+                                                                  np.ndarray]:
+    """Exact discretisation of (4.13) over ``dt`` [s].
+
+    Returns:
+        (A_d [3, 3], B_d [3], d_z [3]): next = A_d s + B_d zd (+ d_z on the z axis,
+        the effect of gravity over dt).
+    """
+    m = np.zeros((5, 5))
+    m[0, 1] = 1.0
+    m[1, 0] = omega**2
+    m[1, 2] = -(omega**2)
+    m[2, 3] = 1.0  # input column
+    m[1, 4] = -gravity  # constant column (z axis only)
+    e = scipy.linalg.expm(m * dt)
+    return e[:3, :3].copy(), e[:3, 3].copy(), e[:3, 4].copy()
+
+
+class VariableHeightMpc:
+    """The IS-MPC of Ch. 4 with piqp; call :meth:`step` once per control period.
+
+    Args:
+        params: MPC parameters.
+        control_period: Integration period [s] (10 ms on NAO).
+        initial: Initial state [3, 3] (see :class:`MpcState`).
+    """
+
+    def __init__(self, params: MpcParams, control_period: float,
+                 initial: np.ndarray) -> None:
+        params.validate()
+        self.params = params
+        self.control_period = control_period
+        n = params.horizon_steps
+        delta = params.sampling
+        omega = params.omega
+        self.n = n
+        self.delta = delta
+        self.offsets = delta * np.arange(1, n + 1)  # [s] prediction instants after t_k
+        lower = np.tril(np.ones((n, n)))
+        self._g = np.asfortranarray(delta * lower)  # predicted ZMP = z_k + G U
+        beta = params.zmp_weight
+        self._p = np.asfortranarray(2.0 * (np.eye(n) + beta * self._g.T @ self._g))
+        self._cost_gain = 2.0 * beta * self._g.T  # c = gain @ (z_k - f)
+        decay = np.exp(-omega * delta * np.arange(n))
+        periodic = (1.0 - np.exp(-delta * omega)) / (omega * (1.0 - np.exp(-n * delta * omega)))
+        truncated = (1.0 - np.exp(-delta * omega)) / omega
+        self._a = [np.asfortranarray((periodic * decay)[None, :]),  # (4.22) x
+                   np.asfortranarray((periodic * decay)[None, :]),  # (4.22) y
+                   np.asfortranarray((truncated * decay)[None, :])]  # (4.23) z
+        self.half_box = 0.5 * np.asarray(params.shrunk_box())  # [m]
+        self._ad, self._bd, self._dz = discretise(omega, params.gravity, control_period)
+        self.state = MpcState(np.array(initial, dtype=np.float64).reshape(AXES, 3))
+        self.stats = MpcStats()
+        self._solvers: list[piqp.DenseSolver] = []
+        self._ready = False
+        self.last_solution = np.zeros((AXES, n))  # [m/s] ZMP velocities of the last solve
+        self._last_solution_time = 0.0  # [s]
+        self._zeros = np.zeros(n)
+
+    def _new_solver(self) -> piqp.DenseSolver:
+        solver = piqp.DenseSolver()
+        solver.settings.eps_abs = self.params.solver_eps
+        solver.settings.eps_rel = self.params.solver_eps
+        solver.settings.max_iter = self.params.solver_max_iter
+        solver.settings.check_duality_gap = False
+        solver.settings.verbose = False
+        return solver
+
+    def qp_vectors(self, centres: np.ndarray) -> list[tuple[np.ndarray, np.ndarray,
+                                                            np.ndarray, np.ndarray]]:
+        """(c, b, h_l, h_u) of each axis' QP for box centres [N, 3] at t_k + i delta."""
+        s = self.state.values
+        omega = self.params.omega
+        out = []
+        for axis in range(AXES):
+            c, cd, z = s[axis]
+            f = centres[:, axis]
+            cost = self._cost_gain @ (z - f)
+            b = c + cd / omega - z
+            if axis == 2:
+                b -= self.params.com_height
+            half = self.half_box[axis]
+            out.append((cost, np.array([b]), f - half - z, f + half - z))
+        return out
+
+    def qp_matrices(self) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+        """(P, G, [A_x, A_y, A_z]): the constant matrices of the three QPs."""
+        return self._p, self._g, self._a
+
+    def solve(self, t: float, centres: np.ndarray) -> np.ndarray:
+        """Solve the three QPs at plan time ``t`` [s]; returns the inputs [3, N] [m/s].
+
+        On a failed QP the previous solution shifted to ``t`` is returned and
+        the failure counted.
+        """
+        vectors = self.qp_vectors(centres)
+        solution = np.empty((AXES, self.n))
+        ok = True
+        status_text = "solved"
+        for axis, (cost, b, h_l, h_u) in enumerate(vectors):
+            if not self._ready:
+                solver = self._new_solver()
+                solver.setup(self._p, cost, self._a[axis], b, self._g, h_l, h_u)
+                self._solvers.append(solver)
+            else:
+                solver = self._solvers[axis]
+                solver.update(c=cost, b=b, h_l=h_l, h_u=h_u)
+            status = solver.solve()
+            x = solver.result.x
+            if status != piqp.PIQP_SOLVED or not np.all(np.isfinite(x)):
+                ok = False
+                status_text = str(status)
+                break
+            solution[axis] = x
+        self._ready = len(self._solvers) == AXES
+        self.stats.solves += 1
+        self.stats.last_status = status_text
+        if ok:
+            self.last_solution = solution
+            self._last_solution_time = t
+            return solution
+        self.stats.failures += 1
+        return self.shifted_solution(t)
+
+    def shifted_solution(self, t: float) -> np.ndarray:
+        """The last good solution as seen from time ``t``: samples already past dropped."""
+        shift = int(np.floor((t - self._last_solution_time) / self.delta + 1e-9))
+        out = np.zeros((AXES, self.n))
+        if 0 <= shift < self.n:
+            out[:, : self.n - shift] = self.last_solution[:, shift:]
+        return out
+
+    def integrate(self, zmp_velocity: np.ndarray) -> None:
+        """Integrate (4.13) exactly over one control period with input [3] [m/s]."""
+        u = np.where(np.isfinite(zmp_velocity), zmp_velocity, 0.0)
+        s = self.state.values
+        new = s @ self._ad.T + np.outer(u, self._bd)
+        new[2] += self._dz
+        if np.all(np.isfinite(new)):
+            self.state.values = new
+
+    def step(self, t: float, centres: np.ndarray) -> np.ndarray:
+        """Algorithm 2: solve at ``t``, apply the first input for one period; returns it [3]."""
+        solution = self.solve(t, centres)
+        u = solution[:, 0].copy()
+        self.integrate(u)
+        return u
+
+    def com_acceleration(self) -> np.ndarray:
+        """CoM acceleration [m/s^2] of the model (4.7)-(4.9) at the current state."""
+        s = self.state.values
+        acc = self.params.omega**2 * (s[:, 0] - s[:, 2])
+        acc[2] -= self.params.gravity
+        return acc

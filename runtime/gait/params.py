@@ -1,0 +1,122 @@
+"""Gait parameters: step timing, the variable-height CoM IS-MPC and swing feet.
+
+Defaults are the thesis' values (Ch. 4.6, see shared/reference/thesis-parameters.md);
+where the thesis gives no number the default is ours and the field's ``doc`` says so.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from protocol.errors import ConfigError
+from runtime.config import param
+
+_TICK_TOLERANCE = 1e-9  # [s] slack when checking durations against the control period
+
+
+def _is_multiple(duration: float, period: float) -> bool:
+    ratio = duration / period
+    return abs(ratio - round(ratio)) < _TICK_TOLERANCE / period
+
+
+@dataclass(frozen=True)
+class TimingParams:
+    """Footstep timing (thesis: T_s = 0.48 s = t_ss 0.30 s + t_ds 0.18 s, 100 Hz control)."""
+
+    single_support: float = param(0.30, unit="s", gt=0.0, doc="t_SS")
+    double_support: float = param(0.18, unit="s", gt=0.0, doc="t_DS")
+    first_double_support: float = param(
+        0.48, unit="s", gt=0.0,
+        doc="(ours) double support that shifts the ZMP from the stance midpoint to the "
+            "first support foot")
+    final_double_support: float = param(
+        0.48, unit="s", gt=0.0,
+        doc="(ours) double support that brings the ZMP back to the final stance midpoint")
+    control_period: float = param(0.01, unit="s", gt=0.0, doc="MPC + IK period (NAO: 100 Hz)")
+
+    @property
+    def step_duration(self) -> float:
+        """T_s [s]: single plus double support."""
+        return self.single_support + self.double_support
+
+    def validate(self) -> None:
+        """Every phase must last a whole number of control periods."""
+        for name in ("single_support", "double_support", "first_double_support",
+                     "final_double_support"):
+            if not _is_multiple(getattr(self, name), self.control_period):
+                raise ConfigError(
+                    f"must be a multiple of control_period ({self.control_period} s), "
+                    f"got {getattr(self, name)} s", field=name)
+
+
+@dataclass(frozen=True)
+class MpcParams:
+    """Variable-height CoM IS-MPC (thesis Ch. 4.4-4.6)."""
+
+    omega: float = param(6.68, unit="1/s", gt=0.0, doc="eta of (4.6); g/omega^2 ~ 0.22 m")
+    gravity: float = param(9.81, unit="m/s^2", gt=0.0)
+    sampling: float = param(0.06, unit="s", gt=0.0, doc="delta, input piecewise constant")
+    horizon_steps: int = param(16, ge=2, le=200, doc="N; T_h = N delta = 0.96 s")
+    box_x: float = param(0.05, unit="m", gt=0.0, doc="d_x^z before the shrink (4.19)")
+    box_y: float = param(0.05, unit="m", gt=0.0, doc="d_y^z before the shrink (4.19)")
+    box_z: float = param(0.05, unit="m", gt=0.0, doc="d_z^z, vertical ZMP freedom")
+    com_height_min: float = param(
+        0.20, unit="m", gt=0.0, doc="(ours) z_c^min of (4.19): lowest expected CoM height "
+                                     "above the support foot")
+    com_offset_max: float = param(
+        0.0, unit="m", ge=0.0, doc="(ours) Delta x_c of (4.19): largest expected CoM offset "
+                                   "from the support foot centre")
+    zmp_weight: float = param(
+        100.0, unit="1/s^2", ge=0.0,
+        doc="(ours) beta: weight of the ZMP-to-footstep-centre term against the ZMP "
+            "velocities in the cost (Ch. 4.5)")
+    solver_eps: float = param(1e-6, gt=0.0, doc="piqp eps_abs = eps_rel")
+    solver_max_iter: int = param(100, ge=1)
+
+    @property
+    def com_height(self) -> float:
+        """The CoM height above the ZMP at rest, g / omega^2 [m]."""
+        return self.gravity / self.omega**2
+
+    def shrunk_box(self) -> tuple[float, float, float]:
+        """Box sizes (d~_x, d~_y, d_z) [m] after the shrink (4.19) into the cone."""
+        ratio = self.box_z / self.com_height_min
+        shrink = 1.0 - ratio / 2.0
+        dx = self.box_x * shrink - ratio * self.com_offset_max
+        dy = self.box_y * shrink - ratio * self.com_offset_max
+        return dx, dy, self.box_z
+
+    def validate(self) -> None:
+        """The shrunk box must keep a positive size."""
+        dx, dy, _ = self.shrunk_box()
+        if dx <= 0.0 or dy <= 0.0:
+            raise ConfigError(f"shrunk box (4.19) is empty ({dx:.4f} x {dy:.4f} m): lower "
+                              "box_z or com_offset_max, or raise com_height_min",
+                              field="box_z")
+        if not math.isfinite(self.com_height):
+            raise ConfigError("g / omega^2 is not finite", field="omega")
+
+
+@dataclass(frozen=True)
+class SwingParams:
+    """Swing feet; the path itself is runtime.swing.swing_path."""
+
+    default_apex: float = param(
+        0.03, unit="m", gt=0.0, le=0.2,
+        doc="(ours) apex above the higher foothold for footsteps without swing_height "
+            "(hand-written scenario steps); the planner's h_min..h_max otherwise")
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    """Everything the gait generator needs."""
+
+    timing: TimingParams = param(default_factory=TimingParams)
+    mpc: MpcParams = param(default_factory=MpcParams)
+    swing: SwingParams = param(default_factory=SwingParams)
+
+    def validate(self) -> None:
+        """Check the nested groups (the loader validates each one as it builds it)."""
+        self.timing.validate()
+        self.mpc.validate()

@@ -1,0 +1,153 @@
+"""A footstep plan as the gait executes it: a start stance and footsteps in execution order.
+
+It is read from the JSON document that ``stairs plan --json`` prints
+(DESIGN 4.3) or built from a scenario's hand-written footsteps (DESIGN 4.2).
+A pose is the sole centre (x [m], y [m], z [m], yaw [rad]).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from protocol.errors import InputError
+
+SIDES = ("left", "right")
+
+
+class PlanError(InputError):
+    """A footstep plan that the gait cannot execute (names the field)."""
+
+
+@dataclass(frozen=True)
+class Footstep:
+    """One footstep: move foot ``side`` from its last pose to ``pose``.
+
+    Attributes:
+        side: "left" or "right".
+        pose: (x, y, z, yaw) of the sole centre [m, m, m, rad], shape (4,).
+        swing_height: Apex of the swing above the higher foothold [m]
+            (runtime.swing.swing_path's ``apex``).
+    """
+
+    side: str
+    pose: np.ndarray
+    swing_height: float
+
+
+@dataclass(frozen=True)
+class FootstepPlan:
+    """Start stance and footsteps in execution order."""
+
+    start_left: np.ndarray  # (4,) sole-centre pose of the left foot at the start
+    start_right: np.ndarray  # (4,) sole-centre pose of the right foot at the start
+    footsteps: tuple[Footstep, ...]
+
+    def start_pose(self, side: str) -> np.ndarray:
+        """Start pose of foot ``side``."""
+        return self.start_left if side == "left" else self.start_right
+
+    def final_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """(left, right) poses after the last footstep."""
+        feet = {"left": self.start_left, "right": self.start_right}
+        for step in self.footsteps:
+            feet[step.side] = step.pose
+        return feet["left"], feet["right"]
+
+
+def _number(value: Any, field: str, source: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise PlanError(f"must be a number, got {type(value).__name__}", field=field,
+                        source=source)
+    out = float(value)
+    if not math.isfinite(out):
+        raise PlanError(f"must be finite, got {value}", field=field, source=source)
+    return out
+
+
+def _pose(table: Any, field: str, source: str) -> np.ndarray:
+    if not isinstance(table, Mapping):
+        raise PlanError("must be an object with x, y, z, yaw", field=field, source=source)
+    for key in ("x", "y", "z"):
+        if key not in table:
+            raise PlanError("missing", field=f"{field}.{key}", source=source)
+    return np.array([_number(table["x"], f"{field}.x", source),
+                     _number(table["y"], f"{field}.y", source),
+                     _number(table["z"], f"{field}.z", source),
+                     _number(table.get("yaw", 0.0), f"{field}.yaw", source)])
+
+
+def plan_from_dict(document: Any, *, default_apex: float, source: str = "") -> FootstepPlan:
+    """Validate a DESIGN 4.3 plan document (the output of ``stairs plan --json``)."""
+    if not isinstance(document, Mapping):
+        raise PlanError("must be a JSON object", source=source)
+    status = document.get("status", "ok")
+    if status != "ok":
+        reason = document.get("reason") or "no reason given"
+        raise PlanError(f"plan status is {status!r} ({reason}): nothing to execute",
+                        field="status", source=source)
+    start = document.get("start")
+    if not isinstance(start, Mapping):
+        raise PlanError("missing or not an object", field="start", source=source)
+    left = _pose(start.get("left"), "start.left", source)
+    right = _pose(start.get("right"), "start.right", source)
+    steps_raw = document.get("footsteps")
+    if not isinstance(steps_raw, list):
+        raise PlanError("missing or not a list", field="footsteps", source=source)
+    steps = []
+    for i, raw in enumerate(steps_raw):
+        field = f"footsteps[{i}]"
+        if not isinstance(raw, Mapping):
+            raise PlanError("must be an object", field=field, source=source)
+        side = raw.get("side")
+        if side not in SIDES:
+            raise PlanError(f"must be 'left' or 'right', got {side!r}", field=f"{field}.side",
+                            source=source)
+        apex_raw = raw.get("swing_height")
+        apex = default_apex if apex_raw is None else _number(apex_raw, f"{field}.swing_height",
+                                                              source)
+        if apex <= 0.0:
+            raise PlanError(f"must be positive, got {apex}", field=f"{field}.swing_height",
+                            source=source)
+        steps.append(Footstep(side=side, pose=_pose(raw, field, source), swing_height=apex))
+    return FootstepPlan(start_left=left, start_right=right, footsteps=tuple(steps))
+
+
+def load_plan(path: str | os.PathLike[str], *, default_apex: float) -> FootstepPlan:
+    """Read a plan JSON file (DESIGN 4.3)."""
+    source = os.fspath(path)
+    try:
+        with open(source, encoding="utf-8") as handle:
+            document = json.load(handle)
+    except FileNotFoundError:
+        raise PlanError("no such file", source=source) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PlanError(f"cannot read ({exc})", source=source) from None
+    except json.JSONDecodeError as exc:
+        raise PlanError(f"not valid JSON ({exc.msg}, line {exc.lineno})",
+                        source=source) from None
+    return plan_from_dict(document, default_apex=default_apex, source=source)
+
+
+def plan_from_steps(start_left: Iterable[float], start_right: Iterable[float],
+                    steps: Iterable[tuple[str, Iterable[float]]], *,
+                    apex: float) -> FootstepPlan:
+    """A plan from (side, (x, y, z, yaw)) pairs, all with swing apex ``apex`` [m]."""
+    footsteps = tuple(Footstep(side=side, pose=np.asarray(tuple(pose), dtype=np.float64),
+                               swing_height=apex) for side, pose in steps)
+    for i, step in enumerate(footsteps):
+        if step.side not in SIDES:
+            raise PlanError(f"must be 'left' or 'right', got {step.side!r}",
+                            field=f"footsteps[{i}].side")
+        if step.pose.shape != (4,) or not np.all(np.isfinite(step.pose)):
+            raise PlanError("must be 4 finite numbers (x, y, z, yaw)",
+                            field=f"footsteps[{i}]")
+    return FootstepPlan(start_left=np.asarray(tuple(start_left), dtype=np.float64),
+                        start_right=np.asarray(tuple(start_right), dtype=np.float64),
+                        footsteps=footsteps)

@@ -1,0 +1,160 @@
+"""Footstep timing: when each foot swings, where the ZMP box is, who supports.
+
+The timeline of a plan with footsteps f_1..f_n (thesis Ch. 4.4.1, Fig. 4.3/4.5):
+
+- first double support: the box slides from the start stance midpoint to the
+  first support foot;
+- for each footstep j: single support (t_SS) on the other foot while foot j
+  swings along runtime.swing.swing_path with s = t / t_SS, then double
+  support (t_DS) while the box slides linearly to the next support foot;
+- after the last footstep, the final double support slides the box to the
+  final stance midpoint, and it stays there.
+
+All functions of time take absolute plan time [s] (0 = start of the first
+double support); times before 0 or after the end hold the end values.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass
+
+import numpy as np
+
+from runtime.gait.params import TimingParams
+from runtime.gait.plan import FootstepPlan
+from runtime.swing import swing_path, swing_velocity
+
+DOUBLE, LEFT, RIGHT = 0, 1, 2  # support codes (DESIGN 4.3 `support`)
+
+
+@dataclass(frozen=True)
+class Swing:
+    """One swing: foot ``side`` moves from ``start`` to ``end`` during [t_lift, t_land]."""
+
+    index: int  # footstep index in the plan
+    side: str
+    t_lift: float  # [s]
+    t_land: float  # [s]
+    start: np.ndarray  # (4,) pose at lift-off
+    end: np.ndarray  # (4,) planned landing pose
+    apex: float  # [m] above the higher foothold
+
+
+def _other(side: str) -> str:
+    return "right" if side == "left" else "left"
+
+
+class GaitSchedule:
+    """Support phases, ZMP box centres and swing-foot references of a plan."""
+
+    def __init__(self, plan: FootstepPlan, timing: TimingParams) -> None:
+        self.plan = plan
+        self.timing = timing
+        feet = {"left": plan.start_left.copy(), "right": plan.start_right.copy()}
+        t0s: list[float] = []
+        t1s: list[float] = []
+        c0s: list[np.ndarray] = []
+        c1s: list[np.ndarray] = []
+        supports: list[int] = []
+
+        def add(t0: float, t1: float, c0: np.ndarray, c1: np.ndarray, support: int) -> None:
+            t0s.append(t0)
+            t1s.append(t1)
+            c0s.append(np.asarray(c0[:3], dtype=np.float64))
+            c1s.append(np.asarray(c1[:3], dtype=np.float64))
+            supports.append(support)
+
+        def midpoint() -> np.ndarray:
+            return np.asarray(0.5 * (feet["left"][:3] + feet["right"][:3]))
+
+        self.swings: list[Swing] = []
+        t = 0.0
+        steps = plan.footsteps
+        if steps:
+            first_support = feet[_other(steps[0].side)]
+            add(t, t + timing.first_double_support, midpoint(), first_support, DOUBLE)
+            t += timing.first_double_support
+        for j, step in enumerate(steps):
+            support_side = _other(step.side)
+            support_pose = feet[support_side]
+            add(t, t + timing.single_support, support_pose, support_pose,
+                LEFT if support_side == "left" else RIGHT)
+            self.swings.append(Swing(index=j, side=step.side, t_lift=t,
+                                     t_land=t + timing.single_support,
+                                     start=feet[step.side].copy(), end=step.pose.copy(),
+                                     apex=step.swing_height))
+            t += timing.single_support
+            feet[step.side] = step.pose.copy()
+            if j + 1 < len(steps):
+                target = feet[_other(steps[j + 1].side)]
+                add(t, t + timing.double_support, support_pose, target, DOUBLE)
+                t += timing.double_support
+            else:
+                add(t, t + timing.final_double_support, support_pose, midpoint(), DOUBLE)
+                t += timing.final_double_support
+        if not t0s:  # no footsteps: stand on the midpoint
+            add(0.0, 0.0, midpoint(), midpoint(), DOUBLE)
+        self.duration = t  # [s] end of the final double support
+        self._t0 = np.asarray(t0s)
+        self._t1 = np.asarray(t1s)
+        self._c0 = np.asarray(c0s)
+        self._c1 = np.asarray(c1s)
+        self._support = np.asarray(supports, dtype=np.int64)
+        self._swings_by_side = {
+            side: [s for s in self.swings if s.side == side] for side in ("left", "right")}
+        self._lift_times = {side: [s.t_lift for s in swings]
+                            for side, swings in self._swings_by_side.items()}
+
+    def zmp_centres(self, times: np.ndarray) -> np.ndarray:
+        """Box centres [len(times), 3] at the given plan times [s] (Fig. 4.5)."""
+        times = np.asarray(times, dtype=np.float64)
+        idx = np.searchsorted(self._t1, times, side="right")
+        idx = np.minimum(idx, len(self._t1) - 1)
+        span = self._t1[idx] - self._t0[idx]
+        alpha = np.where(span > 0.0, (times - self._t0[idx]) / np.where(span > 0, span, 1.0),
+                         1.0)
+        alpha = np.clip(alpha, 0.0, 1.0)[:, None]
+        return self._c0[idx] + alpha * (self._c1[idx] - self._c0[idx])
+
+    def support(self, t: float) -> int:
+        """Support code at plan time ``t``: 0 double, 1 left, 2 right."""
+        idx = int(np.searchsorted(self._t1, t, side="right"))
+        if idx >= len(self._t1):
+            return DOUBLE
+        if t < self._t0[0]:
+            return DOUBLE
+        return int(self._support[idx])
+
+    def active_swing(self, t: float) -> Swing | None:
+        """The swing in progress at ``t`` (lift-off <= t < touch-down), if any."""
+        for side in ("left", "right"):
+            swing = self._last_swing(side, t)
+            if swing is not None and swing.t_lift <= t < swing.t_land:
+                return swing
+        return None
+
+    def _last_swing(self, side: str, t: float) -> Swing | None:
+        k = bisect.bisect_right(self._lift_times[side], t) - 1
+        return self._swings_by_side[side][k] if k >= 0 else None
+
+    def foot(self, side: str, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Planned (pose (4,), velocity (4,)) of foot ``side`` at ``t``.
+
+        Velocity is in [m/s, rad/s]. During a swing the pose is exactly
+        runtime.swing.swing_path at s = (t - t_lift) / t_SS.
+        """
+        swing = self._last_swing(side, t)
+        if swing is None:
+            return self.plan.start_pose(side).copy(), np.zeros(4)
+        if t >= swing.t_land:
+            return swing.end.copy(), np.zeros(4)
+        duration = swing.t_land - swing.t_lift
+        s = (t - swing.t_lift) / duration
+        pose = swing_path(swing.start, swing.end, swing.apex, [s])[0]
+        velocity = swing_velocity(swing.start, swing.end, swing.apex, [s])[0] / duration
+        return pose, velocity
+
+    def landings(self) -> list[Swing]:
+        """Every swing in execution order (touch-down time and planned pose)."""
+        return list(self.swings)
