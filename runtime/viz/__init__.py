@@ -1,0 +1,1 @@
+"""Rerun visualisation: what the stack knows, logged on a shared sim-time timeline."""

@@ -1,0 +1,150 @@
+"""Log the stack's data to a Rerun recording (file or live viewer).
+
+One :class:`RerunLog` owns one ``rr.RecordingStream`` (no global recording,
+so tests and several bridges can coexist). Every method takes plain numpy
+arrays or :class:`~protocol.mapfile.GridMap` so it serves the bus bridge and
+offline tools alike. Entity paths:
+
+- ``world/map``: elevation map as coloured points (unknown cells omitted)
+- ``world/plan/footsteps``, ``world/plan/swing``: planned soles and swing paths
+- ``world/planner/tree``: RRT tree edges between stance midpoints
+- ``world/robot/com``, ``world/robot/zmp``, ``world/robot/feet``: gait state
+- ``world/camera``: depth camera pose, pinhole and depth image
+- ``plots/...``: time series (CoM/ZMP per axis, torso tilt, tick time)
+- ``log``: text events (goal, plan, ack, status, falls)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+from protocol.mapfile import GridMap
+
+SOLE_SIZE = (0.15, 0.075)  # [m] NAO sole length, width (reference A5)
+SOLE_THICKNESS = 0.005  # [m] drawn thickness of a footprint box
+LEFT_COLOR = (60, 140, 230)
+RIGHT_COLOR = (230, 120, 50)
+
+
+def _height_colors(z: np.ndarray) -> np.ndarray:
+    """Map heights to an RGB ramp (blue low, yellow high)."""
+    if z.size == 0:
+        return np.zeros((0, 3), dtype=np.uint8)
+    lo, hi = float(np.min(z)), float(np.max(z))
+    u = (z - lo) / max(hi - lo, 1e-6)
+    rgb = np.stack([40 + 200 * u, 80 + 150 * u, 200 - 170 * u], axis=-1)
+    return rgb.astype(np.uint8)
+
+
+def _yaw_quaternions(yaw: np.ndarray) -> np.ndarray:
+    """Quaternions (x, y, z, w) of rotations by ``yaw`` about z."""
+    half = 0.5 * np.asarray(yaw, dtype=np.float64)
+    zeros = np.zeros_like(half)
+    return np.stack([zeros, zeros, np.sin(half), np.cos(half)], axis=-1)
+
+
+class RerunLog:
+    """A Rerun recording stream with the project's entity layout."""
+
+    def __init__(self, application_id: str = "stairs", *, path: str | Path | None = None,
+                 grpc_url: str | None = None) -> None:
+        self.stream = rr.RecordingStream(application_id)
+        if path is not None:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            self.stream.save(str(path))
+        elif grpc_url is not None:
+            self.stream.connect_grpc(grpc_url)
+        self.stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        for name, color in (("plots/com/x", (230, 60, 60)), ("plots/zmp/x", (250, 160, 160)),
+                            ("plots/com/y", (60, 180, 60)), ("plots/zmp/y", (160, 230, 160)),
+                            ("plots/com/z", (60, 60, 230)), ("plots/zmp/z", (160, 160, 250))):
+            self.stream.log(name, rr.SeriesLines(colors=[color], names=[name.split("/", 1)[1]]),
+                            static=True)
+
+    def set_time(self, sim_time_s: float) -> None:
+        """Set the ``sim_time`` timeline for what is logged next."""
+        self.stream.set_time("sim_time", duration=float(sim_time_s))
+
+    def log_map(self, grid: GridMap, max_points: int = 200_000) -> None:
+        """Log known cells of an elevation map as coloured points."""
+        xs, ys = grid.cell_centers()
+        gx, gy = np.meshgrid(xs, ys)
+        known = np.isfinite(grid.elevation)
+        step = max(1, int(math.ceil(math.sqrt(known.sum() / max_points))))
+        mask = known[::step, ::step]
+        z = grid.elevation[::step, ::step][mask]
+        points = np.stack([gx[::step, ::step][mask], gy[::step, ::step][mask], z], axis=-1)
+        self.stream.log("world/map", rr.Points3D(points, colors=_height_colors(z),
+                                                 radii=0.5 * grid.resolution * step))
+
+    def log_footsteps(self, poses: np.ndarray, sides: Sequence[str],
+                      swings: Sequence[np.ndarray] = (), path: str = "world/plan") -> None:
+        """Log footstep soles (poses [n, 4] = x, y, z, yaw) and their swing paths."""
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4)
+        if poses.size:
+            centers = poses[:, :3].copy()
+            centers[:, 2] += SOLE_THICKNESS / 2
+            half = np.tile([SOLE_SIZE[0] / 2, SOLE_SIZE[1] / 2, SOLE_THICKNESS / 2],
+                           (len(poses), 1))
+            colors = [LEFT_COLOR if s == "left" else RIGHT_COLOR for s in sides]
+            self.stream.log(f"{path}/footsteps", rr.Boxes3D(
+                centers=centers, half_sizes=half, quaternions=_yaw_quaternions(poses[:, 3]),
+                colors=colors, labels=[str(i) for i in range(len(poses))]))
+        strips = [np.asarray(s, dtype=np.float64)[:, :3] for s in swings if len(s) > 1]
+        if strips:
+            self.stream.log(f"{path}/swing", rr.LineStrips3D(strips, radii=0.002,
+                                                              colors=(200, 200, 200)))
+
+    def log_tree(self, midpoints: np.ndarray, parents: np.ndarray) -> None:
+        """Log the planner tree: edges between stance midpoints (parents[i] < 0 = root)."""
+        midpoints = np.asarray(midpoints, dtype=np.float64).reshape(-1, 3)
+        parents = np.asarray(parents, dtype=np.int64)
+        edges = [np.stack([midpoints[p], midpoints[i]]) for i, p in enumerate(parents) if p >= 0]
+        if edges:
+            self.stream.log("world/planner/tree", rr.LineStrips3D(edges, radii=0.001,
+                                                                   colors=(120, 200, 120)))
+
+    def log_gait(self, com: np.ndarray, zmp: np.ndarray, left: np.ndarray,
+                 right: np.ndarray) -> None:
+        """Log CoM and ZMP [3] points, feet poses [4] and their time series."""
+        com = np.asarray(com, dtype=np.float64)
+        zmp = np.asarray(zmp, dtype=np.float64)
+        self.stream.log("world/robot/com", rr.Points3D([com], radii=0.012, colors=(230, 60, 60)))
+        self.stream.log("world/robot/zmp", rr.Points3D([zmp], radii=0.008, colors=(60, 60, 230)))
+        feet = np.stack([np.asarray(left, dtype=np.float64), np.asarray(right, dtype=np.float64)])
+        self.log_footsteps(feet, ["left", "right"], path="world/robot/feet")
+        for axis, i in (("x", 0), ("y", 1), ("z", 2)):
+            self.stream.log(f"plots/com/{axis}", rr.Scalars([com[i]]))
+            self.stream.log(f"plots/zmp/{axis}", rr.Scalars([zmp[i]]))
+
+    def log_scalar(self, name: str, value: float) -> None:
+        """Log one value of the time series ``plots/<name>``."""
+        self.stream.log(f"plots/{name}", rr.Scalars([float(value)]))
+
+    def log_camera(self, position: np.ndarray, quaternion_xyzw: np.ndarray,
+                   fx: float, fy: float, cx: float, cy: float, depth_mm: np.ndarray | None,
+                   ) -> None:
+        """Log the depth camera's pose, pinhole model and (optionally) its depth image."""
+        height, width = (depth_mm.shape if depth_mm is not None else (480, 640))
+        self.stream.log("world/camera", rr.Transform3D(
+            translation=np.asarray(position, dtype=np.float64),
+            quaternion=rr.Quaternion(xyzw=np.asarray(quaternion_xyzw, dtype=np.float64))))
+        self.stream.log("world/camera/image", rr.Pinhole(
+            focal_length=[fx, fy], principal_point=[cx, cy], width=width, height=height,
+            camera_xyz=rr.ViewCoordinates.RDF))
+        if depth_mm is not None:
+            self.stream.log("world/camera/image/depth", rr.DepthImage(depth_mm, meter=1000.0))
+
+    def log_text(self, text: str, level: str = "INFO") -> None:
+        """Log one event line."""
+        self.stream.log("log", rr.TextLog(text, level=level))
+
+    def close(self) -> None:
+        """Flush and close the recording."""
+        self.stream.flush()
+        self.stream.disconnect()
