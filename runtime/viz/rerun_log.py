@@ -75,7 +75,7 @@ class RerunLog:
         xs, ys = grid.cell_centers()
         gx, gy = np.meshgrid(xs, ys)
         known = np.isfinite(grid.elevation)
-        step = max(1, int(math.ceil(math.sqrt(known.sum() / max_points))))
+        step = max(1, math.ceil(math.sqrt(known.sum() / max_points)))
         mask = known[::step, ::step]
         z = grid.elevation[::step, ::step][mask]
         points = np.stack([gx[::step, ::step][mask], gy[::step, ::step][mask], z], axis=-1)
