@@ -1,9 +1,76 @@
 """The stairs wire protocol, version 1, and the project's file contracts.
 
 The top level exposes ``encode(message) -> bytes``, ``decode(data) -> message``
-and ``ProtocolError`` (see SPEC.md).
+and ``ProtocolError`` (see SPEC.md), the message classes, the envelope and the
+key expressions.
 """
 
+from protocol.codec import (
+    PROTOCOL_MAJOR,
+    PROTOCOL_MINOR,
+    PROTOCOL_VERSION,
+    Envelope,
+    decode,
+    decode_envelope,
+    encode,
+)
 from protocol.errors import InputError, ProtocolError, VersionError
+from protocol.keys import Keys
+from protocol.messages import (
+    MESSAGE_TYPES,
+    Cancel,
+    DepthFrame,
+    ElevationMap,
+    ExecutionState,
+    ExecutionStatus,
+    FootPose,
+    Footstep,
+    FootstepPlan,
+    GaitState,
+    Goal,
+    GoalReply,
+    Heartbeat,
+    JointCommand,
+    Message,
+    PlanAck,
+    PlannerTree,
+    RobotState,
+    Side,
+    Stance,
+    Support,
+)
 
-__all__ = ["InputError", "ProtocolError", "VersionError"]
+__all__ = [
+    "MESSAGE_TYPES",
+    "PROTOCOL_MAJOR",
+    "PROTOCOL_MINOR",
+    "PROTOCOL_VERSION",
+    "Cancel",
+    "DepthFrame",
+    "ElevationMap",
+    "Envelope",
+    "ExecutionState",
+    "ExecutionStatus",
+    "FootPose",
+    "Footstep",
+    "FootstepPlan",
+    "GaitState",
+    "Goal",
+    "GoalReply",
+    "Heartbeat",
+    "InputError",
+    "JointCommand",
+    "Keys",
+    "Message",
+    "PlanAck",
+    "PlannerTree",
+    "ProtocolError",
+    "RobotState",
+    "Side",
+    "Stance",
+    "Support",
+    "VersionError",
+    "decode",
+    "decode_envelope",
+    "encode",
+]

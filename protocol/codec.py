@@ -1,0 +1,205 @@
+"""Versioned msgpack codec of the stairs bus (SPEC.md, "Wire format").
+
+Every message travels as one msgpack map, the envelope::
+
+    {"version": [1, 0], "type": "DepthFrame", "seq": 17,
+     "stamp_ns": 1765530000000000000, "sender": "sim", "body": {...}}
+
+``encode`` validates the message and packs it (numpy arrays go out as msgpack
+``bin`` straight from their memory: the only copy is into the output bytes).
+``decode`` unpacks and validates everything; whatever the input, the only
+exception it raises is :class:`~protocol.errors.ProtocolError` (``VersionError``
+for another major version).
+
+The C extension of msgpack is required: importing this module fails loudly if
+msgpack fell back to its pure-Python implementation (which is about 10x slower
+on the depth frames and joint commands this bus carries).
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import msgpack
+
+from protocol.errors import ProtocolError, VersionError
+from protocol.fields import UINT64_MAX, Int, Str, struct_from_wire, struct_to_wire
+from protocol.messages import MAX_ID_LEN, MESSAGE_TYPES, Message
+
+if getattr(msgpack.Packer, "__module__", "") != "msgpack._cmsgpack":  # pragma: no cover
+    raise ImportError(
+        "protocol: msgpack's C extension is not loaded (pure-Python fallback "
+        f"{msgpack.Packer.__module__!r} in use; is MSGPACK_PUREPYTHON set, or was msgpack "
+        "installed without its compiled wheel?). Reinstall msgpack from a binary wheel.")
+
+from msgpack import _cmsgpack
+
+PROTOCOL_MAJOR = 1
+PROTOCOL_MINOR = 0
+PROTOCOL_VERSION = f"{PROTOCOL_MAJOR}.{PROTOCOL_MINOR}"
+
+MAX_MESSAGE_BYTES = 96 * 1024 * 1024  # [bytes] cap on one encoded message
+MAX_STR_BYTES = 64 * 1024  # [bytes] cap on any one msgpack string
+MAX_CONTAINER_LEN = 1 << 20  # [items] cap on any one msgpack array or map
+
+_SEQ = Int(ge=0, le=UINT64_MAX)
+_STAMP = Int(ge=0, le=2**63 - 1)
+_SENDER = Str(max_len=MAX_ID_LEN, non_empty=True)
+_MINOR = Int(ge=0, le=2**32)
+
+DEFAULT_SENDER = f"pid{os.getpid()}"  # used when encode() is given no sender
+_sequence = itertools.count()
+_local = threading.local()
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """The header every message carries.
+
+    Attributes:
+        major: Protocol major version (1).
+        minor: Protocol minor version of the sender.
+        type: Message type name (``Message.TYPE``).
+        seq: Sender's sequence number (per sender, increasing).
+        stamp_ns: Send time [ns] since the Unix epoch (``time.time_ns()``).
+        sender: Sender id.
+    """
+
+    major: int
+    minor: int
+    type: str
+    seq: int
+    stamp_ns: int
+    sender: str
+
+    @property
+    def version(self) -> str:
+        """``"major.minor"``."""
+        return f"{self.major}.{self.minor}"
+
+
+def _packer() -> Any:
+    packer = getattr(_local, "packer", None)
+    if packer is None:
+        packer = _cmsgpack.Packer(use_bin_type=True, use_single_float=False, autoreset=True)
+        _local.packer = packer
+    return packer
+
+
+def encode(message: Message, *, seq: int | None = None, stamp_ns: int | None = None,
+           sender: str | None = None) -> bytes:
+    """Validate ``message`` and return its envelope as msgpack bytes.
+
+    Args:
+        message: Any message of ``protocol.messages``.
+        seq: Sequence number (default: a process-wide counter from 0).
+        stamp_ns: Send stamp [ns] (default: ``time.time_ns()``).
+        sender: Sender id (default: ``DEFAULT_SENDER``).
+
+    Raises:
+        ProtocolError: The message is invalid (NaN, wrong shape, ...), naming the field.
+    """
+    cls = type(message)
+    if MESSAGE_TYPES.get(getattr(cls, "TYPE", "")) is not cls:
+        raise ProtocolError(f"not a protocol message: {cls.__name__}", field="type")
+    envelope = {
+        "version": [PROTOCOL_MAJOR, PROTOCOL_MINOR],
+        "type": cls.TYPE,
+        "seq": _SEQ.to_wire(next(_sequence) if seq is None else seq, "seq"),
+        "stamp_ns": _STAMP.to_wire(time.time_ns() if stamp_ns is None else stamp_ns,
+                                   "stamp_ns"),
+        "sender": _SENDER.to_wire(DEFAULT_SENDER if sender is None else sender, "sender"),
+        "body": struct_to_wire(message, cls.TYPE),
+    }
+    try:
+        data: bytes = _packer().pack(envelope)
+    except (OverflowError, ValueError, TypeError) as exc:  # pragma: no cover (validated)
+        raise ProtocolError(f"cannot pack ({exc})", field=cls.TYPE) from None
+    if len(data) > MAX_MESSAGE_BYTES:
+        raise ProtocolError(f"{len(data)} bytes exceed the limit of {MAX_MESSAGE_BYTES}",
+                            field=cls.TYPE)
+    return data
+
+
+def decode(data: Any) -> Message:
+    """Decode and validate one message; raises only ProtocolError."""
+    return decode_envelope(data)[1]
+
+
+def decode_envelope(data: Any) -> tuple[Envelope, Message]:
+    """Decode and validate one message with its envelope; raises only ProtocolError.
+
+    Args:
+        data: The received bytes (``bytes``, ``bytearray``, ``memoryview``, or an
+            object with ``to_bytes()`` such as a Zenoh payload).
+    """
+    try:
+        return _decode(data)
+    except ProtocolError:
+        raise
+    except Exception as exc:  # a validator missed a case: still only ProtocolError out
+        error = ProtocolError(f"malformed message ({type(exc).__name__}: {exc})"[:300])
+        error.internal = True  # type: ignore[attr-defined]  # the fuzz test looks for these
+        raise error from None
+
+
+def _unpack(data: Any) -> Any:
+    if not isinstance(data, bytes | bytearray | memoryview):
+        to_bytes = getattr(data, "to_bytes", None)
+        if to_bytes is None or isinstance(data, int):
+            raise ProtocolError(f"expected bytes, got {type(data).__name__}")
+        data = to_bytes()
+        if not isinstance(data, bytes | bytearray | memoryview):
+            raise ProtocolError(f"expected bytes, got {type(data).__name__}")
+    size = memoryview(data).nbytes
+    if size > MAX_MESSAGE_BYTES:
+        raise ProtocolError(f"{size} bytes exceed the limit of {MAX_MESSAGE_BYTES}")
+    if size == 0:
+        raise ProtocolError("empty message")
+    try:
+        return _cmsgpack.unpackb(
+            data, raw=False, use_list=True, strict_map_key=True,
+            max_str_len=min(size, MAX_STR_BYTES), max_bin_len=size,
+            max_array_len=min(size, MAX_CONTAINER_LEN), max_map_len=min(size, MAX_CONTAINER_LEN),
+            max_ext_len=0)
+    except RecursionError:
+        raise ProtocolError("nested too deeply") from None
+    except MemoryError:
+        raise ProtocolError("too large to unpack") from None
+    except Exception as exc:  # msgpack's FormatError, ExtraData, StackError, ValueError, ...
+        raise ProtocolError(f"not valid msgpack ({type(exc).__name__}: {exc})"[:200]) from None
+
+
+def _decode(data: Any) -> tuple[Envelope, Message]:
+    raw = _unpack(data)
+    if not isinstance(raw, dict):
+        raise ProtocolError(f"envelope must be a map, got {type(raw).__name__}")
+    version = raw.get("version")
+    if not (isinstance(version, list) and len(version) == 2 and
+            all(isinstance(v, int) and not isinstance(v, bool) for v in version)):
+        raise ProtocolError("must be [major, minor] integers", field="version")
+    major, minor = version
+    if major != PROTOCOL_MAJOR:
+        raise VersionError(f"major version {major} is not supported (this is "
+                           f"{PROTOCOL_VERSION}; a message of another major version is refused)",
+                           field="version")
+    minor = _MINOR.from_wire(minor, "version")
+    type_name = raw.get("type")
+    cls = MESSAGE_TYPES.get(type_name) if isinstance(type_name, str) else None
+    if cls is None:
+        shown = repr(type_name)[:60] if isinstance(type_name, str) else type(type_name).__name__
+        raise ProtocolError(f"unknown message type {shown}", field="type")
+    for key in ("seq", "stamp_ns", "sender", "body"):
+        if key not in raw:
+            raise ProtocolError("missing", field=key)
+    envelope = Envelope(major=major, minor=minor, type=cls.TYPE,
+                        seq=_SEQ.from_wire(raw["seq"], "seq"),
+                        stamp_ns=_STAMP.from_wire(raw["stamp_ns"], "stamp_ns"),
+                        sender=_SENDER.from_wire(raw["sender"], "sender"))
+    message = struct_from_wire(cls, raw["body"], cls.TYPE)
+    return envelope, message
