@@ -43,7 +43,7 @@
   <joint name="xtion_joint" type="fixed">
     <parent link="Head"/>
     <child link="xtion"/>
-    <origin xyz="0 0 0.1349" rpy="0 0.6981317008 0"/>
+    <origin xyz="0 0 0.1349" rpy="0 0.872664626 0"/>
   </joint>
   <link name="xtion">
     <inertial>

@@ -21,7 +21,7 @@ Every number below comes from ``shared/reference/nao-xtion-elevation-mapping-fac
   Pro on NAO's head), massless so the model keeps its 5.305 kg. Its optical
   frame ``xtion_optical`` (z along the view, x right, y down) is pitched down
   by ``XTION_PITCH`` so that, standing with the head level, the floor from
-  about 0.3 m to 1.8 m ahead is in view (every point farther than the
+  about 0.2 m to 1.1 m ahead is in view (every point farther than the
   sensor's 0.5 m minimum range).
 """
 
@@ -39,7 +39,7 @@ SOLE_OFFSET_X = 0.020  # [m] box centre ahead of the ankle
 SOLE_OFFSET_Y = 0.003  # [m] box centre outward (+y left foot, -y right foot)
 HEAD_TOP_Z = 0.1099  # [m] top of head above HeadPitch (HeadTouchMiddle sensor)
 XTION_SIZE = (0.035, 0.180, 0.050)  # [m] Xtion body depth, width, height
-XTION_PITCH = math.radians(40.0)  # [rad] optical axis below horizontal, head level
+XTION_PITCH = math.radians(50.0)  # [rad] optical axis below horizontal, head level
 XTION_OFFSET = (0.0, 0.0, HEAD_TOP_Z + XTION_SIZE[2] / 2.0)  # [m] in the Head frame
 IMU_OFFSET = (-0.008, 0.00606, 0.027)  # [m] accelerometer in the torso frame
 
