@@ -27,9 +27,9 @@ class TimingParams:
     single_support: float = param(0.30, unit="s", gt=0.0, doc="t_SS")
     double_support: float = param(0.18, unit="s", gt=0.0, doc="t_DS")
     first_double_support: float = param(
-        0.48, unit="s", gt=0.0,
+        0.60, unit="s", gt=0.0,
         doc="(ours) double support that shifts the ZMP from the stance midpoint to the "
-            "first support foot")
+            "first support foot (0.48 s leaves the first QPs infeasible for omega < 6.5 1/s)")
     final_double_support: float = param(
         0.48, unit="s", gt=0.0,
         doc="(ours) double support that brings the ZMP back to the final stance midpoint")

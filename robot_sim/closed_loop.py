@@ -1,0 +1,187 @@
+"""Closed loop in one process: the simulated NAO driven by runtime's walking controller.
+
+Wiring only (no control logic here): each control period the controller
+turns the plan into joint targets, the simulator applies them for 10 ms
+(lockstep) and returns the sensor state. Ground truth is read here only to
+*judge* the run (falls, torso tilt, where each foot really landed), never
+passed to the controller.
+
+    python -m robot_sim.closed_loop --scenario config/scenarios/simple-staircase-4cm.toml \
+        --out /tmp/run            # writes /tmp/run/closed_loop.png and summary.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from protocol.scenario import Scenario, load_scenario
+from robot_sim.nao import NaoSim, SimParams
+from runtime.gait.controller import ControllerParams, WalkingController
+from runtime.gait.plan import FootstepPlan, plan_from_steps
+from runtime.gait.plot import plot_gait
+from runtime.kinematics.ik import WholeBodyIk
+
+
+@dataclass(frozen=True)
+class Landing:
+    """Where a foot came down against where it was planned (ground truth)."""
+
+    index: int
+    side: str
+    planned: np.ndarray  # (4,) x, y, z, yaw
+    measured: np.ndarray  # (4,)
+
+    @property
+    def position_error(self) -> float:
+        """3D distance [m] between planned and measured sole centre."""
+        return float(np.linalg.norm(self.measured[:3] - self.planned[:3]))
+
+    @property
+    def yaw_error_deg(self) -> float:
+        """Heading error [deg]."""
+        return abs(math.degrees(math.remainder(float(self.measured[3] - self.planned[3]),
+                                               2 * math.pi)))
+
+
+@dataclass
+class ClosedLoopResult:
+    """What happened in one closed-loop run."""
+
+    scenario: str
+    fell: bool
+    fall_reason: str
+    finished: bool
+    max_torso_tilt_deg: float
+    landings: list[Landing]
+    steps_planned: int
+    sim_time_s: float
+    qp_failures: int
+    log: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def max_position_error(self) -> float:
+        """Largest landing position error [m] (0 if nothing landed)."""
+        return max((lnd.position_error for lnd in self.landings), default=0.0)
+
+    @property
+    def max_yaw_error_deg(self) -> float:
+        """Largest landing yaw error [deg]."""
+        return max((lnd.yaw_error_deg for lnd in self.landings), default=0.0)
+
+    def summary(self) -> dict[str, object]:
+        """JSON-friendly summary."""
+        return {"scenario": self.scenario, "fell": self.fell, "fall_reason": self.fall_reason,
+                "finished": self.finished, "steps_planned": self.steps_planned,
+                "steps_executed": len(self.landings),
+                "max_torso_tilt_deg": round(self.max_torso_tilt_deg, 3),
+                "max_footstep_error_m": round(self.max_position_error, 5),
+                "max_footstep_yaw_error_deg": round(self.max_yaw_error_deg, 3),
+                "sim_time_s": round(self.sim_time_s, 3), "qp_failures": self.qp_failures}
+
+
+def stance_midpoint(scenario: Scenario) -> np.ndarray:
+    """(x, y, z, yaw) of the start sole midpoint as the scenario states it."""
+    x, y, yaw = scenario.start
+    return np.array([x, y, float(scenario.ground_height(x, y)), yaw])
+
+
+def scenario_plan(scenario: Scenario, params: ControllerParams,
+                  joint_positions: np.ndarray) -> FootstepPlan:
+    """The scenario's hand-written footsteps, starting from the robot's own stance."""
+    ik = WholeBodyIk(params.kinematics, joint_positions, stance_midpoint(scenario),
+                     params.gait.timing.control_period)
+    steps = [(s.side, (s.x, s.y, s.z, s.yaw)) for s in scenario.footsteps]
+    return plan_from_steps(ik.sole_pose("left"), ik.sole_pose("right"), steps,
+                           apex=params.gait.swing.default_apex)
+
+
+def run_closed_loop(scenario: Scenario, plan: FootstepPlan | None = None, *,
+                    params: ControllerParams | None = None,
+                    sim_params: SimParams | None = None,
+                    max_time: float | None = None) -> ClosedLoopResult:
+    """Spawn NAO in ``scenario`` and execute ``plan`` (default: the scenario's footsteps)."""
+    params = params or ControllerParams()
+    with NaoSim(scenario, sim_params) as sim:
+        state = sim.read_state()
+        if plan is None:
+            plan = scenario_plan(scenario, params, state.q)
+        controller = WalkingController(plan, params, state.q, stance_midpoint(scenario))
+        schedule = controller.generator.schedule
+        swings = schedule.landings()
+        settle = params.gait.timing.double_support
+        pending = sorted(swings, key=lambda s: s.t_land)
+        landings: list[Landing] = []
+        limit = max_time if max_time is not None else (
+            params.prepare_time + schedule.duration + params.settle_time + 1.0)
+        max_tilt = 0.0
+        log: dict[str, list[np.ndarray]] = {k: [] for k in (
+            "t", "com", "zmp", "left_foot", "right_foot", "support", "com_measured",
+            "left_measured", "right_measured", "tilt_deg")}
+        while not controller.finished and sim.t < limit:
+            out = controller.tick(state.q)
+            state = sim.step_control(out.joint_targets)
+            truth = sim.ground_truth()
+            max_tilt = max(max_tilt, truth.torso_tilt_deg)
+            if out.reference is not None:
+                ref = out.reference
+                log["t"].append(np.array(ref.t))
+                log["com"].append(ref.com)
+                log["zmp"].append(ref.zmp)
+                log["left_foot"].append(ref.left_foot)
+                log["right_foot"].append(ref.right_foot)
+                log["support"].append(np.array(ref.support))
+                log["com_measured"].append(truth.com)
+                log["left_measured"].append(truth.soles["left"].xyz_yaw())
+                log["right_measured"].append(truth.soles["right"].xyz_yaw())
+                log["tilt_deg"].append(np.array(truth.torso_tilt_deg))
+                while pending and ref.t >= pending[0].t_land + settle - 1e-9:
+                    swing = pending.pop(0)
+                    landings.append(Landing(swing.index, swing.side, swing.end.copy(),
+                                            truth.soles[swing.side].xyz_yaw()))
+            if state.fallen:
+                break
+        fall = sim.fall
+        return ClosedLoopResult(
+            scenario=scenario.name, fell=fall is not None,
+            fall_reason=fall.reason if fall is not None else "",
+            finished=controller.finished, max_torso_tilt_deg=max_tilt, landings=landings,
+            steps_planned=len(plan.footsteps), sim_time_s=sim.t,
+            qp_failures=controller.generator.mpc.stats.failures,
+            log={k: np.array(v) for k, v in log.items()})
+
+
+def write_plot(result: ClosedLoopResult, path: str | os.PathLike[str]) -> None:
+    """Fig. 5.4/5.6-style PNG of a closed-loop run (planned CoM/ZMP, measured CoM dashed)."""
+    log = result.log
+    if len(log.get("t", ())) == 0:
+        return
+    plot_gait(path, log["t"], log["com"], log["zmp"], log["left_foot"], log["right_foot"],
+              log["support"], measured_com=log["com_measured"],
+              title=f"{result.scenario} (closed loop{', FELL' if result.fell else ''})")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one scenario's hand-written footsteps in closed loop; write plot and summary."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", required=True)
+    parser.add_argument("--out", required=True, help="folder for closed_loop.png, summary.json")
+    args = parser.parse_args(argv)
+    scenario = load_scenario(args.scenario)
+    os.makedirs(args.out, exist_ok=True)
+    result = run_closed_loop(scenario)
+    write_plot(result, os.path.join(args.out, "closed_loop.png"))
+    with open(os.path.join(args.out, "summary.json"), "w", encoding="utf-8") as handle:
+        json.dump(result.summary(), handle, indent=2)
+    print(json.dumps(result.summary()))
+    return 0 if not result.fell else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

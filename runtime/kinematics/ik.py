@@ -1,0 +1,257 @@
+"""Damped-least-squares (pseudo-inverse) kinematic controller for NAO (pinocchio).
+
+Tasks, weighted in one least-squares problem (thesis Ch. 1.3: a pseudo-inverse
+kinematic controller turns CoM and foot references into joint commands):
+
+- both soles (``l_sole`` / ``r_sole``): full pose, 6 rows each;
+- the whole-body CoM: 3 rows;
+- the torso orientation (upright, heading = mean foot yaw): 3 rows.
+
+Unknowns are the floating base (6) and the leg joints, where NAO's one
+HipYawPitch motor drives both hip-yaw-pitch joints: the two Jacobian columns
+are summed into one (a coupling matrix S with v = S r), so both joints always
+get the same angle. Arms and head keep the posture they started with.
+
+The controller integrates its own configuration (the commanded one), starting
+from the measured encoders with the base placed so that the soles stand flat
+on the start stance: the thesis tracks the planned CoM and feet open loop.
+Joint limits (with a margin) and NAO's joint velocity limits are respected:
+a joint that would cross a limit is clamped and its column frozen for the
+rest of the iteration.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from runtime.config import param
+
+DEFAULT_URDF = str(Path(__file__).resolve().parents[2] / "config" / "robots" / "nao_v5.urdf")
+SOLE_FRAMES = {"left": "l_sole", "right": "r_sole"}
+TORSO_FRAME = "torso"
+LEG_PREFIXES = ("LHip", "LKnee", "LAnkle", "RHip", "RKnee", "RAnkle")
+
+
+@dataclass(frozen=True)
+class KinematicsParams:
+    """Weights and limits of the kinematic controller."""
+
+    urdf: str = param(DEFAULT_URDF, doc="URDF shared with the simulator")
+    foot_weight: float = param(10.0, gt=0.0, doc="(ours) weight of each sole pose task")
+    com_weight: float = param(3.0, gt=0.0, doc="(ours) weight of the CoM task")
+    torso_weight: float = param(0.3, gt=0.0, doc="(ours) weight of the torso orientation")
+    damping: float = param(1e-3, gt=0.0, doc="(ours) DLS damping lambda^2")
+    iterations: int = param(2, ge=1, le=20, doc="(ours) Gauss-Newton iterations per tick")
+    limit_margin: float = param(0.01, unit="rad", ge=0.0,
+                                doc="(ours) stay this far inside the joint limits")
+    velocity_scale: float = param(1.0, gt=0.0, le=1.0,
+                                  doc="(ours) fraction of NAO's joint velocity limits used")
+    torso_pitch: float = param(0.0, unit="rad", doc="(ours) torso pitch reference")
+
+
+def urdf_joint_order(path: str | os.PathLike[str]) -> tuple[list[str], dict[str, str]]:
+    """Actuated joints in URDF order, and mimic joint -> master joint."""
+    root = ET.parse(os.fspath(path)).getroot()
+    names: list[str] = []
+    mimic: dict[str, str] = {}
+    for joint in root.iter("joint"):
+        if joint.get("type") in ("revolute", "continuous", "prismatic"):
+            name = joint.get("name", "")
+            names.append(name)
+            m = joint.find("mimic")
+            if m is not None:
+                mimic[name] = m.get("joint", "")
+    return names, mimic
+
+
+def _rz(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _ry(pitch: float) -> np.ndarray:
+    c, s = math.cos(pitch), math.sin(pitch)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def yaw_of(rotation: np.ndarray) -> float:
+    """Heading of a rotation's x axis about world z [rad]."""
+    return math.atan2(rotation[1, 0], rotation[0, 0])
+
+
+def pose_to_se3(pose: np.ndarray) -> pin.SE3:
+    """(x, y, z, yaw) -> SE3 with zero roll and pitch."""
+    return pin.SE3(_rz(float(pose[3])), np.asarray(pose[:3], dtype=np.float64))
+
+
+class WholeBodyIk:
+    """The kinematic controller; one :meth:`solve` per control period.
+
+    Args:
+        params: Weights, limits and the URDF path.
+        joint_positions: Measured encoder angles [rad] in URDF joint order.
+        stance_midpoint: (x, y, z, yaw) where the midpoint of the soles stands
+            at the start (world frame of the plan).
+        control_period: [s], for the joint velocity limits.
+    """
+
+    def __init__(self, params: KinematicsParams, joint_positions: np.ndarray,
+                 stance_midpoint: np.ndarray, control_period: float = 0.01) -> None:
+        self.params = params
+        self.dt = control_period
+        self.model = pin.buildModelFromUrdf(params.urdf, pin.JointModelFreeFlyer())
+        self.data = self.model.createData()
+        self.joint_names, self.mimic = urdf_joint_order(params.urdf)
+        m = self.model
+        self._iq = np.array([m.joints[m.getJointId(n)].idx_q for n in self.joint_names])
+        self._iv = np.array([m.joints[m.getJointId(n)].idx_v for n in self.joint_names])
+        self.lower = np.array(m.lowerPositionLimit[self._iq])
+        self.upper = np.array(m.upperPositionLimit[self._iq])
+        self.velocity_limit = np.array(m.velocityLimit[self._iv])
+        self.frame = {side: m.getFrameId(name) for side, name in SOLE_FRAMES.items()}
+        self.torso_frame = m.getFrameId(TORSO_FRAME)
+        # reduced variables: base (6) + leg joints, mimic joints folded into their master
+        columns: list[list[int]] = [[i] for i in range(6)]
+        self._reduced_joint: list[int] = []  # joint index (URDF order) of each reduced column
+        self._followers: dict[int, list[int]] = {}
+        for j, name in enumerate(self.joint_names):
+            if not name.startswith(LEG_PREFIXES) or name in self.mimic:
+                continue
+            cols = [int(self._iv[j])]
+            followers = [self.joint_names.index(s) for s, mst in self.mimic.items()
+                         if mst == name]
+            cols += [int(self._iv[f]) for f in followers]
+            self._followers[j] = followers
+            columns.append(cols)
+            self._reduced_joint.append(j)
+        self._coupling = np.zeros((m.nv, len(columns)))
+        for r, cols in enumerate(columns):
+            self._coupling[cols, r] = 1.0
+        self.q = pin.neutral(m)
+        self.q[self._iq] = np.clip(self._with_mimic(np.asarray(joint_positions, float)),
+                                   self.lower, self.upper)
+        self._place_base(np.asarray(stance_midpoint, dtype=np.float64))
+        self.failures = 0
+
+    def _with_mimic(self, joints: np.ndarray) -> np.ndarray:
+        out = joints.copy()
+        for slave, master in self.mimic.items():
+            out[self.joint_names.index(slave)] = out[self.joint_names.index(master)]
+        return out
+
+    def _place_base(self, midpoint: np.ndarray) -> None:
+        """Put the base so that the left sole is flat and the sole midpoint is on ``midpoint``."""
+        self.q[:7] = np.array([0, 0, 0, 0, 0, 0, 1.0])
+        pin.framesForwardKinematics(self.model, self.data, self.q)
+        left = self.data.oMf[self.frame["left"]]
+        right = self.data.oMf[self.frame["right"]]
+        mid_yaw = 0.5 * (yaw_of(left.rotation) + yaw_of(right.rotation))
+        # base rotation: makes the left sole flat with the stance yaw (offset by its own yaw)
+        rot = _rz(float(midpoint[3]) - mid_yaw + yaw_of(left.rotation)) @ left.rotation.T
+        mid_in_base = 0.5 * (left.translation + right.translation)
+        position = midpoint[:3] - rot @ mid_in_base
+        self.q[:7] = pin.SE3ToXYZQUAT(pin.SE3(rot, position))
+        pin.framesForwardKinematics(self.model, self.data, self.q)
+
+    # -- queries ------------------------------------------------------------------------
+
+    def sole_pose(self, side: str) -> np.ndarray:
+        """(x, y, z, yaw) of a sole in the controller's own (commanded) configuration."""
+        placement = self.data.oMf[self.frame[side]]
+        return np.array([*placement.translation, yaw_of(placement.rotation)])
+
+    def com(self) -> np.ndarray:
+        """Whole-body CoM [m] of the commanded configuration."""
+        return np.array(pin.centerOfMass(self.model, self.data, self.q))
+
+    def joint_positions(self) -> np.ndarray:
+        """Commanded joint angles [rad] in URDF order (mimic joints equal to their master)."""
+        return np.array(self.q[self._iq])
+
+    # -- control ------------------------------------------------------------------------
+
+    def solve(self, com: np.ndarray, left_foot: np.ndarray, right_foot: np.ndarray,
+              torso_yaw: float | None = None) -> np.ndarray:
+        """Track the references; returns the joint position targets [rad] (URDF order).
+
+        Args:
+            com: CoM reference [m] (3,).
+            left_foot: Left sole (x, y, z, yaw) [m, rad].
+            right_foot: Right sole (x, y, z, yaw).
+            torso_yaw: Torso heading [rad]; default the mean of the feet yaws.
+        """
+        p = self.params
+        m, d = self.model, self.data
+        targets = {"left": pose_to_se3(left_foot), "right": pose_to_se3(right_foot)}
+        if torso_yaw is None:
+            dyaw = math.remainder(float(right_foot[3]) - float(left_foot[3]), 2 * math.pi)
+            torso_yaw = float(left_foot[3]) + 0.5 * dyaw
+        torso_target = _rz(torso_yaw) @ _ry(p.torso_pitch)
+        weights = np.concatenate([np.full(12, p.foot_weight), np.full(3, p.com_weight),
+                                  np.full(3, p.torso_weight)])
+        step_limit = p.velocity_scale * self.velocity_limit * self.dt
+        start = self.joint_positions()
+        for _ in range(p.iterations):
+            pin.computeJointJacobians(m, d, self.q)
+            pin.updateFramePlacements(m, d)
+            rows = []
+            errors = []
+            for side in ("left", "right"):
+                current = d.oMf[self.frame[side]]
+                errors.append(targets[side].translation - current.translation)
+                errors.append(pin.log3(targets[side].rotation @ current.rotation.T))
+                rows.append(pin.getFrameJacobian(m, d, self.frame[side],
+                                                 pin.LOCAL_WORLD_ALIGNED))
+            jcom = pin.jacobianCenterOfMass(m, d, self.q, False)
+            errors.append(np.asarray(com, dtype=np.float64) - d.com[0])
+            rows.append(jcom)
+            torso = d.oMf[self.torso_frame]
+            errors.append(pin.log3(torso_target @ torso.rotation.T))
+            rows.append(pin.getFrameJacobian(m, d, self.torso_frame,
+                                             pin.LOCAL_WORLD_ALIGNED)[3:])
+            jac = np.vstack(rows) @ self._coupling
+            err = np.concatenate(errors)
+            free = np.ones(jac.shape[1], dtype=bool)
+            joints = self.joint_positions()
+            sel = self._reduced_joint
+            lo = (self.lower + p.limit_margin)[sel]
+            hi = (self.upper - p.limit_margin)[sel]
+            for _attempt in range(4):
+                jf = jac[:, free]
+                h = jf.T @ (weights[:, None] * jf) + p.damping * np.eye(jf.shape[1])
+                delta = np.zeros(jac.shape[1])
+                delta[free] = np.linalg.solve(h, jf.T @ (weights * err))
+                new = joints[sel] + delta[6:]
+                # a joint that would leave its range is frozen and the rest re-solved
+                hit = ((new < lo) & (delta[6:] < 0)) | ((new > hi) & (delta[6:] > 0))
+                if not hit.any():
+                    break
+                free[6:][hit] = False
+            delta[6:][~free[6:]] = 0.0
+            # velocity limits: scale the whole step (keeps the tasks consistent, e.g. the
+            # support foot still), and what is left is caught up in the next periods
+            moved = np.abs(joints[sel] + delta[6:] - start[sel])
+            allowed = step_limit[sel]
+            ratio = float(np.max(moved / allowed))
+            if ratio > 1.0:
+                budget = np.maximum(allowed - np.abs(joints[sel] - start[sel]), 0.0)
+                scale = float(np.min(np.where(np.abs(delta[6:]) > 1e-12,
+                                              budget / np.maximum(np.abs(delta[6:]), 1e-12),
+                                              np.inf)))
+                delta *= min(scale, 1.0)
+            v = self._coupling @ delta
+            if not np.all(np.isfinite(v)):
+                self.failures += 1
+                break
+            q = pin.integrate(m, self.q, v)
+            q[self._iq] = self._with_mimic(np.asarray(q[self._iq]))
+            self.q = q
+        pin.framesForwardKinematics(m, d, self.q)
+        return self.joint_positions()
