@@ -1,0 +1,158 @@
+"""Typed publish/subscribe over a Zenoh session with the protocol's codec.
+
+A daemon never dies of a malformed message: :meth:`Bus.subscribe` decodes in
+the Zenoh callback thread, drops (counts and logs, rate-limited) anything the
+codec refuses or of the wrong type, and shields the daemon from exceptions in
+its own callback. :class:`Latest` keeps only the newest message of a key,
+which is what a control loop wants ("read the newest robot state").
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from typing import Any, Generic, TypeVar
+
+from protocol import Envelope, Keys, Message, ProtocolError, decode_envelope, encode
+
+M = TypeVar("M", bound=Message)
+
+LOG_EVERY = 100  # log the 1st, then every 100th drop of the same kind
+
+
+class TypedPublisher(Generic[M]):
+    """A Zenoh publisher of one message type with its own sequence numbers."""
+
+    def __init__(self, bus: Bus, key: str, message_type: type[M], express: bool) -> None:
+        import zenoh
+
+        self.key = key
+        self.message_type = message_type
+        self._bus = bus
+        self._seq = 0
+        self._lock = threading.Lock()
+        self._publisher = bus.session.declare_publisher(
+            key, express=express, congestion_control=zenoh.CongestionControl.DROP)
+
+    def put(self, message: M) -> int:
+        """Encode and publish ``message``; return its sequence number."""
+        if not isinstance(message, self.message_type):
+            raise TypeError(f"{self.key} carries {self.message_type.__name__}, "
+                            f"not {type(message).__name__}")
+        with self._lock:
+            seq = self._seq
+            self._seq += 1
+        self._publisher.put(encode(message, seq=seq, sender=self._bus.sender))
+        self._bus.counters[f"sent.{self.message_type.TYPE}"] += 1
+        return seq
+
+    def undeclare(self) -> None:
+        """Release the publisher."""
+        self._publisher.undeclare()
+
+
+class Latest(Generic[M]):
+    """The newest message received on one key, with a wake-up event."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._message: M | None = None
+        self._envelope: Envelope | None = None
+        self.received = 0
+        self.event = threading.Event()
+        self.received_at = 0.0  # [s] time.monotonic() of the newest message
+
+    def put(self, envelope: Envelope, message: M) -> None:
+        """Store a message (called from the subscriber thread)."""
+        with self._lock:
+            self._message, self._envelope = message, envelope
+            self.received += 1
+            self.received_at = time.monotonic()
+        self.event.set()
+
+    def get(self) -> M | None:
+        """The newest message, or None before the first one."""
+        with self._lock:
+            return self._message
+
+    def take(self) -> M | None:
+        """Return the newest message if one arrived since the last call, else None."""
+        with self._lock:
+            message, self._message = self._message, None
+            self.event.clear()
+            return message
+
+    def wait(self, timeout: float) -> bool:
+        """Wait until a message arrives (True) or ``timeout`` [s] passes (False)."""
+        return self.event.wait(timeout)
+
+
+class Bus:
+    """The daemon's view of the bus: typed publishers and validated subscriptions."""
+
+    def __init__(self, session: Any, keys: Keys, sender: str,
+                 log: logging.Logger | None = None) -> None:
+        self.session = session
+        self.keys = keys
+        self.sender = sender
+        self.log = log or logging.getLogger(sender)
+        self.counters: Counter[str] = Counter()
+        self._declared: list[Any] = []
+
+    def publisher(self, key: str, message_type: type[M], *,
+                  express: bool = False) -> TypedPublisher[M]:
+        """Declare a publisher of ``message_type`` on ``key``."""
+        publisher = TypedPublisher(self, key, message_type, express)
+        self._declared.append(publisher)
+        return publisher
+
+    def _drop(self, kind: str, key: str, detail: str) -> None:
+        self.counters[f"dropped.{kind}"] += 1
+        count = self.counters[f"dropped.{kind}"]
+        if count == 1 or count % LOG_EVERY == 0:
+            self.log.warning("dropped message on %s (%s, %d so far): %s", key, kind, count,
+                             detail)
+
+    def subscribe(self, key: str, message_type: type[M] | tuple[type[M], ...],
+                  callback: Callable[[Envelope, M], None]) -> Any:
+        """Call ``callback(envelope, message)`` for each valid message of the type(s)."""
+        types = message_type if isinstance(message_type, tuple) else (message_type,)
+
+        def on_sample(sample: Any) -> None:
+            key_str = str(sample.key_expr)
+            try:
+                envelope, message = decode_envelope(sample.payload.to_bytes())
+            except ProtocolError as exc:
+                self._drop("invalid", key_str, str(exc))
+                return
+            if not isinstance(message, types):
+                self._drop("wrong_type", key_str, f"got {type(message).__name__}")
+                return
+            self.counters[f"received.{message.TYPE}"] += 1
+            try:
+                callback(envelope, message)  # type: ignore[arg-type]
+            except Exception:
+                self.counters["callback_errors"] += 1
+                self.log.exception("error handling %s from %s", message.TYPE, envelope.sender)
+
+        subscriber = self.session.declare_subscriber(key, on_sample)
+        self._declared.append(subscriber)
+        return subscriber
+
+    def latest(self, key: str, message_type: type[M]) -> Latest[M]:
+        """Subscribe to ``key`` keeping only the newest message."""
+        box: Latest[M] = Latest()
+        self.subscribe(key, message_type, box.put)
+        return box
+
+    def close(self) -> None:
+        """Undeclare everything this bus declared."""
+        for entity in reversed(self._declared):
+            try:
+                entity.undeclare()
+            except Exception:  # a closed session already dropped it
+                pass
+        self._declared.clear()
