@@ -205,16 +205,16 @@ class Enum(Kind):
 
 
 class Array(Kind):
-    """A numeric array as ``[dtype, shape, bin]``; ``None`` in ``shape`` is a free dimension.
+    """A numeric array as ``[dtype, shape, bin]``; a name (str) in ``shape`` is a free dimension.
 
     Attributes:
         dtype: Wire dtype name (a key of :data:`WIRE_DTYPES`).
-        shape: Expected shape, ``None`` for a dimension of any length.
+        shape: Expected shape: an int is a fixed length, a name ("N", "H", ...) any length.
         max_size: Cap on the number of elements.
         nan_ok: Float arrays: NaN allowed (never infinity). Otherwise all finite.
     """
 
-    def __init__(self, dtype: str, shape: tuple[int | None, ...], *, max_size: int,
+    def __init__(self, dtype: str, shape: tuple[int | str, ...], *, max_size: int,
                  nan_ok: bool = False) -> None:
         self.dtype_name = dtype
         self.dtype = WIRE_DTYPES[dtype]
@@ -228,7 +228,7 @@ class Array(Kind):
             raise ProtocolError(f"must have {len(self.shape)} dimensions, got shape {shape}",
                                 field=where)
         for got, want in zip(shape, self.shape, strict=True):
-            if want is not None and got != want:
+            if isinstance(want, int) and got != want:
                 raise ProtocolError(f"must have shape {self._shape_text()}, got {shape}",
                                     field=where)
         size = math.prod(shape)
@@ -293,13 +293,15 @@ class Array(Kind):
         return array
 
     def _shape_text(self) -> str:
-        dims = ", ".join("N" if n is None else str(n) for n in self.shape)
-        return f"[{dims}]"
+        return "[" + ", ".join(str(n) for n in self.shape) + "]"
 
     def describe(self) -> str:
         """One-line wire description."""
-        extra = ", NaN allowed" if self.nan_ok else (", finite" if self.is_float else "")
-        return f"array {self.dtype_name} {self._shape_text()} (<= {self.max_size} elements{extra})"
+        notes = [] if all(isinstance(n, int) for n in self.shape) else \
+            [f"<= {self.max_size} elements"]
+        notes += ["NaN allowed"] if self.nan_ok else (["finite"] if self.is_float else [])
+        extra = f" ({', '.join(notes)})" if notes else ""
+        return f"array {self.dtype_name} {self._shape_text()}{extra}"
 
 
 class Optional(Kind):

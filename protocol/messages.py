@@ -61,9 +61,9 @@ VEC3 = Array("float64", (3,), max_size=3)
 QUAT = Array("float64", (4,), max_size=4)
 POSE4 = Array("float64", (4,), max_size=4)
 FSR4 = Array("float64", (4,), max_size=4)
-JOINT_VECTOR = Array("float64", (None,), max_size=MAX_JOINTS)
+JOINT_VECTOR = Array("float64", ("N",), max_size=MAX_JOINTS)
 JOINT_NAMES = ListOf(Str(max_len=MAX_ID_LEN, non_empty=True), max_len=MAX_JOINTS)
-MAP_LAYER = Array("float32", (None, None), max_size=MAX_MAP_CELLS, nan_ok=True)
+MAP_LAYER = Array("float32", ("ny", "nx"), max_size=MAX_MAP_CELLS, nan_ok=True)
 
 
 class Side(enum.StrEnum):
@@ -214,7 +214,7 @@ class Footstep(Record):
     z: float = wire(Float())
     yaw: float = wire(Float())
     swing_height: float = wire(Float(ge=0.0, le=1.0))
-    swing: F64 = wire(Array("float64", (None, 3), max_size=3 * MAX_SWING_SAMPLES),
+    swing: F64 = wire(Array("float64", ("K", 3), max_size=3 * MAX_SWING_SAMPLES),
                       default_factory=lambda: np.zeros((0, 3)))
 
     def pose(self) -> FootPose:
@@ -275,6 +275,10 @@ class GoalReply(Message):
 @dataclass(kw_only=True, eq=False)
 class FootstepPlan(Message):
     """A footstep plan for the gait (thesis Ch. 3 output, Ch. 4 input).
+
+    Rule: ``t_s`` equals ``t_ss + t_ds`` within 1e-6 s. Each footstep moves the
+    named foot from its previous pose (the start stance for the first move of
+    each foot); sides need not alternate.
 
     Attributes:
         plan_id: Unique id of this plan (non-empty).
@@ -379,6 +383,11 @@ class DepthFrame(Message):
     """One depth image of the head camera (ASUS Xtion Pro: 640 x 480 at 30 Hz).
 
     The camera frame is the optical frame: x right, y down, z forward (RDF).
+    A pixel (u, v) with depth d [m] is at ((u - cx) d / fx, (v - cy) d / fy, d)
+    in it (u, v: column, row; pixel centres at integers).
+
+    Rules: ``depth`` has shape [height, width]; ``camera_orientation`` is a unit
+    quaternion.
 
     Attributes:
         width: Image width [px], 1 to 2048.
@@ -402,7 +411,7 @@ class DepthFrame(Message):
     cx: float = wire(Float(ge=-1e5, le=1e5))
     cy: float = wire(Float(ge=-1e5, le=1e5))
     depth: npt.NDArray[np.uint16] = wire(
-        Array("uint16", (None, None), max_size=MAX_IMAGE_SIDE * MAX_IMAGE_SIDE))
+        Array("uint16", ("height", "width"), max_size=MAX_IMAGE_SIDE * MAX_IMAGE_SIDE))
     camera_position: F64 = wire(VEC3)
     camera_orientation: F64 = wire(QUAT)
     capture_stamp_ns: int = wire(STAMP_NS)
@@ -426,6 +435,10 @@ class DepthFrame(Message):
 @dataclass(kw_only=True, eq=False)
 class RobotState(Message):
     """What the robot's drivers report each tick (100 Hz).
+
+    Rules: ``joint_names`` are unique; ``joint_positions`` and
+    ``joint_velocities`` have one entry per name; orientations are unit
+    quaternions.
 
     Attributes:
         tick: Robot tick counter (the simulator's step in lockstep).
@@ -475,6 +488,9 @@ class RobotState(Message):
 class JointCommand(Message):
     """Joint position targets from the gait (100 Hz).
 
+    Rules: ``joint_names`` are unique; ``positions`` (and ``velocities`` when
+    present) have one entry per name.
+
     Attributes:
         tick: Gait tick this command belongs to (the simulator steps once per
             command in lockstep).
@@ -500,6 +516,10 @@ class JointCommand(Message):
 @dataclass(kw_only=True, eq=False)
 class ElevationMap(Message):
     """An elevation map: the same fields as the DESIGN 4.1 ``.npz`` file.
+
+    Rules: ``elevation`` has at least one cell; ``variance``, ``min`` and
+    ``max``, when present, have its shape; ``variance`` is not negative.
+    NaN marks an unknown cell; infinity is refused.
 
     Attributes:
         elevation: Heights [ny, nx] [m], float32, NaN = unknown.
@@ -557,8 +577,11 @@ class ElevationMap(Message):
 class PlannerTree(Message):
     """The RRT of a planning run, for visualisation.
 
-    Vertex i is a double-support stance; ``parents[i]`` is its parent's index
-    (-1 for the root, otherwise smaller than i).
+    Vertex i is a double-support stance; ``parents[i]`` is its parent's index.
+
+    Rules: ``midpoints``, ``left_feet``, ``right_feet`` and ``parents`` have
+    the same N; ``parents[0] = -1`` (the root) and ``0 <= parents[i] < i``
+    otherwise; ``path`` indices are in [0, N).
 
     Attributes:
         plan_id: The plan this tree produced ("" if planning failed).
@@ -572,11 +595,11 @@ class PlannerTree(Message):
 
     plan_id: str = wire(ID, default="")
     goal_id: str = wire(ID, default="")
-    midpoints: F64 = wire(Array("float64", (None, 4), max_size=4 * MAX_TREE_VERTICES))
-    left_feet: F64 = wire(Array("float64", (None, 4), max_size=4 * MAX_TREE_VERTICES))
-    right_feet: F64 = wire(Array("float64", (None, 4), max_size=4 * MAX_TREE_VERTICES))
-    parents: npt.NDArray[np.int32] = wire(Array("int32", (None,), max_size=MAX_TREE_VERTICES))
-    path: npt.NDArray[np.int32] = wire(Array("int32", (None,), max_size=MAX_TREE_VERTICES),
+    midpoints: F64 = wire(Array("float64", ("N", 4), max_size=4 * MAX_TREE_VERTICES))
+    left_feet: F64 = wire(Array("float64", ("N", 4), max_size=4 * MAX_TREE_VERTICES))
+    right_feet: F64 = wire(Array("float64", ("N", 4), max_size=4 * MAX_TREE_VERTICES))
+    parents: npt.NDArray[np.int32] = wire(Array("int32", ("N",), max_size=MAX_TREE_VERTICES))
+    path: npt.NDArray[np.int32] = wire(Array("int32", ("M",), max_size=MAX_TREE_VERTICES),
                                        default_factory=lambda: np.zeros(0, dtype=np.int32))
 
     def validate(self, where: str) -> None:
