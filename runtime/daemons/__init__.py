@@ -1,0 +1,1 @@
+"""The daemons: algorithms wrapped with the bus, timing, logging and error handling."""

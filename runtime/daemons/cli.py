@@ -1,0 +1,46 @@
+"""Run one daemon: ``stairs daemon {planner,gait,viz} --config FILE [--set key=value]``.
+
+This is what the systemd units in ``config/systemd/`` start. The configuration
+is validated before anything opens (a bad key is a one-line error, exit 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+from typing import Any
+
+from runtime.config import load_config
+from runtime.service import setup_logging
+
+# daemon name -> (module, config class, service class)
+DAEMONS: dict[str, tuple[str, str, str]] = {
+    "planner": ("runtime.daemons.planner", "PlannerDaemonConfig", "PlannerDaemon"),
+    "gait": ("runtime.daemons.gait", "GaitDaemonConfig", "GaitDaemon"),
+    "viz": ("runtime.daemons.viz", "VizConfig", "VizBridge"),
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
+    """Arguments of ``stairs daemon``."""
+    parser.add_argument("daemon", choices=sorted(DAEMONS), help="which daemon to run")
+    parser.add_argument("--config", help="daemon TOML file (default: built-in defaults)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override one setting (repeatable), e.g. --set bus.robot=nao2")
+
+
+def load_daemon(name: str, config_path: str | None, overrides: list[str]) -> Any:
+    """Build the named daemon from its validated configuration."""
+    module_name, config_name, service_name = DAEMONS[name]
+    module = importlib.import_module(module_name)
+    config = load_config(getattr(module, config_name), config_path, overrides)
+    base_dir = os.path.dirname(os.path.abspath(config_path)) if config_path else ""
+    return getattr(module, service_name)(config, base_dir=base_dir), config
+
+
+def run(args: argparse.Namespace) -> int:
+    """Validate the configuration, then run the daemon until SIGTERM/SIGINT."""
+    service, config = load_daemon(args.daemon, args.config, args.set)
+    setup_logging(getattr(config, "log_level", "INFO"))
+    return int(service.run())

@@ -1,0 +1,146 @@
+"""The Rerun bridge: subscribes to every key of the robot and logs it to Rerun.
+
+It only listens, so it can join or leave a running stack at any time. Messages
+are logged on the ``sim_time`` timeline taken from the robot's own clock
+(``RobotState.stamp``-driven ticks) so a lockstep run replays at sim speed.
+Heavy items are decimated by rate (depth images, maps), never queued.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from protocol import (
+    DepthFrame,
+    ElevationMap,
+    Envelope,
+    ExecutionStatus,
+    FootstepPlan,
+    GaitState,
+    Goal,
+    GoalReply,
+    Keys,
+    Message,
+    PlanAck,
+    PlannerTree,
+    RobotState,
+)
+from runtime.bus import Bus
+from runtime.config import param
+from runtime.service import BusConfig, Service
+from runtime.viz.rerun_log import RerunLog
+
+CONTROL_PERIOD_S = 0.01  # [s] one RobotState tick (100 Hz, DESIGN 3)
+
+
+@dataclass
+class VizConfig:
+    """Configuration of the Rerun bridge (``config/viz.toml``)."""
+
+    bus: BusConfig = param(default_factory=BusConfig)
+    log_level: str = param("INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    recording: str = param("out/live.rrd", doc="where to write the .rrd ('' = none)")
+    grpc_url: str = param("", doc="stream to a viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
+    depth_rate_hz: float = param(5.0, unit="Hz", gt=0.0, doc="depth images logged at most")
+    state_rate_hz: float = param(50.0, unit="Hz", gt=0.0, doc="robot/gait states logged at most")
+
+
+def tilt_deg(quaternion_xyzw: np.ndarray) -> float:
+    """Angle [deg] between the body z axis and the world z axis."""
+    x, y = float(quaternion_xyzw[0]), float(quaternion_xyzw[1])
+    return float(np.degrees(np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))))
+
+
+class VizBridge(Service):
+    """Bus -> Rerun."""
+
+    def __init__(self, config: VizConfig, **kwargs: Any) -> None:
+        super().__init__("viz", config.bus, **kwargs)
+        self.config = config
+        self.keys = Keys(robot=config.bus.robot)
+        self.rr: RerunLog | None = None
+        self._lock = threading.Lock()  # RerunLog is used from several zenoh threads
+        self._sim_time = 0.0  # [s] from the robot's tick counter
+        self._last_logged: dict[str, float] = {}
+
+    def setup(self) -> None:
+        """Open the recording and subscribe to everything."""
+        path = self.config.recording or None
+        self.rr = RerunLog("stairs", path=path, grpc_url=self.config.grpc_url or None)
+        self.bus_ = Bus(self.session, self.keys, "viz", self.log)
+        handlers: list[tuple[str, Any]] = [
+            (self.keys.robot_state, RobotState), (self.keys.gait_state, GaitState),
+            (self.keys.depth, DepthFrame), (self.keys.map, ElevationMap),
+            (self.keys.plan, FootstepPlan), (self.keys.planner_tree, PlannerTree),
+            (self.keys.plan_ack, PlanAck), (self.keys.execution_status, ExecutionStatus),
+        ]
+        for key, message_type in handlers:
+            self.bus_.subscribe(key, message_type, self._on_message)
+        self.log.info("recording to %s", path or self.config.grpc_url or "nowhere")
+
+    def _due(self, kind: str, rate_hz: float) -> bool:
+        last = self._last_logged.get(kind, -1e9)
+        if self._sim_time - last < 1.0 / rate_hz:
+            return False
+        self._last_logged[kind] = self._sim_time
+        return True
+
+    def _on_message(self, envelope: Envelope, message: Message) -> None:
+        with self._lock:
+            self.log_message(message)
+
+    def log_message(self, message: Message) -> None:
+        """Log one message (public so offline tools can replay a capture)."""
+        rr_log = self.rr
+        if rr_log is None:
+            return
+        if isinstance(message, RobotState):
+            self._sim_time = message.tick * CONTROL_PERIOD_S
+            if not self._due("robot", self.config.state_rate_hz):
+                return
+            rr_log.set_time(self._sim_time)
+            rr_log.log_scalar("robot/imu_tilt_deg", tilt_deg(message.imu_orientation))
+            if message.fallen:
+                rr_log.log_text("robot reports a fall", level="ERROR")
+            return
+        rr_log.set_time(self._sim_time)
+        if isinstance(message, GaitState):
+            if self._due("gait", self.config.state_rate_hz):
+                rr_log.log_gait(message.com, message.zmp, message.left_foot, message.right_foot)
+        elif isinstance(message, DepthFrame):
+            if self._due("depth", self.config.depth_rate_hz):
+                rr_log.log_camera(message.camera_position, message.camera_orientation,
+                                  message.fx, message.fy, message.cx, message.cy, message.depth)
+        elif isinstance(message, ElevationMap):
+            rr_log.log_map(message.to_grid())
+        elif isinstance(message, FootstepPlan):
+            poses = np.array([[f.x, f.y, f.z, f.yaw] for f in message.footsteps]).reshape(-1, 4)
+            rr_log.log_footsteps(poses, [str(f.side) for f in message.footsteps],
+                                 [f.swing for f in message.footsteps])
+            rr_log.log_text(f"plan {message.plan_id}: {len(message.footsteps)} steps")
+        elif isinstance(message, PlannerTree):
+            rr_log.log_tree(message.midpoints[:, :3], message.parents)
+        elif isinstance(message, PlanAck):
+            verdict = "accepted" if message.accepted else f"refused ({message.reason})"
+            rr_log.log_text(f"plan {message.plan_id} {verdict}",
+                            level="INFO" if message.accepted else "WARN")
+        elif isinstance(message, ExecutionStatus):
+            key = f"status:{message.state}:{message.step_index}"
+            if self._last_logged.get("status_key") != hash(key):
+                self._last_logged["status_key"] = hash(key)
+                rr_log.log_text(f"execution {message.state} step {message.step_index}/"
+                                f"{message.steps_total} {message.detail}".strip())
+        elif isinstance(message, Goal | GoalReply):
+            rr_log.log_text(str(message))
+
+    def teardown(self) -> None:
+        """Flush the recording."""
+        self.bus_.close()
+        with self._lock:
+            if self.rr is not None:
+                self.rr.close()
+                self.rr = None
