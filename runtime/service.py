@@ -194,7 +194,7 @@ class Service:
                  notifier: SdNotifier | None = None,
                  session_factory: Callable[[BusConfig, str], Any] | None = open_session) -> None:
         self.name = name
-        self.bus = bus if bus is not None else BusConfig()
+        self.bus_config = bus if bus is not None else BusConfig()
         self.base_dir = base_dir
         self.log = logging.getLogger(name)
         self.notifier = notifier if notifier is not None else SdNotifier()
@@ -251,7 +251,7 @@ class Service:
         exit_code = 0
         try:
             if self._session_factory is not None:
-                self.session = self._session_factory(self.bus, self.base_dir)
+                self.session = self._session_factory(self.bus_config, self.base_dir)
             self.setup()
             interval = self.notifier.watchdog_interval_s
             if interval is not None:
@@ -259,7 +259,7 @@ class Service:
                     target=self._watchdog_loop, args=(interval,), name="watchdog", daemon=True)
                 self._watchdog_thread.start()
             self.notifier.ready(status=f"{self.name} running")
-            self.log.info("ready (robot %s)", self.bus.robot)
+            self.log.info("ready (robot %s)", self.bus_config.robot)
             while not self.stop_event.is_set():
                 self.step()
                 self.alive()

@@ -23,15 +23,14 @@ from protocol import (
     GaitState,
     Goal,
     GoalReply,
-    Keys,
     Message,
     PlanAck,
     PlannerTree,
     RobotState,
 )
-from runtime.bus import Bus
 from runtime.config import param
-from runtime.service import BusConfig, Service
+from runtime.daemons.base import BusDaemon
+from runtime.service import BusConfig
 from runtime.viz.rerun_log import RerunLog
 
 CONTROL_PERIOD_S = 0.01  # [s] one RobotState tick (100 Hz, DESIGN 3)
@@ -55,23 +54,21 @@ def tilt_deg(quaternion_xyzw: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))))
 
 
-class VizBridge(Service):
+class VizBridge(BusDaemon):
     """Bus -> Rerun."""
 
     def __init__(self, config: VizConfig, **kwargs: Any) -> None:
         super().__init__("viz", config.bus, **kwargs)
         self.config = config
-        self.keys = Keys(robot=config.bus.robot)
         self.rr: RerunLog | None = None
         self._lock = threading.Lock()  # RerunLog is used from several zenoh threads
         self._sim_time = 0.0  # [s] from the robot's tick counter
         self._last_logged: dict[str, float] = {}
 
-    def setup(self) -> None:
+    def setup_bus(self) -> None:
         """Open the recording and subscribe to everything."""
         path = self.config.recording or None
         self.rr = RerunLog("stairs", path=path, grpc_url=self.config.grpc_url or None)
-        self.bus_ = Bus(self.session, self.keys, "viz", self.log)
         handlers: list[tuple[str, Any]] = [
             (self.keys.robot_state, RobotState), (self.keys.gait_state, GaitState),
             (self.keys.depth, DepthFrame), (self.keys.map, ElevationMap),
@@ -79,7 +76,7 @@ class VizBridge(Service):
             (self.keys.plan_ack, PlanAck), (self.keys.execution_status, ExecutionStatus),
         ]
         for key, message_type in handlers:
-            self.bus_.subscribe(key, message_type, self._on_message)
+            self.b.subscribe(key, message_type, self._on_message)
         self.log.info("recording to %s", path or self.config.grpc_url or "nowhere")
 
     def _due(self, kind: str, rate_hz: float) -> bool:
@@ -137,9 +134,8 @@ class VizBridge(Service):
         elif isinstance(message, Goal | GoalReply):
             rr_log.log_text(str(message))
 
-    def teardown(self) -> None:
+    def teardown_bus(self) -> None:
         """Flush the recording."""
-        self.bus_.close()
         with self._lock:
             if self.rr is not None:
                 self.rr.close()
