@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import struct
 import threading
 import time
 from dataclasses import dataclass
@@ -46,6 +47,7 @@ PROTOCOL_VERSION = f"{PROTOCOL_MAJOR}.{PROTOCOL_MINOR}"
 MAX_MESSAGE_BYTES = 96 * 1024 * 1024  # [bytes] cap on one encoded message
 MAX_STR_BYTES = 64 * 1024  # [bytes] cap on any one msgpack string
 MAX_CONTAINER_LEN = 1 << 20  # [items] cap on any one msgpack array or map
+LARGE_ARRAY_BYTES = 16 * 1024  # [bytes] arrays from this size are copied once, not twice
 
 _SEQ = Int(ge=0, le=UINT64_MAX)
 _STAMP = Int(ge=0, le=2**63 - 1)
@@ -91,6 +93,61 @@ def _packer() -> Any:
     return packer
 
 
+def _map_header(n: int) -> bytes:
+    if n < 16:
+        return bytes((0x80 | n,))
+    if n < 0x10000:
+        return b"\xde" + struct.pack(">H", n)
+    return b"\xdf" + struct.pack(">I", n)
+
+
+def _bin_header(n: int) -> bytes:
+    if n < 0x100:
+        return b"\xc4" + bytes((n,))
+    if n < 0x10000:
+        return b"\xc5" + struct.pack(">H", n)
+    return b"\xc6" + struct.pack(">I", n)
+
+
+def _is_large_array(value: Any) -> bool:
+    return (type(value) is list and len(value) == 3 and type(value[2]) is memoryview
+            and value[2].nbytes >= LARGE_ARRAY_BYTES)
+
+
+def _pack_envelope(envelope: dict[str, Any]) -> bytes:
+    """Return the envelope as msgpack bytes, copying each large array's data exactly once.
+
+    ``Packer.pack`` copies twice (into its buffer, then into the returned
+    bytes). For bodies with large arrays (depth images, maps) the map is written
+    piece by piece instead and joined once, the array data going straight from
+    its memory into the output. The bytes are identical to ``Packer.pack``'s.
+    """
+    body: dict[str, Any] = envelope["body"]
+    pack = _packer().pack
+    if not any(_is_large_array(value) for value in body.values()):
+        data: bytes = pack(envelope)
+        return data
+    chunks: list[Any] = [_map_header(len(envelope))]
+    for key, value in envelope.items():
+        if key != "body":
+            chunks.append(pack(key))
+            chunks.append(pack(value))
+    chunks.append(pack("body"))
+    chunks.append(_map_header(len(body)))
+    for key, value in body.items():
+        chunks.append(pack(key))
+        if _is_large_array(value):
+            dtype_name, shape, view = value
+            chunks.append(b"\x93")
+            chunks.append(pack(dtype_name))
+            chunks.append(pack(shape))
+            chunks.append(_bin_header(view.nbytes))
+            chunks.append(view)
+        else:
+            chunks.append(pack(value))
+    return b"".join(chunks)
+
+
 def encode(message: Message, *, seq: int | None = None, stamp_ns: int | None = None,
            sender: str | None = None) -> bytes:
     """Validate ``message`` and return its envelope as msgpack bytes.
@@ -117,7 +174,7 @@ def encode(message: Message, *, seq: int | None = None, stamp_ns: int | None = N
         "body": struct_to_wire(message, cls.TYPE),
     }
     try:
-        data: bytes = _packer().pack(envelope)
+        data = _pack_envelope(envelope)
     except (OverflowError, ValueError, TypeError) as exc:  # pragma: no cover (validated)
         raise ProtocolError(f"cannot pack ({exc})", field=cls.TYPE) from None
     if len(data) > MAX_MESSAGE_BYTES:

@@ -67,16 +67,23 @@ class Float(Kind):
     def __init__(self, *, ge: float | None = None, gt: float | None = None,
                  le: float | None = None, lt: float | None = None) -> None:
         self.ge, self.gt, self.le, self.lt = ge, gt, le, lt
+        self.bounded = any(bound is not None for bound in (ge, gt, le, lt))
 
     def _check(self, value: Any, where: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, float | int | np.floating | np.integer):
+        if type(value) is float:  # the common case, first
+            number = value
+        elif isinstance(value, bool) or not isinstance(value, float | int | np.floating |
+                                                       np.integer):
             raise ProtocolError(f"must be a number, got {_type_name(value)}", field=where)
-        try:
-            number = float(value)
-        except OverflowError:
-            raise ProtocolError("number out of float range", field=where) from None
+        else:
+            try:
+                number = float(value)
+            except OverflowError:
+                raise ProtocolError("number out of float range", field=where) from None
         if not math.isfinite(number):
             raise ProtocolError(f"must be finite, got {number}", field=where)
+        if not self.bounded:
+            return number
         if self.ge is not None and not number >= self.ge:
             raise ProtocolError(f"must be >= {self.ge}, got {number}", field=where)
         if self.gt is not None and not number > self.gt:
@@ -104,7 +111,10 @@ class Int(Kind):
         self.ge, self.le = ge, le
 
     def _check(self, value: Any, where: str) -> int:
-        if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        if type(value) is int:
+            if self.ge <= value <= self.le:
+                return value
+        elif isinstance(value, bool) or not isinstance(value, int | np.integer):
             raise ProtocolError(f"must be an integer, got {_type_name(value)}", field=where)
         number = int(value)
         if not self.ge <= number <= self.le:
@@ -222,13 +232,15 @@ class Array(Kind):
         self.max_size = max_size
         self.nan_ok = nan_ok
         self.is_float = self.dtype.kind == "f"
+        self.ndim = len(shape)
+        self.fixed = tuple((axis, n) for axis, n in enumerate(shape) if isinstance(n, int))
 
     def _check_shape(self, shape: tuple[int, ...], where: str) -> None:
-        if len(shape) != len(self.shape):
-            raise ProtocolError(f"must have {len(self.shape)} dimensions, got shape {shape}",
+        if len(shape) != self.ndim:
+            raise ProtocolError(f"must have {self.ndim} dimensions, got shape {shape}",
                                 field=where)
-        for got, want in zip(shape, self.shape, strict=True):
-            if isinstance(want, int) and got != want:
+        for axis, want in self.fixed:
+            if shape[axis] != want:
                 raise ProtocolError(f"must have shape {self._shape_text()}, got {shape}",
                                     field=where)
         size = math.prod(shape)
@@ -242,12 +254,12 @@ class Array(Kind):
         if self.nan_ok:
             if np.isinf(array).any():
                 raise ProtocolError("contains infinity (NaN is the unknown value)", field=where)
-        elif not np.isfinite(array).all():
+        elif not _all_finite(array):
             raise ProtocolError("contains NaN or infinity", field=where)
 
     def to_wire(self, value: Any, where: str) -> list[Any]:
         """Return ``[dtype, shape, memoryview]`` (no copy for a C-contiguous array)."""
-        if isinstance(value, np.ndarray):
+        if type(value) is np.ndarray or isinstance(value, np.ndarray):
             array = value
         else:
             try:
@@ -276,10 +288,11 @@ class Array(Kind):
         if dtype_name != self.dtype_name:
             shown = repr(dtype_name)[:40] if isinstance(dtype_name, str) else _type_name(dtype_name)
             raise ProtocolError(f"dtype must be {self.dtype_name!r}, got {shown}", field=where)
-        if not isinstance(shape_raw, list) or not all(
-                isinstance(n, int) and not isinstance(n, bool) and 0 <= n <= INT64_MAX
-                for n in shape_raw):
+        if type(shape_raw) is not list:
             raise ProtocolError("shape must be a list of non-negative integers", field=where)
+        for n in shape_raw:
+            if type(n) is not int or not 0 <= n <= INT64_MAX:  # type(True) is bool, not int
+                raise ProtocolError("shape must be a list of non-negative integers", field=where)
         shape = tuple(shape_raw)
         self._check_shape(shape, where)
         if not isinstance(data, bytes):
@@ -302,6 +315,23 @@ class Array(Kind):
         notes += ["NaN allowed"] if self.nan_ok else (["finite"] if self.is_float else [])
         extra = f" ({', '.join(notes)})" if notes else ""
         return f"array {self.dtype_name} {self._shape_text()}{extra}"
+
+
+def _all_finite(array: np.ndarray) -> bool:
+    """Whether a float array holds no NaN and no infinity.
+
+    A finite sum proves every element finite (NaN and infinity propagate); only
+    when the sum is not finite (which large finite values can also cause) do we
+    pay for the element-wise test. Small arrays are summed in Python, which is
+    quicker than a numpy reduction at that size.
+    """
+    if array.size <= 32:
+        total = sum(array.ravel().tolist())
+    else:
+        total = float(np.add.reduce(array, axis=None))
+    if math.isfinite(total):
+        return True
+    return bool(np.isfinite(array).all())
 
 
 class Optional(Kind):
@@ -446,30 +476,42 @@ def schema_of(cls: type[Any]) -> tuple[FieldSpec, ...]:
     return cached  # type: ignore[no-any-return]
 
 
+_CODERS_ATTR = "__wire_coders__"
+_ABSENT = object()
+
+
+def _coders(cls: type[Any]) -> tuple[tuple[str, str, Any, Any, FieldSpec], ...]:
+    """Per field: (name, ".name", to_wire, from_wire, spec), cached on the class."""
+    cached = cls.__dict__.get(_CODERS_ATTR)
+    if cached is None:
+        cached = tuple((spec.name, "." + spec.name, spec.kind.to_wire, spec.kind.from_wire, spec)
+                       for spec in schema_of(cls))
+        setattr(cls, _CODERS_ATTR, cached)
+    return cached  # type: ignore[no-any-return]
+
+
 def struct_to_wire(value: Any, where: str) -> dict[str, Any]:
     """Validate a schema dataclass (fields, then its ``validate``) and return its map."""
-    out = {spec.name: spec.kind.to_wire(getattr(value, spec.name), f"{where}.{spec.name}")
-           for spec in schema_of(type(value))}
-    check = getattr(value, "validate", None)
-    if check is not None:
-        check(where)
+    out = {name: to_wire(getattr(value, name), where + suffix)
+           for name, suffix, to_wire, _, _ in _coders(type(value))}
+    value.validate(where)
     return out
 
 
 def struct_from_wire(cls: type[Any], raw: Any, where: str) -> Any:
     """Build a schema dataclass from a received map; unknown keys are ignored."""
-    if not isinstance(raw, dict):
+    if type(raw) is not dict:
         raise ProtocolError(f"must be a map, got {_type_name(raw)}", field=where)
     values: dict[str, Any] = {}
-    for spec in schema_of(cls):
-        if spec.name in raw:
-            values[spec.name] = spec.kind.from_wire(raw[spec.name], f"{where}.{spec.name}")
+    get = raw.get
+    for name, suffix, _, from_wire, spec in _coders(cls):
+        item = get(name, _ABSENT)
+        if item is not _ABSENT:
+            values[name] = from_wire(item, where + suffix)
         elif spec.required:
-            raise ProtocolError("missing", field=f"{where}.{spec.name}")
+            raise ProtocolError("missing", field=where + suffix)
         else:
-            values[spec.name] = spec.default_value()
+            values[name] = spec.default_value()
     obj = cls(**values)
-    check = getattr(obj, "validate", None)
-    if check is not None:
-        check(where)
+    obj.validate(where)
     return obj

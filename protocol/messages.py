@@ -14,6 +14,7 @@ Equality (``==``) compares every field, arrays by value (NaN equal to NaN).
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
 
@@ -142,8 +143,8 @@ def _message(cls: M) -> M:
 
 
 def _check_quaternion(q: np.ndarray, where: str) -> None:
-    q = np.asarray(q, dtype=np.float64)
-    norm = float(np.sqrt(np.dot(q, q)))
+    x, y, z, w = np.asarray(q, dtype=np.float64).tolist()
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
     if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
         raise ProtocolError(f"quaternion must have unit norm, got |q| = {norm:.6g}", field=where)
 

@@ -167,3 +167,20 @@ def test_zero_copy_encode_and_single_copy_decode():
     assert len(data) < 640 * 480 * 2 + 400  # the envelope adds a few hundred bytes at most
     decoded = p.decode(data)
     assert decoded.depth.base is not None  # a view on the one buffer msgpack produced
+
+
+def test_large_array_encoding_is_plain_msgpack():
+    """The one-copy path for large arrays writes exactly what msgpack itself would."""
+    rng = np.random.default_rng(7)
+    for h, w in [(480, 640), (100, 90), (256, 256), (4, 2048)]:
+        frame = depth_frame(width=w, height=h,
+                            depth=rng.integers(0, 4000, (h, w), dtype=np.uint16))
+        data = p.encode(frame, seq=3, stamp_ns=4, sender="t")
+        assert msgpack.packb(msgpack.unpackb(data)) == data
+        assert p.decode(data) == frame
+    elevation = rng.normal(size=(300, 300)).astype(np.float32)
+    grid = p.ElevationMap(elevation=elevation, resolution=0.01, origin=[0, 0],
+                          variance=np.abs(elevation), min=elevation - 1, max=None)
+    data = p.encode(grid, seq=1, stamp_ns=1, sender="t")
+    assert msgpack.packb(msgpack.unpackb(data)) == data
+    assert p.decode(data) == grid
