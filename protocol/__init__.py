@@ -13,6 +13,7 @@ from protocol.codec import (
     decode,
     decode_envelope,
     encode,
+    validate,
 )
 from protocol.errors import InputError, ProtocolError, VersionError
 from protocol.keys import Keys
@@ -73,4 +74,5 @@ __all__ = [
     "decode",
     "decode_envelope",
     "encode",
+    "validate",
 ]

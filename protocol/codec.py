@@ -183,6 +183,14 @@ def encode(message: Message, *, seq: int | None = None, stamp_ns: int | None = N
     return data
 
 
+def validate(message: Message) -> None:
+    """Check ``message`` as ``encode`` would, without encoding it (ProtocolError if invalid)."""
+    cls = type(message)
+    if MESSAGE_TYPES.get(getattr(cls, "TYPE", "")) is not cls:
+        raise ProtocolError(f"not a protocol message: {cls.__name__}", field="type")
+    struct_to_wire(message, cls.TYPE)
+
+
 def decode(data: Any) -> Message:
     """Decode and validate one message; raises only ProtocolError."""
     return decode_envelope(data)[1]

@@ -273,7 +273,8 @@ class Array(Kind):
                 info = np.iinfo(self.dtype)
                 if array.min() < info.min or array.max() > info.max:
                     raise ProtocolError(f"values out of {self.dtype_name} range", field=where)
-            array = array.astype(self.dtype)
+            with np.errstate(over="ignore", invalid="ignore"):  # overflow -> inf, refused below
+                array = array.astype(self.dtype)
         self._check_shape(array.shape, where)
         self._check_values(array, where)
         if not array.flags.c_contiguous:

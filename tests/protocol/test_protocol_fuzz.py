@@ -135,3 +135,37 @@ def test_hostile_inputs_are_protocol_errors(data):
 def test_non_bytes_input_is_a_protocol_error(data):
     with pytest.raises(p.ProtocolError):
         p.decode(data)
+
+
+ENCODE_HOSTILE = [*HOSTILE, object(), "left", np.float32(1.5), np.int64(7), np.nan,
+                  np.zeros(3), np.zeros((2, 2)), np.zeros(4, np.float32), np.ones(4, np.uint16),
+                  np.array(["a"]), [[1, 2], [3]], {"x": object()}, {1: 2}, [None], ("a", "b"),
+                  np.array([1e40]), np.full((3, 4), 70000), p.FootPose(x=0, y=0, z=0, yaw=0)]
+
+
+def test_encoding_hostile_field_values_raises_only_protocol_error():
+    """Any value in any field: encode refuses it with ProtocolError or sends a valid message."""
+    import copy
+    import dataclasses
+
+    from protocol.vectors import examples
+
+    rng = np.random.default_rng(4)
+    samples = [message for message, _ in examples().values()]
+    sent = 0
+    for _ in range(3000):
+        message = copy.deepcopy(samples[int(rng.integers(0, len(samples)))])
+        target = message
+        if isinstance(message, p.FootstepPlan) and message.footsteps and rng.random() < 0.5:
+            target = message.footsteps[int(rng.integers(0, len(message.footsteps)))]
+        names = [f.name for f in dataclasses.fields(target)]
+        setattr(target, names[int(rng.integers(0, len(names)))],
+                ENCODE_HOSTILE[int(rng.integers(0, len(ENCODE_HOSTILE)))])
+        try:
+            data = p.encode(message, seq=0, stamp_ns=0, sender="fuzz")
+        except p.ProtocolError:
+            continue
+        sent += 1
+        decoded = p.decode(data)  # what encode accepts, decode accepts
+        assert p.encode(decoded, seq=0, stamp_ns=0, sender="fuzz") == data
+    assert 0 < sent < 3000
