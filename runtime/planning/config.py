@@ -1,0 +1,134 @@
+"""Footstep planner configuration: thesis values (Ch. 3.3.1) as defaults, with units.
+
+Load with ``runtime.config.load_config(PlannerConfig, path, overrides)``; every
+field can be set from a TOML file or ``--set section.key=value``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from protocol.errors import ConfigError
+from runtime.config import param
+
+ALGORITHMS = ("rrt", "anytime", "astar")
+CATALOGUE_PRESETS = ("default", "thesis", "custom")
+SIDES = ("left", "right")
+
+
+@dataclass
+class FootParams:
+    """The sole box and the start stance."""
+
+    length: float = param(0.15, unit="m", gt=0.0, doc="sole box length (NAO v5)")
+    width: float = param(0.075, unit="m", gt=0.0, doc="sole box width (NAO v5)")
+    nominal_spacing: float = param(0.11, unit="m", gt=0.0,
+                                   doc="lateral distance between the sole centres at the start")
+
+
+@dataclass
+class CatalogueParams:
+    """The primitive catalogue U: left foot w.r.t. the right support foot (right = mirror).
+
+    ``thesis`` is eq. 3.2 exactly. ``default`` adds longer forward steps so that a
+    foot can go from one stair tread to the next (foot centres at least a sole
+    length apart across a riser, plus toe clearance). ``custom`` uses x, y, yaw.
+    """
+
+    preset: str = param("default", choices=CATALOGUE_PRESETS)
+    long_step: float = param(0.19, unit="m", gt=0.10, le=0.40,
+                             doc="longest forward step of the default preset")
+    x: tuple[float, ...] = param((-0.06, 0.0, 0.06, 0.08, 0.10), unit="m",
+                                 doc="forward offsets (custom preset)")
+    y: tuple[float, ...] = param((0.11, 0.12), unit="m", doc="lateral offsets (custom preset)")
+    yaw: tuple[float, ...] = param((0.0, 0.2617993877991494), unit="rad",
+                                   doc="yaw offsets (custom preset)")
+
+    def validate(self) -> None:
+        """Reject an empty or degenerate custom catalogue."""
+        if self.preset == "custom":
+            for name in ("x", "y", "yaw"):
+                if not getattr(self, name):
+                    raise ConfigError("must not be empty", field=name)
+            if min(self.y) <= 0.0:
+                raise ConfigError("lateral offsets must be positive (left of the right foot)",
+                                  field="y")
+
+
+@dataclass
+class FeasibilityParams:
+    """Requirements R1-R3 (thesis Ch. 3.1.1)."""
+
+    dz_max: float = param(0.045, unit="m", ge=0.0, doc="R1: largest height change per step")
+    flatness_tolerance: float = param(0.0, unit="m", ge=0.0,
+                                      doc="R2: cells under the sole within this of the footstep "
+                                          "height (0 for ground truth, 0.007 for depth maps)")
+    h_min: float = param(0.02, unit="m", gt=0.0, doc="R3: lowest swing apex")
+    h_max: float = param(0.07, unit="m", gt=0.0, doc="R3: highest swing apex")
+    dh: float = param(0.01, unit="m", gt=0.0, doc="R3: apex increment")
+    swing_clearance: float = param(0.01, unit="m", ge=0.0,
+                                   doc="R3: horizontal margin around the sole box along the swing")
+    swing_tolerance: float | None = param(None, unit="m", ge=0.0,
+                                          doc="R3: terrain may reach this far above the sole "
+                                              "bottom (map noise); default: flatness_tolerance")
+    swing_samples: int = param(31, ge=3, le=1000, doc="R3: phases sampled lift-off to touch-down")
+    unknown_blocks_swing: bool = param(True, doc="R3: unknown (NaN) cells count as obstacles")
+
+    @property
+    def swing_margin(self) -> float:
+        """R3 height tolerance in use [m]."""
+        return self.flatness_tolerance if self.swing_tolerance is None else self.swing_tolerance
+
+    def validate(self) -> None:
+        """The apex range must not be empty."""
+        if self.h_max < self.h_min:
+            raise ConfigError(f"must be >= h_min ({self.h_min} m), got {self.h_max} m",
+                              field="h_max")
+
+
+@dataclass
+class RrtParams:
+    """Algorithm 1."""
+
+    alpha: float = param(1.0, unit="m/rad", gt=0.0, doc="weight of |theta_p| in gamma")
+    i_max: int = param(10000, ge=1, doc="iteration limit")
+    exploitation_probability: float = param(0.1, ge=0.0, le=1.0,
+                                            doc="share of samples drawn from the goal region "
+                                                "(the thesis gives no value; 0.1 measured best "
+                                                "around obstacles, see bench/planning.py)")
+    first_support: str = param("left", choices=SIDES,
+                               doc="support foot of the root stance (thesis: v_ini = (f_L, f_R))")
+    jit: bool = param(True, doc="compiled loop; false runs the readable Python loop (same "
+                                "result per seed, about 10x slower)")
+
+
+@dataclass
+class AnytimeParams:
+    """Anytime planning: repeated RRT with branch-and-bound on the step count."""
+
+    budget: float = param(0.5, unit="s", gt=0.0, doc="time budget")
+    max_runs: int = param(100000, ge=1, doc="limit on RRT runs (for iteration-bounded use)")
+
+
+@dataclass
+class AstarParams:
+    """A* over the same catalogue and checks (optimal step count)."""
+
+    max_expansions: int = param(200000, ge=1)
+    position_quantum: float = param(0.002, unit="m", gt=0.0,
+                                    doc="stances closer than this are the same state")
+    yaw_quantum: float = param(0.01, unit="rad", gt=0.0)
+
+
+@dataclass
+class PlannerConfig:
+    """Everything the footstep planner reads."""
+
+    algorithm: str = param("rrt", choices=ALGORITHMS, doc="rrt (thesis), anytime, astar")
+    goal_radius: float = param(0.10, unit="m", gt=0.0, doc="goal circle (Ch. 5.4-5.5)")
+    foot: FootParams = param(default_factory=FootParams)
+    catalogue: CatalogueParams = param(default_factory=CatalogueParams)
+    feasibility: FeasibilityParams = param(default_factory=FeasibilityParams)
+    rrt: RrtParams = param(default_factory=RrtParams)
+    anytime: AnytimeParams = param(default_factory=AnytimeParams)
+    astar: AstarParams = param(default_factory=AstarParams)

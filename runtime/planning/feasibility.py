@@ -1,0 +1,155 @@
+"""R1-R3 for one step on one map, shared by every planner in the package.
+
+The swing the check samples is ``runtime.swing.swing_path`` (the one the gait
+executes). It is linear in its inputs for a fixed set of phases: horizontal =
+start + (end - start) * blend(s), z = a(s) z0 + b(s) z1 + c(s) (max(z0, z1) + h).
+``SwingBasis`` reads blend, a, b, c off ``swing_path`` itself and checks the
+identity on random poses, so the kernels evaluate exactly that path (and
+refuse to run if ``swing_path`` ever stops being of this form).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from protocol.mapfile import GridMap
+from runtime.planning import kernels
+from runtime.planning.catalogue import Catalogue, build_catalogue
+from runtime.planning.config import PlannerConfig
+from runtime.planning.model import FootPose, Stance
+from runtime.swing import sample_phases, swing_path
+
+
+@dataclass(frozen=True)
+class SwingBasis:
+    """``swing_path`` at fixed phases written as weights (see the module docstring)."""
+
+    phases: np.ndarray
+    blend: np.ndarray
+    c_start: np.ndarray
+    c_end: np.ndarray
+    c_top: np.ndarray
+
+    @classmethod
+    def from_swing_path(cls, samples: int) -> SwingBasis:
+        """Read the weights off ``swing_path`` and verify them on random poses."""
+        s = sample_phases(samples)
+        zero = np.zeros(4)
+        blend = swing_path(zero, np.array([1.0, 0.0, 0.0, 0.0]), 0.0, s)[:, 0]
+        c_top = swing_path(zero, zero, 1.0, s)[:, 2]
+        c_start = swing_path(np.array([0.0, 0.0, 1.0, 0.0]), zero, 0.0, s)[:, 2] - c_top
+        c_end = swing_path(zero, np.array([0.0, 0.0, 1.0, 0.0]), 0.0, s)[:, 2] - c_top
+        basis = cls(s, blend, c_start, c_end, c_top)
+        rng = np.random.default_rng(12345)
+        for _ in range(8):
+            a = rng.uniform(-1.0, 1.0, 4) * np.array([1.0, 1.0, 0.1, math.pi])
+            b = rng.uniform(-1.0, 1.0, 4) * np.array([1.0, 1.0, 0.1, math.pi])
+            apex = float(rng.uniform(0.0, 0.1))
+            if np.abs(basis.evaluate(a, b, apex) - swing_path(a, b, apex, s)).max() > 1e-9:
+                raise RuntimeError("runtime.swing.swing_path is no longer linear in its poses "
+                                   "and apex: update runtime.planning.feasibility")
+        return basis
+
+    def evaluate(self, start: np.ndarray, end: np.ndarray, apex: float) -> np.ndarray:
+        """Poses [n, 4] the basis predicts (equal to swing_path up to round-off)."""
+        out = np.empty((self.phases.size, 4))
+        out[:, :2] = start[:2] + (end[:2] - start[:2]) * self.blend[:, None]
+        top = max(start[2], end[2]) + apex
+        out[:, 2] = self.c_start * start[2] + self.c_end * end[2] + self.c_top * top
+        dyaw = (end[3] - start[3] + math.pi) % (2.0 * math.pi) - math.pi
+        out[:, 3] = start[3] + dyaw * self.blend
+        return out
+
+
+BLOCK_CELLS = 8  # [cells] edge of a terrain-envelope block
+
+
+class StepChecker:
+    """Feasibility of steps (R1-R3) on one map with one configuration.
+
+    Attributes:
+        grid: The elevation map.
+        catalogue: Primitive catalogue.
+        basis: The swing path at the sampled phases.
+    """
+
+    def __init__(self, grid: GridMap, config: PlannerConfig) -> None:
+        self.grid = grid
+        self.config = config
+        self.catalogue: Catalogue = build_catalogue(config.catalogue)
+        self.elevation = np.ascontiguousarray(grid.elevation, dtype=np.float64)
+        self.ox = float(grid.origin[0])
+        self.oy = float(grid.origin[1])
+        self.res = float(grid.resolution)
+        feas = config.feasibility
+        # terrain envelope: min / max / unknown per block, for the kernels' shortcuts
+        self.blocks = kernels.block_summary(self.elevation, BLOCK_CELLS)
+        self.basis = SwingBasis.from_swing_path(feas.swing_samples)
+        self.half_length = 0.5 * config.foot.length
+        self.half_width = 0.5 * config.foot.width
+        self._offsets = (self.catalogue.for_support(False), self.catalogue.for_support(True))
+        self.kernel_args = (feas.flatness_tolerance, feas.dz_max, feas.swing_clearance,
+                      feas.swing_margin, feas.unknown_blocks_swing, feas.h_min, feas.h_max,
+                      feas.dh, self.basis.blend, self.basis.c_start, self.basis.c_end,
+                      self.basis.c_top, self.blocks, BLOCK_CELLS)
+
+    def offsets(self, support_left: bool) -> np.ndarray:
+        """Catalogue offsets [n, 3] of the swing foot w.r.t. the support foot."""
+        return self._offsets[1 if support_left else 0]
+
+    @staticmethod
+    def place(support: np.ndarray, offset: np.ndarray) -> tuple[float, float, float]:
+        """World (x, y, yaw) of a primitive ``offset`` applied to the ``support`` pose."""
+        c, s = math.cos(support[3]), math.sin(support[3])
+        return (support[0] + c * offset[0] - s * offset[1],
+                support[1] + s * offset[0] + c * offset[1],
+                support[3] + offset[2])
+
+    def check(self, support: np.ndarray, swing: np.ndarray, x: float, y: float,
+              yaw: float) -> tuple[int, float, float]:
+        """(code, z, apex) for moving ``swing`` to (x, y, yaw) next to ``support``."""
+        return kernels.check_transition(
+            self.elevation, self.ox, self.oy, self.res, float(support[2]), swing, x, y, yaw,
+            self.half_length, self.half_width, *self.kernel_args)
+
+    def foot_height(self, x: float, y: float, yaw: float) -> tuple[float, float]:
+        """(min, max) of the cells under a sole at (x, y, yaw); NaN if any is unknown."""
+        return kernels.footprint_range(self.elevation, self.ox, self.oy, self.res, x, y, yaw,
+                                       self.half_length, self.half_width)
+
+    def swing_samples(self, start: np.ndarray, end: np.ndarray, apex: float) -> np.ndarray:
+        """Sole-centre positions [n, 3] along the swing (straight from ``swing_path``)."""
+        return swing_path(start, end, apex, self.basis.phases)[:, :3]
+
+    def height_at(self, x: float, y: float) -> float:
+        """Map height [m] at a point; NaN off the map or unknown."""
+        ix = math.floor((x - self.ox) / self.res)
+        iy = math.floor((y - self.oy) / self.res)
+        ny, nx = self.elevation.shape
+        if 0 <= ix < nx and 0 <= iy < ny:
+            return float(self.elevation[iy, ix])
+        return math.nan
+
+    def stance_at(self, x: float, y: float, yaw: float, support: str = "left") -> Stance:
+        """Start stance: feet midpoint at (x, y) facing ``yaw``, nominal spacing apart.
+
+        Each foot's z is the highest cell under it (the sole rests on it).
+
+        Raises:
+            ValueError: naming the foot when it is off the map or on unknown cells.
+        """
+        half = 0.5 * self.config.foot.nominal_spacing
+        feet = {}
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            fx = x - sign * half * math.sin(yaw)
+            fy = y + sign * half * math.cos(yaw)
+            if not self.grid.contains(fx, fy):
+                raise ValueError(f"the {side} foot ({fx:.3f}, {fy:.3f}) is off the map")
+            lo, hi = self.foot_height(fx, fy, yaw)
+            if math.isnan(lo):
+                raise ValueError(f"the {side} foot ({fx:.3f}, {fy:.3f}) stands on unknown cells")
+            feet[side] = FootPose(fx, fy, float(hi), float(yaw))
+        return Stance(left=feet["left"], right=feet["right"], support=support)

@@ -1,0 +1,424 @@
+"""Numba kernels for the planner's inner loop: footprint, swing envelope, nearest vertex.
+
+Each kernel is plain Python with loops (readable, and runnable without the JIT
+as ``kernel.py_func``); numba compiles it once and caches the machine code on
+disk. A cell belongs to a box when the box (grown by half a cell) contains the
+cell centre, i.e. the cells a box overlaps; cells off the map are unknown.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+CODE_OK = 0
+CODE_UNKNOWN = 1  # R2: a cell under the sole is unknown (NaN) or off the map
+CODE_UNEVEN = 2  # R2: cells under the sole differ by more than the tolerance
+CODE_HEIGHT_STEP = 3  # R1: |dz| > dz_max
+CODE_SWING = 4  # R3: no apex in [h_min, h_max] clears the terrain
+CODE_NAMES = ("ok", "R2 unknown", "R2 uneven", "R1", "R3")
+
+_EPS = 1e-9  # [m] slack for float round-off in bound comparisons
+
+
+@njit(cache=True)
+def wrap_angle(angle: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return angle - 2.0 * math.pi * math.floor((angle + math.pi) / (2.0 * math.pi))
+
+
+@njit(cache=True)
+def footprint_range(elevation: np.ndarray, ox: float, oy: float, res: float, x: float,
+                    y: float, yaw: float, half_length: float,
+                    half_width: float) -> tuple[float, float]:
+    """(min, max) height [m] of the cells under a box centred at (x, y) with ``yaw``.
+
+    Returns (nan, nan) when a cell under the box is unknown or off the map.
+    """
+    c = math.cos(yaw)
+    s = math.sin(yaw)
+    reach_u = half_length + 0.5 * res
+    reach_v = half_width + 0.5 * res
+    ext_x = abs(c) * reach_u + abs(s) * reach_v
+    ext_y = abs(s) * reach_u + abs(c) * reach_v
+    ny, nx = elevation.shape
+    ix0 = int(math.floor((x - ext_x - ox) / res))
+    ix1 = int(math.floor((x + ext_x - ox) / res))
+    iy0 = int(math.floor((y - ext_y - oy) / res))
+    iy1 = int(math.floor((y + ext_y - oy) / res))
+    lo = math.inf
+    hi = -math.inf
+    for iy in range(iy0, iy1 + 1):
+        dy = oy + (iy + 0.5) * res - y
+        for ix in range(ix0, ix1 + 1):
+            dx = ox + (ix + 0.5) * res - x
+            u = c * dx + s * dy
+            v = -s * dx + c * dy
+            if abs(u) < reach_u and abs(v) < reach_v:
+                if iy < 0 or ix < 0 or iy >= ny or ix >= nx:
+                    return math.nan, math.nan
+                h = elevation[iy, ix]
+                if math.isnan(h):
+                    return math.nan, math.nan
+                lo = min(lo, h)
+                hi = max(hi, h)
+    return lo, hi
+
+
+@njit(cache=True)
+def box_max(elevation: np.ndarray, ox: float, oy: float, res: float, x: float, y: float,
+            yaw: float, half_length: float, half_width: float, unknown_blocks: bool) -> float:
+    """Highest terrain [m] under a box; +inf if it covers unknown cells and they block."""
+    c = math.cos(yaw)
+    s = math.sin(yaw)
+    reach_u = half_length + 0.5 * res
+    reach_v = half_width + 0.5 * res
+    ext_x = abs(c) * reach_u + abs(s) * reach_v
+    ext_y = abs(s) * reach_u + abs(c) * reach_v
+    ny, nx = elevation.shape
+    ix0 = int(math.floor((x - ext_x - ox) / res))
+    ix1 = int(math.floor((x + ext_x - ox) / res))
+    iy0 = int(math.floor((y - ext_y - oy) / res))
+    iy1 = int(math.floor((y + ext_y - oy) / res))
+    hi = -math.inf
+    for iy in range(iy0, iy1 + 1):
+        dy = oy + (iy + 0.5) * res - y
+        for ix in range(ix0, ix1 + 1):
+            dx = ox + (ix + 0.5) * res - x
+            u = c * dx + s * dy
+            v = -s * dx + c * dy
+            if abs(u) < reach_u and abs(v) < reach_v:
+                if iy < 0 or ix < 0 or iy >= ny or ix >= nx:
+                    if unknown_blocks:
+                        return math.inf
+                    continue
+                h = elevation[iy, ix]
+                if math.isnan(h):
+                    if unknown_blocks:
+                        return math.inf
+                    continue
+                hi = max(hi, h)
+    return hi
+
+
+def block_summary(elevation: np.ndarray, block_cells: int) -> np.ndarray:
+    """Terrain envelope: per block of ``block_cells`` x ``block_cells`` cells, (min, max, unknown).
+
+    Returns [3, nby, nbx]: lowest and highest known height [m] and 1.0 where the
+    block holds an unknown cell (padding beyond the map counts as unknown).
+    """
+    ny, nx = elevation.shape
+    b = block_cells
+    nby, nbx = -(-ny // b), -(-nx // b)
+    padded = np.full((nby * b, nbx * b), np.nan)
+    padded[:ny, :nx] = elevation
+    tiles = padded.reshape(nby, b, nbx, b)
+    unknown = np.isnan(tiles)
+    out = np.empty((3, nby, nbx))
+    out[0] = np.where(unknown, np.inf, tiles).min(axis=(1, 3))
+    out[1] = np.where(unknown, -np.inf, tiles).max(axis=(1, 3))
+    out[2] = unknown.any(axis=(1, 3))
+    return out
+
+
+@njit(cache=True)
+def region_summary(blocks: np.ndarray, block_cells: int, ox: float, oy: float, res: float,
+                   ny: int, nx: int, x_lo: float, x_hi: float, y_lo: float,
+                   y_hi: float) -> tuple[float, float, bool]:
+    """(min, max, any unknown) over the blocks covering a world rectangle (a superset).
+
+    A rectangle reaching beyond the map reports unknown.
+    """
+    ix0 = int(math.floor((x_lo - ox) / res))
+    ix1 = int(math.floor((x_hi - ox) / res))
+    iy0 = int(math.floor((y_lo - oy) / res))
+    iy1 = int(math.floor((y_hi - oy) / res))
+    if ix0 < 0 or iy0 < 0 or ix1 >= nx or iy1 >= ny:
+        return math.nan, math.nan, True
+    lo = math.inf
+    hi = -math.inf
+    unknown = False
+    for by in range(iy0 // block_cells, iy1 // block_cells + 1):
+        for bx in range(ix0 // block_cells, ix1 // block_cells + 1):
+            lo = min(lo, blocks[0, by, bx])
+            hi = max(hi, blocks[1, by, bx])
+            if blocks[2, by, bx] > 0.0:
+                unknown = True
+    return lo, hi, unknown
+
+
+@njit(cache=True)
+def check_transition(elevation: np.ndarray, ox: float, oy: float, res: float,
+                     support_z: float, swing_start: np.ndarray, x: float, y: float, yaw: float,
+                     half_length: float, half_width: float, flatness_tolerance: float,
+                     dz_max: float, clearance: float, swing_tolerance: float,
+                     unknown_blocks: bool, h_min: float, h_max: float, dh: float,
+                     blend: np.ndarray, c_start: np.ndarray, c_end: np.ndarray,
+                     c_top: np.ndarray, blocks: np.ndarray,
+                     block_cells: int) -> tuple[int, float, float]:
+    """R2, R1, R3 for moving the swing foot from ``swing_start`` to (x, y, ., yaw).
+
+    The swing samples are ``runtime.swing.swing_path`` written in its basis:
+    horizontal = start + (end - start) * blend, z = c_start * z0 + c_end * z1
+    + c_top * (max(z0, z1) + h) (see ``SwingBasis``).
+
+    Returns:
+        (code, z [m], apex [m]): code CODE_OK when feasible; z is the footstep
+        height (midrange of the cells under the sole); apex the lowest clear h.
+
+    ``blocks`` (:func:`block_summary`) answer the common cases without visiting
+    cells: a sole over uniform blocks, a swing over blocks no higher than its
+    lowest interior sample. Both shortcuts give exactly the full check's answer.
+    """
+    ny, nx = elevation.shape
+    reach = math.sqrt(half_length * half_length + half_width * half_width) + res
+    blo, bhi, bunknown = region_summary(blocks, block_cells, ox, oy, res, ny, nx, x - reach,
+                                        x + reach, y - reach, y + reach)
+    if not bunknown and blo == bhi:
+        lo = blo
+        hi = bhi
+    else:
+        lo, hi = footprint_range(elevation, ox, oy, res, x, y, yaw, half_length, half_width)
+    if math.isnan(lo):
+        return CODE_UNKNOWN, math.nan, math.nan
+    if hi - lo > 2.0 * flatness_tolerance + _EPS:
+        return CODE_UNEVEN, math.nan, math.nan
+    z = 0.5 * (lo + hi)
+    if abs(z - support_z) > dz_max + _EPS:
+        return CODE_HEIGHT_STEP, z, math.nan
+    n = blend.shape[0]
+    x0 = swing_start[0]
+    y0 = swing_start[1]
+    z0 = swing_start[2]
+    yaw0 = swing_start[3]
+    dyaw = wrap_angle(yaw - yaw0)
+    hl = half_length + clearance
+    hw = half_width + clearance
+    top = max(z0, z)
+    # shortcut: the terrain around the whole sweep is below every interior sample at h_min
+    sweep = math.sqrt(hl * hl + hw * hw) + res
+    blo, bhi, bunknown = region_summary(blocks, block_cells, ox, oy, res, ny, nx,
+                                        min(x0, x) - sweep, max(x0, x) + sweep,
+                                        min(y0, y) - sweep, max(y0, y) + sweep)
+    if not (bunknown and unknown_blocks) and not math.isnan(bhi):
+        lowest = math.inf
+        for k in range(1, n - 1):
+            lowest = min(lowest, c_start[k] * z0 + c_end[k] * z + c_top[k] * (top + h_min))
+        if bhi <= lowest + swing_tolerance:
+            return CODE_OK, z, h_min
+    # lowest apex that clears every interior sample: z_k(h) = base_k + c_top[k] h grows
+    # with h, so sample k needs h >= (terrain_k - tolerance - base_k) / c_top[k]
+    needed = -math.inf
+    last_blend = -1.0
+    terrain = -math.inf
+    for k in range(1, n - 1):  # lift-off and touch-down are footholds, not collisions
+        b = blend[k]
+        if b != last_blend:  # the path holds still while the foot rises: same box
+            terrain = box_max(elevation, ox, oy, res, x0 + (x - x0) * b, y0 + (y - y0) * b,
+                              yaw0 + dyaw * b, hl, hw, unknown_blocks)
+            last_blend = b
+        base = c_start[k] * z0 + c_end[k] * z + c_top[k] * top
+        excess = terrain - swing_tolerance - base
+        if excess > 0.0:
+            if c_top[k] <= 0.0:
+                return CODE_SWING, z, math.nan
+            needed = max(needed, excess / c_top[k])
+            if needed > h_max + _EPS:
+                return CODE_SWING, z, math.nan
+    # thesis lines 9-13: h from h_min in steps of dh until collision free
+    i = 0
+    h = h_min
+    while h <= h_max + _EPS:
+        if h >= needed:
+            return CODE_OK, z, h
+        i += 1
+        h = h_min + i * dh
+    return CODE_SWING, z, math.nan
+
+
+@njit(cache=True)
+def _gamma(mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarray, heading: np.ndarray,
+           i: int, px: float, py: float, pz: float, alpha: float, best: float) -> float:
+    """gamma(v_i, p), or +inf as soon as the distance alone exceeds ``best``."""
+    dx = px - mid_x[i]
+    dy = py - mid_y[i]
+    dz = 0.0 if math.isnan(pz) else pz - mid_z[i]
+    d2 = dx * dx + dy * dy + dz * dz
+    if d2 > best * best:
+        return math.inf  # gamma >= d: cannot win, skip the sqrt and atan2 (exact pruning)
+    d = math.sqrt(d2)
+    theta = abs(wrap_angle(math.atan2(dy, dx) - heading[i])) if d > 0.0 else 0.0
+    return d + alpha * theta
+
+
+@njit(cache=True)
+def nearest_vertex(mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarray,
+                   heading: np.ndarray, active: np.ndarray, count: int, px: float, py: float,
+                   pz: float, alpha: float) -> int:
+    """Index of the active vertex minimising gamma = d(m, p) + alpha |theta_p| (eq. 3.1).
+
+    A plain scan (reference for :func:`nearest_vertex_indexed`); ``pz`` NaN (a
+    sample over unknown terrain) measures the distance in the plane. Ties go to
+    the lowest index.
+    """
+    best = math.inf
+    arg = -1
+    for i in range(count):
+        if active[i]:
+            gamma = _gamma(mid_x, mid_y, mid_z, heading, i, px, py, pz, alpha, best)
+            if gamma < best or (gamma == best and i < arg):
+                best = gamma
+                arg = i
+    return arg
+
+
+@njit(cache=True)
+def nearest_vertex_indexed(mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarray,
+                           heading: np.ndarray, active: np.ndarray, bucket_head: np.ndarray,
+                           bucket_next: np.ndarray, geometry: np.ndarray, ny: int, nx: int,
+                           px: float, py: float, pz: float, alpha: float) -> int:
+    """Same answer as :func:`nearest_vertex`, visiting only buckets near ``p``.
+
+    Midpoints sit in a bucket grid (origin ``geometry[:2]``, cell ``geometry[2]``).
+    Buckets are visited in square rings around p; ring r is at least (r - 1) cells
+    from p, and gamma >= d, so the search stops once that exceeds the best gamma.
+    """
+    x0 = geometry[0]
+    y0 = geometry[1]
+    cell = geometry[2]
+    cx = int(math.floor((px - x0) / cell))
+    cy = int(math.floor((py - y0) / cell))
+    r_cover = max(abs(cx), abs(cx - (nx - 1)), abs(cy), abs(cy - (ny - 1)))
+    best = math.inf
+    arg = -1
+    for r in range(r_cover + 1):
+        if r >= 1 and (r - 1) * cell > best:
+            break
+        for iy in range(cy - r, cy + r + 1):
+            if iy < 0 or iy >= ny:
+                continue
+            edge_row = iy == cy - r or iy == cy + r
+            step = 1 if edge_row else 2 * r
+            ix = cx - r
+            while ix <= cx + r:
+                # distance from p to this bucket's rectangle bounds every gamma in it
+                gap_x = max(x0 + ix * cell - px, px - (x0 + (ix + 1) * cell), 0.0)
+                gap_y = max(y0 + iy * cell - py, py - (y0 + (iy + 1) * cell), 0.0)
+                if 0 <= ix < nx and gap_x * gap_x + gap_y * gap_y <= best * best:
+                    i = bucket_head[iy * nx + ix]
+                    while i >= 0:
+                        if active[i]:
+                            gamma = _gamma(mid_x, mid_y, mid_z, heading, i, px, py, pz, alpha,
+                                           best)
+                            if gamma < best or (gamma == best and i < arg):
+                                best = gamma
+                                arg = i
+                        i = bucket_next[i]
+                ix += step
+    return arg
+
+
+GROW_GOAL = 0  # a new vertex's midpoint is in the goal region
+GROW_LIMIT = 1  # the iteration limit (or the chunk end) was reached
+GROW_FULL = 2  # the tree arrays are full: grow them and call again
+
+
+@njit(cache=True)
+def grow_tree(rng: np.random.Generator, elevation: np.ndarray, ox: float, oy: float,
+              res: float, extent: np.ndarray, goal: np.ndarray, alpha: float,
+              exploitation_probability: float, offsets_right_support: np.ndarray,
+              offsets_left_support: np.ndarray, reach: float, bound: int, i_start: int,
+              i_stop: int, half_length: float, half_width: float, flatness_tolerance: float,
+              dz_max: float, clearance: float, swing_tolerance: float, unknown_blocks: bool,
+              h_min: float, h_max: float, dh: float, blend: np.ndarray, c_start: np.ndarray,
+              c_end: np.ndarray, c_top: np.ndarray, blocks: np.ndarray, block_cells: int,
+              support: np.ndarray, swing: np.ndarray,
+              support_left: np.ndarray, parent: np.ndarray, depth: np.ndarray,
+              apex: np.ndarray, mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarray,
+              heading: np.ndarray, active: np.ndarray, bucket_head: np.ndarray,
+              bucket_next: np.ndarray, geometry: np.ndarray, ny: int, nx: int, count: int,
+              rejections: np.ndarray) -> tuple[int, int, int, int]:
+    """Algorithm 1, iterations ``i_start + 1 .. i_stop``, compiled (same steps as rrt.grow).
+
+    Returns:
+        (status GROW_*, last iteration done, vertex count, goal vertex or -1).
+    """
+    capacity = support.shape[0]
+    n_prims = offsets_right_support.shape[0]
+    gx = goal[0]
+    gy = goal[1]
+    gr = goal[2]
+    i = i_start
+    while i < i_stop:
+        if count >= capacity:
+            return GROW_FULL, i, count, -1
+        i += 1
+        if rng.random() < exploitation_probability:
+            rho = gr * math.sqrt(rng.random())
+            phi = 2.0 * math.pi * rng.random()
+            px = gx + rho * math.cos(phi)
+            py = gy + rho * math.sin(phi)
+        else:
+            px = extent[0] + (extent[1] - extent[0]) * rng.random()
+            py = extent[2] + (extent[3] - extent[2]) * rng.random()
+        ix = int(math.floor((px - ox) / res))
+        iy = int(math.floor((py - oy) / res))
+        pz = math.nan
+        if 0 <= ix < elevation.shape[1] and 0 <= iy < elevation.shape[0]:
+            pz = elevation[iy, ix]
+        near = nearest_vertex_indexed(mid_x, mid_y, mid_z, heading, active, bucket_head,
+                                      bucket_next, geometry, ny, nx, px, py, pz, alpha)
+        prim = min(int(rng.random() * n_prims), n_prims - 1)
+        sup_left = support_left[near]
+        offset = offsets_left_support[prim] if sup_left else offsets_right_support[prim]
+        sx = support[near, 0]
+        sy = support[near, 1]
+        syaw = support[near, 3]
+        c = math.cos(syaw)
+        s = math.sin(syaw)
+        x = sx + c * offset[0] - s * offset[1]
+        y = sy + s * offset[0] + c * offset[1]
+        yaw = syaw + offset[2]
+        code, z, h = check_transition(elevation, ox, oy, res, support[near, 2], swing[near], x,
+                                      y, yaw, half_length, half_width, flatness_tolerance,
+                                      dz_max, clearance, swing_tolerance, unknown_blocks, h_min,
+                                      h_max, dh, blend, c_start, c_end, c_top, blocks,
+                                      block_cells)
+        if code != CODE_OK:
+            rejections[code - 1] += 1
+            continue
+        mx = 0.5 * (x + sx)
+        my = 0.5 * (y + sy)
+        dist = math.sqrt((mx - gx) ** 2 + (my - gy) ** 2)
+        if bound >= 0:
+            gap = dist - gr
+            lower = 0 if gap <= 0.0 else int(math.ceil(gap / reach - 1e-9))
+            if depth[near] + 1 + lower >= bound:
+                rejections[4] += 1
+                continue
+        new = count
+        support[new, 0] = x
+        support[new, 1] = y
+        support[new, 2] = z
+        support[new, 3] = yaw
+        for k in range(4):
+            swing[new, k] = support[near, k]
+        support_left[new] = not sup_left
+        parent[new] = near
+        depth[new] = depth[near] + 1
+        apex[new] = h
+        mid_x[new] = mx
+        mid_y[new] = my
+        mid_z[new] = 0.5 * (z + support[near, 2])
+        heading[new] = math.atan2(math.sin(yaw) + math.sin(syaw), math.cos(yaw) + math.cos(syaw))
+        active[new] = True
+        bx = min(max(int(math.floor((mx - geometry[0]) / geometry[2])), 0), nx - 1)
+        by = min(max(int(math.floor((my - geometry[1]) / geometry[2])), 0), ny - 1)
+        bucket_next[new] = bucket_head[by * nx + bx]
+        bucket_head[by * nx + bx] = new
+        count += 1
+        if dist <= gr:
+            return GROW_GOAL, i, count, new
+    return GROW_LIMIT, i, count, -1
