@@ -78,3 +78,30 @@ def render_depth(scenario: Scenario, intrinsics: CameraIntrinsics, pose: CameraP
     mm = np.where(np.isfinite(depth) & (depth > 0), np.round(depth * 1000.0), 0.0)
     mm = np.clip(mm, 0, 65535).astype(np.uint16)
     return mm.reshape(intrinsics.height, intrinsics.width)
+
+
+def nao_head_camera_pose(x: float, y: float, yaw: float, ground: float = 0.0) -> CameraPose:
+    """Xtion optical-frame pose of the NAO model standing (STAND_POSTURE), feet midpoint (x, y).
+
+    Forward kinematics of ``config/robots/nao_v5.urdf`` with pinocchio: the camera
+    the simulator mounts on the head, without running the simulator.
+    """
+    import pinocchio as pin
+
+    from robot_sim import model
+
+    robot = pin.buildModelFromUrdf(str(model.URDF_PATH))
+    data = robot.createData()
+    q = pin.neutral(robot)
+    for i, name in enumerate(model.JOINT_NAMES):
+        q[robot.joints[robot.getJointId(name)].idx_q] = model.STAND_POSTURE[i]
+    pin.framesForwardKinematics(robot, data, q)
+    cam = data.oMf[robot.getFrameId(model.CAMERA_LINK)]
+    left = data.oMf[robot.getFrameId(model.SOLE_LINKS["left"])].translation
+    right = data.oMf[robot.getFrameId(model.SOLE_LINKS["right"])].translation
+    mid = (left + right) / 2.0
+    c, s = math.cos(yaw), math.sin(yaw)
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    rel = cam.translation - mid
+    position = turn @ rel + np.array([x, y, ground])
+    return CameraPose(turn @ cam.rotation, position)
