@@ -48,4 +48,4 @@ def test_move_to_centres_on_whole_cells() -> None:
     assert raw.move_to(0.234, -0.111) == (23, -11)
     np.testing.assert_allclose(raw.center, [0.23, -0.11], atol=1e-12)
     assert raw.move_to(0.2349, -0.1149) == (0, 0)
-    assert raw.move_to(0.2351, -0.1051) == (1, 1)
+    assert raw.move_to(0.2351, -0.1049) == (1, 1)
