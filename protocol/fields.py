@@ -182,7 +182,7 @@ def is_key_chunk(text: str) -> bool:
     return bool(text) and all(c in _KEY_CHARS for c in text)
 
 
-class Enum(Kind):
+class Choice(Kind):
     """A string enum: the member's value on the wire."""
 
     def __init__(self, cls: type[enum.Enum]) -> None:
@@ -335,7 +335,7 @@ def _all_finite(array: np.ndarray) -> bool:
     return bool(np.isfinite(array).all())
 
 
-class Optional(Kind):
+class Nullable(Kind):
     """``None`` (msgpack nil) or a value of the inner kind."""
 
     def __init__(self, inner: Kind) -> None:

@@ -28,7 +28,7 @@ from protocol.fields import (
     Counters,
     Kind,
     ListOf,
-    Optional,
+    Nullable,
     Struct,
     schema_of,
 )
@@ -52,7 +52,7 @@ def _none_to_nan(values: Any) -> Any:
 def _to_json(kind: Kind, value: Any) -> Any:
     if value is None:
         return None
-    if isinstance(kind, Optional):
+    if isinstance(kind, Nullable):
         return _to_json(kind.inner, value)
     if isinstance(kind, Array):
         array = np.asarray(value, dtype=kind.dtype)
@@ -72,7 +72,7 @@ def _to_json(kind: Kind, value: Any) -> Any:
 def _from_json(kind: Kind, value: Any, where: str) -> Any:
     if value is None:
         return None
-    if isinstance(kind, Optional):
+    if isinstance(kind, Nullable):
         return _from_json(kind.inner, value, where)
     if isinstance(kind, Array):
         if not isinstance(value, dict) or value.get("dtype") != kind.dtype_name:

@@ -26,12 +26,12 @@ from protocol.fields import (
     UINT64_MAX,
     Array,
     Bool,
+    Choice,
     Counters,
-    Enum,
     Float,
     Int,
     ListOf,
-    Optional,
+    Nullable,
     Str,
     Struct,
     schema_of,
@@ -209,7 +209,7 @@ class Footstep(Record):
             K = 0 when not sampled.
     """
 
-    side: Side = wire(Enum(Side))
+    side: Side = wire(Choice(Side))
     x: float = wire(Float())
     y: float = wire(Float())
     z: float = wire(Float())
@@ -242,7 +242,7 @@ class Goal(Message):
     goal_id: str = wire(ID, default="")
     x: float = wire(Float())
     y: float = wire(Float())
-    yaw: float | None = wire(Optional(Float()), default=None)
+    yaw: float | None = wire(Nullable(Float()), default=None)
     radius: float = wire(Float(gt=0.0, le=100.0), default=0.10)
 
 
@@ -342,7 +342,7 @@ class ExecutionStatus(Message):
     """
 
     plan_id: str = wire(ID, default="")
-    state: ExecutionState = wire(Enum(ExecutionState))
+    state: ExecutionState = wire(Choice(ExecutionState))
     step_index: int = wire(Int(ge=-1, le=MAX_FOOTSTEPS), default=-1)
     steps_total: int = wire(Int(ge=0, le=MAX_FOOTSTEPS), default=0)
     detail: str = wire(TEXT, default="")
@@ -369,7 +369,7 @@ class GaitState(Message):
     tick: int = wire(TICK)
     plan_id: str = wire(ID, default="")
     step_index: int = wire(Int(ge=-1, le=MAX_FOOTSTEPS), default=-1)
-    support: Support = wire(Enum(Support))
+    support: Support = wire(Choice(Support))
     phase: float = wire(Float(ge=0.0, le=1.0), default=0.0)
     com: F64 = wire(VEC3)
     com_velocity: F64 = wire(VEC3, default_factory=lambda: np.zeros(3))
@@ -503,7 +503,7 @@ class JointCommand(Message):
     tick: int = wire(TICK)
     joint_names: list[str] = wire(JOINT_NAMES)
     positions: F64 = wire(JOINT_VECTOR)
-    velocities: F64 | None = wire(Optional(JOINT_VECTOR), default=None)
+    velocities: F64 | None = wire(Nullable(JOINT_VECTOR), default=None)
 
     def validate(self, where: str) -> None:
         """Names and vectors have one length; names are unique."""
@@ -536,9 +536,9 @@ class ElevationMap(Message):
     elevation: F32 = wire(MAP_LAYER)
     resolution: float = wire(Float(gt=0.0, le=100.0))
     origin: F64 = wire(Array("float64", (2,), max_size=2))
-    variance: F32 | None = wire(Optional(MAP_LAYER), default=None)
-    min: F32 | None = wire(Optional(MAP_LAYER), default=None)
-    max: F32 | None = wire(Optional(MAP_LAYER), default=None)
+    variance: F32 | None = wire(Nullable(MAP_LAYER), default=None)
+    min: F32 | None = wire(Nullable(MAP_LAYER), default=None)
+    max: F32 | None = wire(Nullable(MAP_LAYER), default=None)
     frame: str = wire(Str(max_len=MAX_ID_LEN), default="world")
 
     def validate(self, where: str) -> None:

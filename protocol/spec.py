@@ -12,7 +12,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from protocol.fields import Kind, ListOf, Optional, Struct, schema_of
+from protocol.fields import Kind, ListOf, Nullable, Struct, schema_of
 from protocol.messages import MESSAGE_TYPES, FootPose, Footstep, Stance
 
 SPEC_PATH = Path(__file__).resolve().parent / "SPEC.md"
@@ -50,7 +50,7 @@ def _kind_text(kind: Kind) -> str:
     if isinstance(kind, ListOf) and isinstance(kind.inner, Struct):
         name = kind.inner.cls.__name__
         return f"list (<= {kind.max_len}) of [{name}](#{name.lower()})"
-    if isinstance(kind, Optional):
+    if isinstance(kind, Nullable):
         return "nil or " + _kind_text(kind.inner)
     return kind.describe()
 
