@@ -1,0 +1,354 @@
+"""The off-board planning daemon: depth -> elevation map, goal -> RRT footstep plan.
+
+Three threads, so that mapping never blocks planning and neither stalls the bus:
+
+- mapping: fuses the newest DepthFrame (older queued frames are skipped and
+  counted: the map wants the freshest view, not a backlog) and publishes the
+  fused map at ``mapping.fused_map_rate``;
+- visibility clean-up: at ``mapping.visibility_cleanup_rate`` it ray-traces
+  a snapshot of the map and clears the cells seen through, off the mapping
+  thread;
+- planning: answers each Goal query: it takes the current map (or the
+  configured map file), fills the safe zone under the robot's feet (from the
+  gait daemon's GaitState), plans, publishes the FootstepPlan and the tree,
+  waits for the robot's PlanAck and replies with a GoalReply.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+import uuid
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from protocol import (
+    DepthFrame,
+    ElevationMap,
+    Envelope,
+    ExecutionStatus,
+    FootstepPlan,
+    GaitState,
+    Goal,
+    GoalReply,
+    InputError,
+    PlanAck,
+    PlannerTree,
+    ProtocolError,
+    decode,
+    encode,
+)
+from protocol.mapfile import GridMap, load_map
+from protocol.plan_json import plan_from_document
+from runtime.config import param
+from runtime.daemons.base import BusDaemon
+from runtime.mapping.config import MappingConfig
+from runtime.mapping.mapper import ElevationMapper
+from runtime.mapping.safe_zone import apply_safe_zone
+from runtime.mapping.visibility import visibility_cleanup
+from runtime.planning.cli import document
+from runtime.planning.config import PlannerConfig
+from runtime.planning.model import FootPose, PlanResult, Stance
+from runtime.planning.model import Goal as PlanGoal
+from runtime.planning.planner import Planner
+from runtime.service import BusConfig
+
+
+@dataclass
+class PlannerDaemonConfig:
+    """Configuration of the planning daemon (``config/planner.toml``)."""
+
+    bus: BusConfig = param(default_factory=BusConfig)
+    log_level: str = param("INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    map_source: str = param("depth", choices=("depth", "file"),
+                            doc="depth: build the map from the camera; file: use map_file")
+    map_file: str = param("", doc="DESIGN 4.1 .npz used when map_source = 'file'")
+    mapping: MappingConfig = param(default_factory=MappingConfig)
+    planner: PlannerConfig = param(default_factory=PlannerConfig)
+    min_frames: int = param(10, ge=0, doc="depth frames fused before a goal is planned")
+    frames_timeout_s: float = param(20.0, unit="s", gt=0.0,
+                                    doc="give up waiting for min_frames after this long")
+    seed: int = param(0, ge=0, doc="planner seed (deterministic plans per goal)")
+    ack_timeout_s: float = param(5.0, unit="s", gt=0.0, doc="wait for the robot's PlanAck")
+
+    def validate(self) -> None:
+        """A file map needs a file."""
+        from protocol.errors import ConfigError
+
+        if self.map_source == "file" and not self.map_file:
+            raise ConfigError("map_source = 'file' needs map_file", field="map_file")
+
+
+class PlannerDaemon(BusDaemon):
+    """Depth frames and goals in; maps, plans and trees out."""
+
+    def __init__(self, config: PlannerDaemonConfig, *, base_dir: str = "", **kwargs: Any) -> None:
+        super().__init__("planner", config.bus, base_dir=base_dir, **kwargs)
+        self.config = config
+        self.mapper = ElevationMapper(config.mapping)
+        self.map_lock = threading.Lock()
+        self.file_map: GridMap | None = None
+        if config.map_source == "file":
+            import os
+
+            path = config.map_file
+            if base_dir and not os.path.isabs(path):
+                path = os.path.join(base_dir, path)
+            self.file_map = load_map(path)
+        self.goals: queue.Queue[tuple[Any, Goal]] = queue.Queue(maxsize=8)
+        self.acks: dict[str, PlanAck] = {}
+        self.ack_event = threading.Condition()
+        self.stats: dict[str, int] = {"frames_fused": 0, "frames_dropped": 0,
+                                      "frames_skipped": 0, "cells_cleared": 0, "plans": 0,
+                                      "plans_failed": 0, "goals_refused": 0}
+        self._threads: list[threading.Thread] = []
+        self._frames_seen = 0
+
+    # --- bus -------------------------------------------------------------
+    def setup_bus(self) -> None:
+        """Declare publishers, the goal queryable and the subscriptions."""
+        b = self.b
+        self.map_pub = b.publisher(self.keys.map, ElevationMap)
+        self.plan_pub = b.publisher(self.keys.plan, FootstepPlan)
+        self.tree_pub = b.publisher(self.keys.planner_tree, PlannerTree)
+        self.depth = b.latest(self.keys.depth, DepthFrame)
+        self.gait_state = b.latest(self.keys.gait_state, GaitState)
+        self.status = b.latest(self.keys.execution_status, ExecutionStatus)
+        b.subscribe(self.keys.plan_ack, PlanAck, self._on_ack)
+        self.queryable = self.session.declare_queryable(self.keys.goal, self._on_goal_query)
+        for name, target in (("mapping", self._mapping_loop), ("cleanup", self._cleanup_loop),
+                             ("planning", self._planning_loop)):
+            thread = threading.Thread(target=self._guard(target), name=name, daemon=True)
+            thread.start()
+            self._threads.append(thread)
+
+    def teardown_bus(self) -> None:
+        """Stop the worker threads and the queryable."""
+        self.goals.put_nowait((None, Goal(x=0.0, y=0.0)))  # wake the planning thread
+        for thread in self._threads:
+            thread.join(2.0)
+        self.queryable.undeclare()
+
+    def _guard(self, loop: Any) -> Any:
+        def run() -> None:
+            try:
+                loop()
+            except Exception:
+                self.log.exception("%s thread failed: stopping the daemon",
+                                   threading.current_thread().name)
+                self.request_stop("worker thread failed")
+        return run
+
+    def counters(self) -> dict[str, int]:
+        """Bus counters plus mapping and planning figures."""
+        out = super().counters()
+        out.update(self.stats)
+        return out
+
+    def _on_ack(self, _envelope: Envelope, ack: PlanAck) -> None:
+        with self.ack_event:
+            self.acks[ack.plan_id] = ack
+            self.ack_event.notify_all()
+
+    def _on_goal_query(self, query: Any) -> None:
+        try:
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            goal = decode(payload)
+            if not isinstance(goal, Goal):
+                raise ProtocolError(f"expected a Goal, got {type(goal).__name__}", field="type")
+        except ProtocolError as exc:
+            self.stats["goals_refused"] += 1
+            self._reply(query, GoalReply(accepted=False, reason=f"bad goal: {exc}"))
+            return
+        try:
+            self.goals.put_nowait((query, goal))
+        except queue.Full:
+            self._reply(query, GoalReply(goal_id=goal.goal_id, accepted=False,
+                                         reason="busy: too many goals queued"))
+
+    def _reply(self, query: Any, reply: GoalReply) -> None:
+        try:
+            query.reply(query.key_expr, encode(reply, sender=self.name))
+        except Exception:
+            self.log.exception("could not reply to a goal query")
+        finally:
+            query.drop()
+
+    # --- mapping ---------------------------------------------------------
+    def _mapping_loop(self) -> None:
+        next_publish = 0.0
+        period = 1.0 / self.config.mapping.fused_map_rate
+        while not self.stop_event.is_set():
+            self.alive()
+            if self.config.map_source == "depth" and self.depth.wait(0.1):
+                received = self.depth.received
+                frame = self.depth.take()
+                self.stats["frames_skipped"] += max(0, received - self._frames_seen - 1)
+                self._frames_seen = received
+                if frame is not None:
+                    self._fuse(frame)
+            elif self.config.map_source == "file":
+                self.stop_event.wait(0.1)
+            now = time.monotonic()
+            if now >= next_publish:
+                next_publish = now + period
+                grid = self.current_map()
+                if grid is not None:
+                    self.map_pub.put(ElevationMap.from_grid(grid))
+
+    def _fuse(self, frame: DepthFrame) -> None:
+        gait = self.gait_state.get()
+        with self.map_lock:
+            if gait is not None and self.config.mapping.motion == "robot-centric":
+                mid = 0.5 * (gait.left_foot[:2] + gait.right_foot[:2])
+                self.mapper.follow(float(mid[0]), float(mid[1]))
+            try:
+                report = self.mapper.add_depth_message(frame)
+            except InputError as exc:
+                self.stats["frames_dropped"] += 1
+                self.log.warning("depth frame dropped: %s", exc)
+                return
+        if report.accepted:
+            self.stats["frames_fused"] += 1
+        else:
+            self.stats["frames_dropped"] += 1
+            self.log.warning("depth frame dropped: %s", report.reason)
+
+    def _cleanup_loop(self) -> None:
+        config = self.config.mapping
+        if not config.enable_visibility_cleanup or self.config.map_source != "depth":
+            return
+        period = 1.0 / config.visibility_cleanup_rate
+        while not self.stop_event.wait(period):
+            frame_stamp = self._newest_stamp()
+            if frame_stamp is None:
+                continue
+            with self.map_lock:
+                snapshot = self.mapper.visibility_snapshot(frame_stamp)
+            result = visibility_cleanup(snapshot)  # the long part, without the lock
+            with self.map_lock:
+                self.stats["cells_cleared"] += self.mapper.apply_visibility_cleanup(result)
+
+    def _newest_stamp(self) -> float | None:
+        frame = self.depth.get()
+        if frame is None or self.stats["frames_fused"] == 0:
+            return None
+        return int(frame.capture_stamp_ns) * 1e-9
+
+    def current_map(self) -> GridMap | None:
+        """The map planning would use now (before the safe zone)."""
+        if self.file_map is not None:
+            return self.file_map
+        if self.stats["frames_fused"] == 0:
+            return None
+        with self.map_lock:
+            return self.mapper.grid_map()
+
+    # --- planning --------------------------------------------------------
+    def _planning_loop(self) -> None:
+        while not self.stop_event.is_set():
+            try:
+                query, goal = self.goals.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if query is None:
+                return
+            try:
+                reply = self.handle_goal(goal)
+            except Exception as exc:
+                self.log.exception("planning failed")
+                reply = GoalReply(goal_id=goal.goal_id, accepted=False,
+                                  reason=f"planner error: {exc}")
+            self._reply(query, reply)
+
+    def _wait_for_map(self) -> str:
+        if self.file_map is not None:
+            return ""
+        deadline = time.monotonic() + self.config.frames_timeout_s
+        while self.stats["frames_fused"] < self.config.min_frames:
+            if time.monotonic() > deadline or self.stop_event.is_set():
+                return (f"only {self.stats['frames_fused']} depth frames fused "
+                        f"(need {self.config.min_frames})")
+            time.sleep(0.05)
+        return ""
+
+    def handle_goal(self, goal: Goal) -> GoalReply:
+        """Plan to ``goal`` from where the robot stands, send the plan, await the ack."""
+        goal_id = goal.goal_id or uuid.uuid4().hex[:12]
+        status = self.status.get()
+        if status is not None and str(status.state) == "executing":
+            return GoalReply(goal_id=goal_id, accepted=False, reason="busy: a plan is executing")
+        gait = self.gait_state.get()
+        if gait is None:
+            return GoalReply(goal_id=goal_id, accepted=False,
+                             reason="no GaitState: where the robot stands is unknown")
+        problem = self._wait_for_map()
+        if problem:
+            return GoalReply(goal_id=goal_id, accepted=False, reason=problem)
+        grid = self.current_map()
+        assert grid is not None
+        left, right = np.asarray(gait.left_foot), np.asarray(gait.right_foot)
+        grid = apply_safe_zone(grid, left.tolist(), right.tolist(), self.config.mapping.safe_zone)
+        if not grid.contains(goal.x, goal.y):
+            return GoalReply(goal_id=goal_id, accepted=False,
+                             reason=f"goal ({goal.x:.2f}, {goal.y:.2f}) is off the map")
+        planner = Planner(grid, self.config.planner)
+        start = Stance(left=FootPose(*map(float, left)), right=FootPose(*map(float, right)),
+                       support=self.config.planner.rrt.first_support)
+        result = planner.plan(start, PlanGoal(goal.x, goal.y, goal.radius), seed=self.config.seed)
+        plan_id = uuid.uuid4().hex[:12] if result.ok else ""
+        self.tree_pub.put(self.tree_message(result, plan_id, goal_id))
+        if not result.ok:
+            self.stats["plans_failed"] += 1
+            return GoalReply(goal_id=goal_id, accepted=False, reason=result.reason or "failed",
+                             tree_size=result.stats.tree_size,
+                             iterations=result.stats.iterations,
+                             planning_time_ms=result.stats.time_ms)
+        self.stats["plans"] += 1
+        timing = (0.48, 0.30, 0.18)  # [s] T_s, t_ss, t_ds (thesis Ch. 4.6), as the gait runs
+        plan = plan_from_document(document(result, self.config.planner), plan_id=plan_id,
+                                  goal_id=goal_id, t_s=timing[0], t_ss=timing[1],
+                                  t_ds=timing[2])
+        self.log.info("plan %s: %d steps, tree %d, %.0f ms", plan_id, len(plan.footsteps),
+                      result.stats.tree_size, result.stats.time_ms)
+        self.plan_pub.put(plan)
+        ack = self._await_ack(plan_id)
+        accepted = ack is not None and ack.accepted
+        reason = "" if accepted else (ack.reason if ack is not None
+                                      else "the robot did not acknowledge the plan")
+        return GoalReply(goal_id=goal_id, accepted=accepted, reason=reason, plan_id=plan_id,
+                         steps=len(plan.footsteps), tree_size=result.stats.tree_size,
+                         iterations=result.stats.iterations,
+                         planning_time_ms=result.stats.time_ms)
+
+    def _await_ack(self, plan_id: str) -> PlanAck | None:
+        deadline = time.monotonic() + self.config.ack_timeout_s
+        with self.ack_event:
+            while plan_id not in self.acks:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or self.stop_event.is_set():
+                    return None
+                self.ack_event.wait(remaining)
+            return self.acks.pop(plan_id)
+
+    @staticmethod
+    def tree_message(result: PlanResult, plan_id: str, goal_id: str) -> PlannerTree:
+        """The planner tree as a message (vertices, parents, solution path)."""
+        tree = result.tree
+        n = tree.count
+        support, swing = tree.support[:n], tree.swing[:n]
+        left_is_support = tree.support_left[:n].astype(bool)[:, None]
+        left = np.where(left_is_support, support, swing)
+        right = np.where(left_is_support, swing, support)
+        heading = np.arctan2(np.sin(left[:, 3]) + np.sin(right[:, 3]),
+                             np.cos(left[:, 3]) + np.cos(right[:, 3]))
+        mid = np.column_stack([0.5 * (left[:, :3] + right[:, :3]), heading])
+        return PlannerTree(plan_id=plan_id, goal_id=goal_id, midpoints=mid, left_feet=left,
+                           right_feet=right, parents=tree.parent[:n].astype(np.int32),
+                           path=np.asarray(result.vertices, dtype=np.int32))
+
+
+__all__ = ["PlannerDaemon", "PlannerDaemonConfig"]
