@@ -208,7 +208,8 @@ def decode_envelope(data: Any) -> tuple[Envelope, Message]:
     except ProtocolError:
         raise
     except Exception as exc:  # a validator missed a case: still only ProtocolError out
-        error = ProtocolError(f"malformed message ({type(exc).__name__}: {exc})"[:300])
+        error = ProtocolError(f"malformed message ({type(exc).__name__}: {exc})"[:300],
+                              field="payload")
         error.internal = True  # type: ignore[attr-defined]  # the fuzz test looks for these
         raise error from None
 
@@ -217,15 +218,16 @@ def _unpack(data: Any) -> Any:
     if not isinstance(data, bytes | bytearray | memoryview):
         to_bytes = getattr(data, "to_bytes", None)
         if to_bytes is None or isinstance(data, int):
-            raise ProtocolError(f"expected bytes, got {type(data).__name__}")
+            raise ProtocolError(f"expected bytes, got {type(data).__name__}", field="payload")
         data = to_bytes()
         if not isinstance(data, bytes | bytearray | memoryview):
-            raise ProtocolError(f"expected bytes, got {type(data).__name__}")
+            raise ProtocolError(f"expected bytes, got {type(data).__name__}", field="payload")
     size = memoryview(data).nbytes
     if size > MAX_MESSAGE_BYTES:
-        raise ProtocolError(f"{size} bytes exceed the limit of {MAX_MESSAGE_BYTES}")
+        raise ProtocolError(f"{size} bytes exceed the limit of {MAX_MESSAGE_BYTES}",
+                            field="payload")
     if size == 0:
-        raise ProtocolError("empty message")
+        raise ProtocolError("empty message", field="payload")
     try:
         return _cmsgpack.unpackb(
             data, raw=False, use_list=True, strict_map_key=True,
@@ -233,17 +235,18 @@ def _unpack(data: Any) -> Any:
             max_array_len=min(size, MAX_CONTAINER_LEN), max_map_len=min(size, MAX_CONTAINER_LEN),
             max_ext_len=0)
     except RecursionError:
-        raise ProtocolError("nested too deeply") from None
+        raise ProtocolError("nested too deeply", field="payload") from None
     except MemoryError:
-        raise ProtocolError("too large to unpack") from None
+        raise ProtocolError("too large to unpack", field="payload") from None
     except Exception as exc:  # msgpack's FormatError, ExtraData, StackError, ValueError, ...
-        raise ProtocolError(f"not valid msgpack ({type(exc).__name__}: {exc})"[:200]) from None
+        text = f"not valid msgpack ({type(exc).__name__}: {exc})"[:200]
+        raise ProtocolError(text, field="payload") from None
 
 
 def _decode(data: Any) -> tuple[Envelope, Message]:
     raw = _unpack(data)
     if not isinstance(raw, dict):
-        raise ProtocolError(f"envelope must be a map, got {type(raw).__name__}")
+        raise ProtocolError(f"must be a map, got {type(raw).__name__}", field="envelope")
     version = raw.get("version")
     if not (isinstance(version, list) and len(version) == 2 and
             all(isinstance(v, int) and not isinstance(v, bool) for v in version)):

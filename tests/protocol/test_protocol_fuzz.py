@@ -35,6 +35,7 @@ def _decode_only_protocol_error(data: bytes) -> bool:
         p.decode(data)
     except p.ProtocolError as error:
         assert not getattr(error, "internal", False), f"validator missed a case: {error}"
+        assert error.field, f"error names no field: {error}"
         return False
     return True
 
