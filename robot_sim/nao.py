@@ -26,6 +26,7 @@ import pybullet as pb
 
 from protocol.scenario import Scenario
 from robot_sim import model
+from robot_sim.camera import forget_client, prepare_rendering
 from robot_sim.world import World, build_world, yaw_quaternion
 from runtime.config import param
 
@@ -122,6 +123,7 @@ class GroundTruth:
     t: float
     torso: Pose
     soles: dict[str, Pose]
+    camera: Pose  # Xtion optical frame (z along the view, x right, y down)
     com: np.ndarray  # [m] whole-body centre of mass
     torso_tilt_deg: float  # angle between the torso z axis and world z
     torso_height: float  # [m] torso origin above the ground below it
@@ -145,11 +147,22 @@ class NaoSim:
     """A NAO spawned standing at a scenario's start, stepped one control period at a time."""
 
     def __init__(self, scenario: Scenario, params: SimParams | None = None, *,
-                 gui: bool = False) -> None:
-        """Connect pybullet, build the scenario's world, spawn and settle the robot."""
+                 gui: bool = False, rendering: bool = False) -> None:
+        """Connect pybullet, build the scenario's world, spawn and settle the robot.
+
+        Args:
+            scenario: The world and the start stance.
+            params: Physics and robot settings.
+            gui: Open pybullet's GUI window (needs a display).
+            rendering: Prepare depth rendering (loads the EGL plugin, which must
+                happen before the world is built); needed for ``XtionCamera.capture``
+                to use EGL on ``self.client``.
+        """
         self.scenario = scenario
         self.params = params or SimParams()
         self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
+        if rendering and not gui:
+            prepare_rendering(self.client)
         p = self.params
         pb.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=self.client)
         pb.setPhysicsEngineParameter(fixedTimeStep=p.physics_dt, numSubSteps=0,
@@ -336,7 +349,8 @@ class NaoSim:
         soles = {side: self._link_pose(name) for side, name in model.SOLE_LINKS.items()}
         tilt = math.degrees(math.acos(float(np.clip(torso.rotation[2, 2], -1.0, 1.0))))
         ground = float(self.scenario.ground_height(torso.position[0], torso.position[1]))
-        return GroundTruth(t=self.t, torso=torso, soles=soles, com=self._com(),
+        camera = self._link_pose(model.CAMERA_LINK)
+        return GroundTruth(t=self.t, torso=torso, soles=soles, camera=camera, com=self._com(),
                            torso_tilt_deg=tilt, torso_height=float(torso.position[2] - ground))
 
     def _com(self) -> np.ndarray:
@@ -373,6 +387,7 @@ class NaoSim:
         """Disconnect the pybullet client."""
         if self.client >= 0:
             pb.disconnect(physicsClientId=self.client)
+            forget_client(self.client)
             self.client = -1
 
     def __enter__(self) -> NaoSim:

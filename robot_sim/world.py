@@ -10,6 +10,7 @@ import pybullet as pb
 from protocol.scenario import Scenario
 
 FLOOR_FRICTION = 1.0  # lateral friction coefficient of floor and patches
+FLOOR_HALF_SIZE = 20.0  # [m] the visible floor (collision plane is infinite)
 
 
 @dataclass(frozen=True)
@@ -28,7 +29,12 @@ def build_world(client: int, scenario: Scenario, friction: float = FLOOR_FRICTIO
     becomes a box from z = 0 to z = h, centred and rotated as the scenario says.
     """
     plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=client)
-    floor = pb.createMultiBody(0.0, plane, -1, [0.0, 0.0, 0.0], physicsClientId=client)
+    # a body without any visual shape crashes the EGL renderer: give the floor a thin slab
+    slab = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[FLOOR_HALF_SIZE, FLOOR_HALF_SIZE,
+                                                          0.0005],
+                                visualFramePosition=[0.0, 0.0, -0.0005],
+                                rgbaColor=[0.55, 0.55, 0.55, 1.0], physicsClientId=client)
+    floor = pb.createMultiBody(0.0, plane, slab, [0.0, 0.0, 0.0], physicsClientId=client)
     pb.changeDynamics(floor, -1, lateralFriction=friction, restitution=0.0,
                       physicsClientId=client)
     bodies = []
