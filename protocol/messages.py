@@ -555,10 +555,23 @@ class ElevationMap(Message):
         if self.variance is not None and bool((np.asarray(self.variance) < 0.0).any()):
             raise ProtocolError("must not be negative", field=f"{where}.variance")
 
-    def to_grid(self) -> GridMap:
-        """The map as a :class:`protocol.mapfile.GridMap` (arrays shared, not copied)."""
-        return GridMap(elevation=self.elevation, resolution=self.resolution, origin=self.origin,
-                       variance=self.variance, min=self.min, max=self.max, frame=self.frame)
+    def to_grid(self, *, copy: bool = False) -> GridMap:
+        """The map as a :class:`protocol.mapfile.GridMap`.
+
+        Args:
+            copy: Copy the layers (writable) instead of sharing them (a decoded
+                message's arrays are read-only views).
+        """
+        def layer(values: np.ndarray | None) -> np.ndarray | None:
+            return None if values is None or not copy else np.array(values, dtype=np.float32)
+
+        elevation = np.array(self.elevation, dtype=np.float32) if copy else self.elevation
+        return GridMap(elevation=elevation,
+                       resolution=self.resolution,
+                       origin=np.array(self.origin, dtype=np.float64) if copy else self.origin,
+                       variance=layer(self.variance) if copy else self.variance,
+                       min=layer(self.min) if copy else self.min,
+                       max=layer(self.max) if copy else self.max, frame=self.frame)
 
     @classmethod
     def from_grid(cls, grid: GridMap) -> ElevationMap:

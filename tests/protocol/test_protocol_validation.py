@@ -157,6 +157,11 @@ def test_elevation_map_converts_to_and_from_grid_map(tmp_path):
     assert received.resolution == 0.02 and received.origin.tolist() == [-1.0, 0.5]
     assert received.frame == "map" and received.min is None
     assert received.height_at(-0.99, 0.53) == pytest.approx(0.02)
+    assert not received.elevation.flags.writeable  # shared with the received bytes
+    writable = p.decode(p.encode(message)).to_grid(copy=True)
+    writable.elevation[0, 0] = 1.0
+    writable.variance[0, 0] = 1.0
+    assert writable.origin.flags.writeable
     save_map(tmp_path / "m.npz", received)
     assert p.ElevationMap.from_grid(load_map(tmp_path / "m.npz")) == message
 
