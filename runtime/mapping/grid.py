@@ -49,7 +49,9 @@ class RawMap:
         ny, nx = int(shape[0]), int(shape[1])
         self.data = np.full((N_LAYERS, ny, nx), np.nan)
         self.resolution = float(resolution)
-        self.origin = np.asarray(origin, dtype=np.float64).reshape(2).copy()
+        self._origin0 = np.asarray(origin, dtype=np.float64).reshape(2).copy()
+        self._offset = np.zeros(2, dtype=np.int64)  # [cells] moved since creation (x, y)
+        self.origin = self._origin0.copy()
         self.start = np.zeros(2, dtype=np.int64)
 
     @property
@@ -74,9 +76,11 @@ class RawMap:
 
     def copy(self) -> RawMap:
         """An independent copy (for snapshots handed to another thread)."""
-        out = RawMap(self.shape, self.resolution, self.origin)
+        out = RawMap(self.shape, self.resolution, self._origin0)
         out.data[...] = self.data
         out.start[:] = self.start
+        out._offset[:] = self._offset
+        out.origin = self.origin.copy()
         return out
 
     def logical(self, layer: int) -> npt.NDArray[np.float64]:
@@ -102,7 +106,9 @@ class RawMap:
         ny, nx = self.shape
         self._shift_axis(int(shift_x), axis=1, size=nx)
         self._shift_axis(int(shift_y), axis=0, size=ny)
-        self.origin += self.resolution * np.array([shift_x, shift_y], dtype=np.float64)
+        self._offset += np.array([shift_x, shift_y], dtype=np.int64)
+        # from whole cells, so that many moves do not accumulate rounding errors
+        self.origin = self._origin0 + self.resolution * self._offset.astype(np.float64)
 
     def _shift_axis(self, shift: int, axis: int, size: int) -> None:
         if shift == 0:
