@@ -1,0 +1,204 @@
+"""``stairs sim run``: the whole stack on one scenario, over the bus, judged.
+
+Starts the simulator (lockstep clock), the gait daemon, the planning daemon and
+the Rerun bridge as separate processes on a private loopback mesh, sends the
+scenario's goal as a client would, follows the execution to its end and writes
+``DIR/summary.json`` and ``DIR/run.rrd``.
+
+The judge's figures (fall, torso tilt, where each foot really landed) come
+from the simulator's ground truth, which the simulator writes at exit
+(``--judge-out``); none of it reaches the daemons.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from protocol import (
+    ExecutionState,
+    ExecutionStatus,
+    FootstepPlan,
+    GaitState,
+    Goal,
+    GoalReply,
+    Keys,
+)
+from protocol.mapfile import save_map
+from protocol.scenario import Scenario, load_scenario
+from runtime.bus import Bus
+from runtime.client import TERMINAL_STATES, send_goal
+from runtime.launch import DaemonSpec, LaunchError, Stack
+from runtime.service import BusConfig, open_session
+
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
+
+
+@dataclass
+class RunOptions:
+    """How to run one scenario."""
+
+    scenario: str
+    out: str
+    headless: bool = True
+    timeout_s: float = 600.0  # [s] wall time for the whole run
+    settle_s: float = 1.0  # [s] sim time standing before the goal is sent
+    extra: tuple[str, ...] = ()  # extra --set for every daemon
+
+
+def stance_midpoint(scenario: Scenario) -> tuple[float, float, float, float]:
+    """Where the scenario puts the robot: sole midpoint (x, y, z, yaw)."""
+    x, y, yaw = scenario.start
+    return (x, y, float(scenario.ground_height(x, y)), yaw)
+
+
+def daemon_specs(scenario: Scenario, options: RunOptions, out: Path) -> list[DaemonSpec]:
+    """The four processes of a run and their settings."""
+    start = stance_midpoint(scenario)
+    start_text = "[" + ", ".join(f"{v:.6f}" for v in start) + "]"
+    planner_sets = ["--set", "min_frames=10"]
+    if scenario.map_source == "ground-truth":
+        map_path = out / "ground_truth_map.npz"
+        save_map(map_path, scenario.rasterise())
+        planner_sets = ["--set", "map_source=file", "--set", f"map_file={map_path}",
+                        "--set", "planner.feasibility.flatness_tolerance=0.0"]
+    sim = ["sim", "serve", "--scenario", options.scenario, "--clock", "lockstep",
+           "--judge-out", str(out / "judge.json")]
+    if not options.headless:
+        sim.append("--gui")
+    extra = [a for s in options.extra for a in ("--set", s)]
+    return [
+        DaemonSpec("sim", sim),
+        DaemonSpec("gait", ["daemon", "gait", "--config", str(CONFIG_DIR / "gait.toml"),
+                            "--set", f"start={start_text}", *extra]),
+        DaemonSpec("planner", ["daemon", "planner", "--config",
+                               str(CONFIG_DIR / "planner.toml"), *planner_sets, *extra]),
+        DaemonSpec("viz", ["daemon", "viz", "--config", str(CONFIG_DIR / "viz.toml"),
+                           "--set", f"recording={out / 'run.rrd'}"]),
+    ]
+
+
+def footstep_errors(plan: FootstepPlan | None, landings: list[dict[str, Any]],
+                    ) -> tuple[int, float, float]:
+    """Steps executed and the largest position [m] and yaw [deg] landing errors.
+
+    The k-th planned step of a foot is matched with that foot's k-th landing.
+    """
+    if plan is None:
+        return 0, 0.0, 0.0
+    by_side: dict[str, list[dict[str, Any]]] = {"left": [], "right": []}
+    for landing in landings:
+        by_side.setdefault(str(landing["side"]), []).append(landing)
+    count = {"left": 0, "right": 0}
+    executed, worst, worst_yaw = 0, 0.0, 0.0
+    for step in plan.footsteps:
+        side = str(step.side)
+        if count[side] >= len(by_side[side]):
+            break
+        got = by_side[side][count[side]]
+        count[side] += 1
+        executed += 1
+        error = math.dist((step.x, step.y, step.z), (got["x"], got["y"], got["z"]))
+        yaw = abs(math.degrees(math.remainder(step.yaw - got["yaw"], 2 * math.pi)))
+        worst, worst_yaw = max(worst, error), max(worst_yaw, yaw)
+    return executed, worst, worst_yaw
+
+
+def run_scenario(options: RunOptions) -> dict[str, Any]:
+    """Run the stack on one scenario; return (and write) the summary."""
+    scenario = load_scenario(options.scenario)
+    out = Path(options.out)
+    out.mkdir(parents=True, exist_ok=True)
+    wall0 = time.monotonic()
+    specs = daemon_specs(scenario, options, out)
+    stack = Stack(specs, out / "logs")
+    summary: dict[str, Any] = {"scenario": scenario.name, "reached_goal": False,
+                               "fell": False, "steps_planned": 0, "steps_executed": 0,
+                               "max_torso_tilt_deg": 0.0, "max_footstep_error_m": 0.0,
+                               "sim_time_s": 0.0, "wall_time_s": 0.0, "plan_status": "",
+                               "reason": ""}
+    plan_box: list[FootstepPlan] = []
+    final_state: ExecutionStatus | None = None
+    try:
+        stack.start()
+        keys = Keys(robot="nao")
+        session = open_session(BusConfig(connect=tuple(s.endpoint for s in specs)))
+        try:
+            bus = Bus(session, keys, "run")
+            gait = bus.latest(keys.gait_state, GaitState)
+            statuses = bus.latest(keys.execution_status, ExecutionStatus)
+            bus.subscribe(keys.plan, FootstepPlan, lambda _e, p: plan_box.append(p))
+            deadline = wall0 + options.timeout_s
+            while (gait.get() is None or gait.get().tick * 0.01 < options.settle_s):  # type: ignore[union-attr]
+                stack.check_alive()
+                if time.monotonic() > deadline:
+                    raise LaunchError("gait", "no GaitState from the standing robot")
+                time.sleep(0.05)
+            gx, gy = scenario.goal_position
+            reply: GoalReply | None = send_goal(
+                session, keys, Goal(goal_id="run", x=gx, y=gy, radius=scenario.goal_radius),
+                timeout_s=max(1.0, deadline - time.monotonic()))
+            if reply is None:
+                summary["reason"] = "no answer from the planner"
+            elif not reply.accepted:
+                summary["plan_status"] = "failed"
+                summary["reason"] = reply.reason
+            else:
+                summary["plan_status"] = "ok"
+                summary["planning_time_ms"] = round(reply.planning_time_ms, 1)
+                summary["tree_size"] = reply.tree_size
+                while time.monotonic() < deadline:
+                    stack.check_alive()
+                    status = statuses.get()
+                    if (status is not None and status.plan_id == reply.plan_id
+                            and status.state in TERMINAL_STATES):
+                        final_state = status
+                        break
+                    time.sleep(0.05)
+                else:
+                    summary["reason"] = "execution did not end in time"
+        finally:
+            session.close()
+    except LaunchError as exc:
+        summary["reason"] = str(exc)
+    finally:
+        stack.stop()
+    plan = plan_box[-1] if plan_box else None
+    judge = _read_judge(out / "judge.json")
+    executed, error, yaw_error = footstep_errors(plan, judge.get("landings", []))
+    final = judge.get("final_midpoint")
+    reached = bool(final is not None and math.dist(final[:2], scenario.goal_position)
+                   <= scenario.goal_radius + 1e-9)
+    summary.update({
+        "reached_goal": reached and not judge.get("fell", False),
+        "fell": bool(judge.get("fell", False)),
+        "fall_reason": judge.get("fall_reason", ""),
+        "steps_planned": len(plan.footsteps) if plan is not None else 0,
+        "steps_executed": executed,
+        "max_torso_tilt_deg": round(float(judge.get("max_torso_tilt_deg", 0.0)), 3),
+        "max_footstep_error_m": round(error, 5),
+        "max_footstep_yaw_error_deg": round(yaw_error, 3),
+        "sim_time_s": round(float(judge.get("sim_time_s", 0.0)), 3),
+        "wall_time_s": round(time.monotonic() - wall0, 3),
+        "execution": str(final_state.state) if final_state is not None else "",
+        "final_midpoint": final,
+    })
+    if final_state is not None and final_state.state != ExecutionState.DONE:
+        summary["reason"] = summary["reason"] or final_state.detail
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def _read_judge(path: Path) -> dict[str, Any]:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+__all__ = ["RunOptions", "footstep_errors", "run_scenario"]
