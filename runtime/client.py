@@ -57,7 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
     parser.add_argument("--robot", default="nao", help="robot name in the key expressions")
     parser.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
                         help="Zenoh endpoint(s) of the stack (default: the local ports)")
-    parser.add_argument("--plan-timeout", type=float, default=30.0,
+    parser.add_argument("--plan-timeout", type=float, default=60.0,
                         help="wait this long for the planner's answer [s]")
 
 

@@ -205,6 +205,7 @@ class GaitDaemon(BusDaemon):
         self._last_gait_state = -1e9
         self._state_seen = 0
         self._cancelled = False
+        self._last_reported: tuple[ExecutionState, int] = (ExecutionState.IDLE, -2)
 
     # --- bus -------------------------------------------------------------
     def setup_bus(self) -> None:
@@ -300,8 +301,8 @@ class GaitDaemon(BusDaemon):
                 else:
                     self._finish(ExecutionState.DONE, "")
         if self.exec_state != ExecutionState.FALLEN:
-            self.command_pub.put(JointCommand(tick=state.tick, joint_names=self.joint_names,
-                                              positions=targets))
+            self.command_pub.put(JointCommand(tick=self.stats["ticks"],
+                                              joint_names=self.joint_names, positions=targets))
         self._publish_gait_state(state, reference)
         self._publish_status()
 
@@ -311,6 +312,9 @@ class GaitDaemon(BusDaemon):
                 cancel = self.cancels.get_nowait()
             except queue.Empty:
                 break
+            running = self.plan.plan_id if self.plan is not None else ""
+            if cancel.plan_id and cancel.plan_id != running:
+                continue  # a cancel for another plan (SPEC 6.2.5)
             if self.exec_state == ExecutionState.EXECUTING and self.controller is not None:
                 kept = truncate_after_current_step(self.controller, self.step_index())
                 self.detail = f"cancelled ({cancel.reason}): stopping after step {kept - 1}"
@@ -368,14 +372,16 @@ class GaitDaemon(BusDaemon):
         return max(lifted, default=-1)
 
     def _publish_status(self) -> None:
-        now = time.monotonic()
-        if now - self._last_status < 1.0 / self.config.status_rate_hz:
-            return
-        self._last_status = now
         plan = self.plan
         index = self.step_index() if self.exec_state == ExecutionState.EXECUTING else (
             len(plan.footsteps) - 1 if plan is not None and self.exec_state ==
             ExecutionState.DONE else -1)
+        now = time.monotonic()
+        changed = (self.exec_state, index) != self._last_reported
+        if not changed and now - self._last_status < 1.0 / self.config.status_rate_hz:
+            return
+        self._last_status = now
+        self._last_reported = (self.exec_state, index)
         self.status_pub.put(ExecutionStatus(
             plan_id=plan.plan_id if plan is not None else "", state=self.exec_state,
             step_index=index, steps_total=len(plan.footsteps) if plan is not None else 0,
