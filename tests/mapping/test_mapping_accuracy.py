@@ -1,11 +1,15 @@
 """Issue 4 "Accuracy": stair-climbing-unknown seen from NAO's head camera with noise on.
 
-The depth frames come from an analytic ray caster (mapping_render.py) with the
-structured-light noise model, independent of the simulator; the camera pose is
-the Xtion optical frame of the NAO model standing at the scenario's start.
+Two depth sources, each run through the same tests:
+
+- ``sim``: the simulator's Xtion (``robot_sim.camera``: pybullet rendering,
+  lateral jitter, axial noise, disparity quantisation), camera pose from the
+  robot's kinematics (``robot_sim.estimator``), as ``stairs map`` does;
+- ``analytic``: an independent ray caster (mapping_render.py) with the
+  mapper's own noise model, camera pose by pinocchio forward kinematics.
 
 "Cells in view" are the cells whose true surface a noise-free ray of the camera
-hits (observed cells); the height error is measured on those within 2 m.
+hits (the observed cells); the height error is measured on those within 2 m.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from scipy import ndimage
 
 from protocol.mapfile import GridMap
 from protocol.scenario import Scenario, load_scenario
-from runtime.mapping import CameraIntrinsics, ElevationMapper, MappingConfig
+from runtime.mapping import CameraIntrinsics, CameraPose, ElevationMapper, MappingConfig
 
 SCENARIO = Path(__file__).resolve().parents[2] / "config" / "scenarios" / \
     "stair-climbing-unknown.toml"
@@ -37,19 +41,44 @@ class Built:
     distance: np.ndarray
 
 
-@pytest.fixture(scope="module")
-def built() -> Built:
-    scenario = load_scenario(SCENARIO)
+def sim_frames(scenario: Scenario) -> tuple[list[np.ndarray], np.ndarray, CameraIntrinsics,
+                                            CameraPose]:
+    """Ten noisy frames and one ideal frame from the simulator's camera."""
+    from robot_sim.camera import ScenarioCamera, XtionCamera
+    from robot_sim.estimator import head_camera_pose
+
+    sim_pose = head_camera_pose(scenario)
+    pose = CameraPose(sim_pose.rotation, sim_pose.position)
+    with ScenarioCamera(scenario, XtionCamera(seed=42)) as world:
+        frames = [world.capture(sim_pose, i / FPS).depth_mm for i in range(FRAMES)]
+        k = world.camera.intrinsics
+        world.camera = XtionCamera(noise=False)
+        ideal = world.capture(sim_pose).depth_mm
+    return frames, ideal, CameraIntrinsics(k.fx, k.fy, k.cx, k.cy, k.width, k.height), pose
+
+
+def analytic_frames(scenario: Scenario) -> tuple[list[np.ndarray], np.ndarray,
+                                                 CameraIntrinsics, CameraPose]:
+    """Ten noisy frames and one ideal frame from the independent ray caster."""
     x, y, yaw = scenario.start
     pose = nao_head_camera_pose(x, y, yaw)
     intr = CameraIntrinsics.xtion_vga()
-    mapper = ElevationMapper(MappingConfig(position_x=x, position_y=y))
     rng = np.random.default_rng(42)
-    for i in range(FRAMES):
-        depth = render_depth(scenario, intr, pose, rng)
+    frames = [render_depth(scenario, intr, pose, rng) for _ in range(FRAMES)]
+    return frames, render_depth(scenario, intr, pose), intr, pose
+
+
+@pytest.fixture(scope="module", params=["sim", "analytic"])
+def built(request: pytest.FixtureRequest) -> Built:
+    scenario = load_scenario(SCENARIO)
+    make = sim_frames if request.param == "sim" else analytic_frames
+    frames, ideal_depth, intr, pose = make(scenario)
+    x, y, _ = scenario.start
+    mapper = ElevationMapper(MappingConfig(position_x=x, position_y=y))
+    for i, depth in enumerate(frames):
         assert mapper.add_depth_frame(depth, intr, pose, i / FPS).accepted
     grid = mapper.grid_map()
-    ideal = mapper.project(render_depth(scenario, intr, pose), intr, pose)
+    ideal = mapper.project(ideal_depth, intr, pose)
     iy, ix = grid.cell_of(ideal.xyz[:, 0], ideal.xyz[:, 1])
     ny, nx = grid.shape
     on = (iy >= 0) & (iy < ny) & (ix >= 0) & (ix < nx)

@@ -73,7 +73,7 @@ def test_bad_frames_raise_naming_the_field_and_leave_the_map_untouched(make, fie
 def test_nan_pose_and_zero_intrinsics_are_refused_before_reaching_the_map() -> None:
     with pytest.raises(InputError, match="pose"):
         CameraPose.from_position_quaternion([0.0, math.nan, 0.5], [0, 0, 0, 1])
-    with pytest.raises(InputError, match="intrinsics.fx"):
+    with pytest.raises(InputError, match=r"intrinsics\.fx"):
         CameraIntrinsics(0.0, 500.0, 80.0, 60.0, 160, 120)
 
 
@@ -122,7 +122,7 @@ def test_robot_centric_map_follows_the_robot_and_keeps_what_it_saw() -> None:
     before = mapper.grid_map()
     assert mapper.follow(0.3, -0.2) == (30, -20)
     after = mapper.grid_map()
-    np.testing.assert_allclose(after.origin, before.origin + [0.3, -0.2], atol=1e-9)
+    np.testing.assert_allclose(after.origin, before.origin + np.array([0.3, -0.2]), atol=1e-9)
     for x, y in [(0.805, 0.105), (0.605, -0.195), (0.905, 0.255)]:  # cell centres
         assert after.height_at(x, y) == pytest.approx(before.height_at(x, y), abs=1e-6)
     assert np.isnan(after.height_at(1.255, 0.005))  # newly entered cells are unknown
