@@ -4,7 +4,9 @@ For each point, in order, in the cell it falls into:
 
 1. cell unknown (elevation or variance not finite): take the measurement
    (height, variance), horizontal variances = minimum, xy = 0;
-2. Mahalanobis distance ``|z - h| / sigma`` above the threshold:
+2. Mahalanobis distance ``|z - h| / sigma`` above the threshold (evaluated as
+   ``(z - h)^2 > threshold^2 sigma^2``: the same test without a square root on
+   the per-cell dependency chain):
    - cell fused within the last ``scanning_duration`` and the point is lower:
      ignore the point;
    - cell fused within the last ``scanning_duration`` and the point is higher:
@@ -78,6 +80,7 @@ def fuse_kernel(xyz: np.ndarray, point_variance: np.ndarray, data: np.ndarray,
     ny, nx = data.shape[1], data.shape[2]
     threshold, duration, alpha, multi_noise, min_hvar = (
         params[0], params[1], params[2], params[3], params[4])
+    threshold2 = threshold * threshold
     hits = 0
     for i in range(xyz.shape[0]):
         fx = (xyz[i, 0] - origin_x) / resolution
@@ -104,8 +107,8 @@ def fuse_kernel(xyz: np.ndarray, point_variance: np.ndarray, data: np.ndarray,
             data[HVAR_Y, by, bx] = min_hvar
             data[HVAR_XY, by, bx] = 0.0
             continue
-        distance = abs(z - h) / math.sqrt(v)
-        if distance > threshold:
+        dz = z - h
+        if dz * dz > threshold2 * v:  # Mahalanobis |z - h| / sigma > threshold, no sqrt
             recent = scan_time - data[TIME, by, bx] <= duration
             if recent and h > z:
                 pass  # lower point within the scan: ignored
@@ -200,8 +203,8 @@ def _fuse_round(layers: np.ndarray, cells: np.ndarray, z: np.ndarray, pv: np.nda
     v = layers[VARIANCE, cells]
     known = np.isfinite(h) & np.isfinite(v)
     with np.errstate(invalid="ignore", divide="ignore"):
-        distance = np.abs(z - h) / np.sqrt(v)
-        far = known & (distance > threshold)
+        dz = z - h
+        far = known & (dz * dz > (threshold * threshold) * v)
         recent = scan_time - layers[TIME, cells] <= config.scanning_duration
     replace = far & recent & ~(h > z)
     noise = far & ~recent

@@ -32,7 +32,7 @@ from protocol.mapfile import GridMap
 from protocol.messages import DepthFrame, ElevationMap
 from runtime.mapping.config import MappingConfig
 from runtime.mapping.fused import FusedMap, fuse_map
-from runtime.mapping.fusion import fuse_points, fuse_points_numpy, fusion_parameters
+from runtime.mapping.fusion import fuse_points, fuse_points_numpy
 from runtime.mapping.grid import HVAR_X, HVAR_XY, HVAR_Y, TIME, VARIANCE, RawMap, clean_numpy
 from runtime.mapping.projection import (
     CameraIntrinsics,
@@ -99,7 +99,7 @@ class ElevationMapper:
         self.counters = MapperCounters()
         self._initial_stamp: float | None = None
         self._last_stamp = -math.inf
-        self._params = fusion_parameters(self.config)
+        self._buffers: tuple[np.ndarray, np.ndarray] | None = None  # reused point buffers
 
     # -- time ---------------------------------------------------------------------------
     def _check_stamp(self, stamp: float) -> float:
@@ -146,12 +146,24 @@ class ElevationMapper:
     def project(self, depth: np.ndarray, intrinsics: CameraIntrinsics, pose: CameraPose,
                 orientation_covariance: npt.ArrayLike | None = None) -> MeasuredPoints:
         """Depth image -> map-frame points with height variances (no map change)."""
+        points = self._project(depth, intrinsics, pose, orientation_covariance)
+        return MeasuredPoints(points.xyz.copy(), points.variance.copy())
+
+    def _project(self, depth: np.ndarray, intrinsics: CameraIntrinsics, pose: CameraPose,
+                 orientation_covariance: npt.ArrayLike | None) -> MeasuredPoints:
+        """As :meth:`project`, but into buffers reused by the next frame (no allocation)."""
         if not isinstance(intrinsics, CameraIntrinsics):
             raise InputError("must be CameraIntrinsics", field="intrinsics")
         if not isinstance(pose, CameraPose):
             raise InputError("must be CameraPose", field="pose")
-        project = depth_to_points if self.backend == "jit" else depth_to_points_numpy
-        return project(depth, intrinsics, pose, self.config.sensor, orientation_covariance)
+        if self.backend == "numpy":
+            return depth_to_points_numpy(depth, intrinsics, pose, self.config.sensor,
+                                         orientation_covariance)
+        size = intrinsics.width * intrinsics.height
+        if self._buffers is None or self._buffers[1].shape[0] < size:
+            self._buffers = (np.empty((size, 3)), np.empty(size))
+        return depth_to_points(depth, intrinsics, pose, self.config.sensor,
+                               orientation_covariance, self._buffers)
 
     def add_depth_frame(self, depth: np.ndarray, intrinsics: CameraIntrinsics,
                         pose: CameraPose, stamp: float,
@@ -162,7 +174,7 @@ class ElevationMapper:
             self.counters.frames_dropped_stale += 1
             return FrameReport(False, f"stale: {stamp:.6f} s is older than the newest frame "
                                       f"{self._last_stamp:.6f} s")
-        points = self.project(depth, intrinsics, pose, orientation_covariance)
+        points = self._project(depth, intrinsics, pose, orientation_covariance)
         return self._fuse(points, pose.translation, stamp)
 
     def add_points(self, points: MeasuredPoints, sensor_position: npt.ArrayLike,

@@ -284,12 +284,20 @@ def project_kernel(depth: np.ndarray, fx: float, fy: float, cx: float, cy: float
 
 def depth_to_points(depth: np.ndarray, intrinsics: CameraIntrinsics, pose: CameraPose,
                     sensor: SensorConfig,
-                    orientation_covariance: npt.ArrayLike | None = None) -> MeasuredPoints:
-    """Project a uint16 depth image [mm] into map-frame points with height variances."""
+                    orientation_covariance: npt.ArrayLike | None = None,
+                    buffers: tuple[np.ndarray, np.ndarray] | None = None) -> MeasuredPoints:
+    """Project a uint16 depth image [mm] into map-frame points with height variances.
+
+    ``buffers`` (xyz (M, 3), variance (M,), M >= pixels) are reused when given:
+    a daemon then allocates nothing per frame. The result views into them.
+    """
     depth = check_depth_image(depth, intrinsics)
     cov = _orientation_covariance(orientation_covariance)
-    out_xyz = np.empty((depth.size, 3))
-    out_var = np.empty(depth.size)
+    if buffers is not None and buffers[1].shape[0] >= depth.size:
+        out_xyz, out_var = buffers
+    else:
+        out_xyz = np.empty((depth.size, 3))
+        out_var = np.empty(depth.size)
     n = project_kernel(depth, float(intrinsics.fx), float(intrinsics.fy),
                        float(intrinsics.cx), float(intrinsics.cy), pose.rotation,
                        pose.translation, cov, _sensor_array(sensor), out_xyz, out_var)
