@@ -26,20 +26,20 @@ from pathlib import Path
 if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
     sys.path.pop(0)
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from protocol.scenario import load_scenario  # noqa: E402
-from robot_sim.camera import ScenarioCamera, XtionCamera  # noqa: E402
-from robot_sim.estimator import head_camera_pose  # noqa: E402
-from runtime.mapping import (  # noqa: E402
+from protocol.scenario import load_scenario
+from robot_sim.camera import ScenarioCamera, XtionCamera
+from robot_sim.estimator import head_camera_pose
+from runtime.mapping import (
     CameraIntrinsics,
     CameraPose,
     ElevationMapper,
     MappingConfig,
     visibility_cleanup,
 )
-from runtime.mapping.fusion import fuse_points_python  # noqa: E402
-from runtime.mapping.projection import (  # noqa: E402
+from runtime.mapping.fusion import fuse_points_python
+from runtime.mapping.projection import (
     _orientation_covariance,
     _sensor_array,
     project_kernel,
