@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     intrinsics = CameraIntrinsics(k.fx, k.fy, k.cx, k.cy, k.width, k.height)
     cleanup_every = max(1, round(FRAME_RATE / config.visibility_cleanup_rate))
     started = time.perf_counter()
-    fuse_s = 0.0
+    fuse_ms: list[float] = []
     with ScenarioCamera(scenario, camera) as world:
         for i in range(args.frames):
             stamp = i / FRAME_RATE
@@ -97,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
             if config.enable_visibility_cleanup and (i + 1) % cleanup_every == 0:
                 mapper.apply_visibility_cleanup(visibility_cleanup(
                     mapper.visibility_snapshot(stamp)))
-            fuse_s += time.perf_counter() - tic
+            fuse_ms.append(1e3 * (time.perf_counter() - tic))
     grid = mapper.grid_map()
     known = int(np.isfinite(grid.elevation).sum())
     if not args.no_safe_zone:
@@ -106,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
     save_map(args.out, grid)
     ny, nx = grid.shape
     print(f"{args.out}: {nx} x {ny} cells of {grid.resolution} m, {args.frames} frames "
-          f"({k.width}x{k.height}) fused in {1e3 * fuse_s / args.frames:.1f} ms/frame, "
+          f"({k.width}x{k.height}) fused in {float(np.median(fuse_ms)):.1f} ms/frame "
+          f"(median), "
           f"{known} cells seen, {int(np.isfinite(grid.elevation).sum())} known with the "
           f"safe zone, {time.perf_counter() - started:.1f} s")
     return 0

@@ -14,7 +14,7 @@ Pure: arrays in, arrays out, time stamps as arguments. Modules:
 
 from runtime.mapping.config import MappingConfig, SafeZoneConfig, SensorConfig
 from runtime.mapping.fused import FusedMap, fuse_map
-from runtime.mapping.mapper import ElevationMapper, FrameReport, MapperCounters
+from runtime.mapping.mapper import ElevationMapper, FrameReport, MapperCounters, grid_map_of
 from runtime.mapping.projection import CameraIntrinsics, CameraPose, MeasuredPoints
 from runtime.mapping.safe_zone import apply_safe_zone
 from runtime.mapping.visibility import CleanupResult, VisibilitySnapshot, visibility_cleanup
@@ -34,5 +34,6 @@ __all__ = [
     "VisibilitySnapshot",
     "apply_safe_zone",
     "fuse_map",
+    "grid_map_of",
     "visibility_cleanup",
 ]

@@ -248,18 +248,17 @@ class ElevationMapper:
         return int(by.size)
 
     # -- outputs ------------------------------------------------------------------------
+    def snapshot(self) -> RawMap:
+        """A copy of the raw map (a few ms): fuse it with :func:`grid_map_of` off the lock."""
+        return self.raw.copy()
+
     def fused(self) -> FusedMap:
         """The deterministic map (h, h_min, h_max, variance) in logical order."""
         return fuse_map(self.raw)
 
     def grid_map(self, frame: str = "world") -> GridMap:
         """The deterministic map as a DESIGN 4.1 GridMap (min/max = the 95% bounds)."""
-        fused = self.fused()
-        return GridMap(elevation=fused.elevation.astype(np.float32),
-                       resolution=self.raw.resolution, origin=self.raw.origin.copy(),
-                       variance=fused.variance.astype(np.float32),
-                       min=fused.lower.astype(np.float32), max=fused.upper.astype(np.float32),
-                       frame=frame)
+        return grid_map_of(self.raw, frame)
 
     def raw_grid_map(self, frame: str = "world") -> GridMap:
         """The raw (unfused) estimate as a GridMap, without neighbourhood weighting."""
@@ -279,3 +278,16 @@ class ElevationMapper:
     def memory_bytes(self) -> int:
         """Memory of the raw map layers [bytes]."""
         return self.raw.nbytes
+
+
+def grid_map_of(raw: RawMap, frame: str = "world") -> GridMap:
+    """The deterministic map of a raw map (e.g. a :meth:`ElevationMapper.snapshot`) as a GridMap.
+
+    Fusion costs up to about 0.1 s on a full 4 m x 4 m map: a daemon takes the
+    snapshot under its lock and fuses outside it, so frames keep being fused.
+    """
+    fused = fuse_map(raw)
+    return GridMap(elevation=fused.elevation.astype(np.float32), resolution=raw.resolution,
+                   origin=raw.origin.copy(), variance=fused.variance.astype(np.float32),
+                   min=fused.lower.astype(np.float32), max=fused.upper.astype(np.float32),
+                   frame=frame)

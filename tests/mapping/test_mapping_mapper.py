@@ -178,3 +178,23 @@ def test_config_loads_with_defaults_units_and_bounds(tmp_path: Path) -> None:
         load_config(MappingConfig, None, ["motion=sideways"])
     with pytest.raises(ConfigError, match="max_variance"):
         load_config(MappingConfig, None, ["max_variance=1e-6"])
+
+
+def test_points_api_and_snapshot_fusion_match_the_frame_api() -> None:
+    from runtime.mapping import grid_map_of
+
+    pose = head_camera_pose(0.0, 0.0, 0.0)
+    depth = render_depth(WORLD, INTR, pose)
+    a, b = ElevationMapper(small_config()), ElevationMapper(small_config())
+    a.add_depth_frame(depth, INTR, pose, 0.0)
+    b.add_points(b.project(depth, INTR, pose), pose.translation, 0.0)
+    assert np.array_equal(a.raw.data, b.raw.data, equal_nan=True)
+    snap = a.snapshot()
+    a.add_depth_frame(depth, INTR, pose, 1.0)  # the live map moves on; the snapshot does not
+    np.testing.assert_array_equal(grid_map_of(snap).elevation, b.grid_map().elevation)
+    bad = b.project(depth, INTR, pose)
+    bad.xyz[3, 2] = math.nan
+    before = b.raw.data.copy()
+    with pytest.raises(InputError, match="points"):
+        b.add_points(bad, pose.translation, 2.0)
+    assert np.array_equal(b.raw.data, before, equal_nan=True)
