@@ -9,7 +9,8 @@ Typical use (the planner daemon wraps exactly this)::
     snapshot = mapper.visibility_snapshot(stamp_s)   # 1 Hz, cheap copy
     result = visibility_cleanup(snapshot)            # in a worker thread
     mapper.apply_visibility_cleanup(result)
-    grid = mapper.grid_map()                         # DESIGN 4.1 GridMap
+    grid = mapper.grid_map()                         # DESIGN 4.1 GridMap, or off the lock:
+    grid = grid_map_of(mapper.snapshot())            #   copy under it, fuse outside it
     grid = apply_safe_zone(grid, left, right, mapper.config.safe_zone)
 
 Bad input raises :class:`protocol.errors.InputError` naming the field before
