@@ -157,3 +157,21 @@ def test_bad_depth_images_are_refused() -> None:
         depth_to_points(np.zeros((8, 6), np.uint16), INTR, pose, SensorConfig())
     with pytest.raises(InputError, match="uint16"):
         depth_to_points(np.zeros((6, 8), np.float32), INTR, pose, SensorConfig())
+
+
+def test_uncompiled_kernel_is_the_same_algorithm() -> None:
+    """The benchmark's per-point Python baseline runs this very source uncompiled."""
+    from runtime.mapping.projection import _orientation_covariance, _sensor_array, project_kernel
+
+    rng = np.random.default_rng(4)
+    depth = rng.integers(0, 3000, (6, 8)).astype(np.uint16)
+    pose = CameraPose.looking_at([0.0, 0.0, 0.5], [1.0, 0.3, 0.0])
+    outs = []
+    for kernel in (project_kernel, project_kernel.py_func):
+        xyz, var = np.empty((48, 3)), np.empty(48)
+        n = kernel(depth, INTR.fx, INTR.fy, INTR.cx, INTR.cy, pose.rotation, pose.translation,
+                   _orientation_covariance(None), _sensor_array(SensorConfig()), xyz, var)
+        outs.append((xyz[:n], var[:n]))
+    assert outs[0][0].shape[0] > 20
+    np.testing.assert_allclose(outs[0][0], outs[1][0], rtol=1e-15)
+    np.testing.assert_allclose(outs[0][1], outs[1][1], rtol=1e-15)
