@@ -46,7 +46,7 @@ from protocol.plan_json import plan_from_document
 from runtime.config import param
 from runtime.daemons.base import BusDaemon
 from runtime.mapping.config import MappingConfig
-from runtime.mapping.mapper import ElevationMapper
+from runtime.mapping.mapper import ElevationMapper, grid_map_of
 from runtime.mapping.safe_zone import apply_safe_zone
 from runtime.mapping.visibility import visibility_cleanup
 from runtime.planning.cli import document
@@ -245,7 +245,8 @@ class PlannerDaemon(BusDaemon):
         if self.stats["frames_fused"] == 0:
             return None
         with self.map_lock:
-            return self.mapper.grid_map()
+            raw = self.mapper.snapshot()  # a copy; fusing it (up to 0.1 s) must not block frames
+        return grid_map_of(raw)
 
     # --- planning --------------------------------------------------------
     def _planning_loop(self) -> None:
