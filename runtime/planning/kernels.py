@@ -422,3 +422,75 @@ def grow_tree(rng: np.random.Generator, elevation: np.ndarray, ox: float, oy: fl
         if dist <= gr:
             return GROW_GOAL, i, count, new
     return GROW_LIMIT, i, count, -1
+
+
+@njit(cache=True)
+def check_batch(elevation: np.ndarray, ox: float, oy: float, res: float, support: np.ndarray,
+                swing_start: np.ndarray, offsets: np.ndarray, half_length: float,
+                half_width: float, flatness_tolerance: float, dz_max: float, clearance: float,
+                swing_tolerance: float, unknown_blocks: bool, h_min: float, h_max: float,
+                dh: float, blend: np.ndarray, c_start: np.ndarray, c_end: np.ndarray,
+                c_top: np.ndarray, blocks: np.ndarray, block_cells: int) -> np.ndarray:
+    """:func:`check_transition` for every primitive in ``offsets`` ([n, 3]) from one stance.
+
+    Returns [n, 6]: code, x, y, z, yaw, apex per primitive.
+    """
+    n = offsets.shape[0]
+    out = np.empty((n, 6))
+    c = math.cos(support[3])
+    s = math.sin(support[3])
+    for j in range(n):
+        x = support[0] + c * offsets[j, 0] - s * offsets[j, 1]
+        y = support[1] + s * offsets[j, 0] + c * offsets[j, 1]
+        yaw = support[3] + offsets[j, 2]
+        code, z, h = check_transition(elevation, ox, oy, res, support[2], swing_start, x, y,
+                                      yaw, half_length, half_width, flatness_tolerance, dz_max,
+                                      clearance, swing_tolerance, unknown_blocks, h_min, h_max,
+                                      dh, blend, c_start, c_end, c_top, blocks, block_cells)
+        out[j, 0] = code
+        out[j, 1] = x
+        out[j, 2] = y
+        out[j, 3] = z
+        out[j, 4] = yaw
+        out[j, 5] = h
+    return out
+
+
+@njit(cache=True)
+def foothold_hops(node_lo: np.ndarray, node_hi: np.ndarray, node_x: np.ndarray,
+                  node_y: np.ndarray, goal_nodes: np.ndarray, hop: float,
+                  dz_max: float) -> np.ndarray:
+    """Fewest hops from each node to a goal node (BFS; -1 when unreachable).
+
+    Nodes are map blocks that may hold a foothold centre, with the height interval
+    [lo, hi] of those centres; two nodes are linked when their centres are within
+    ``hop`` and their intervals allow |dz| <= dz_max. Every step of a plan adds one
+    foothold within one catalogue reach and dz_max of the previous one, so these
+    hops bound the steps from below.
+    """
+    n = node_x.shape[0]
+    hops = np.full(n, -1, dtype=np.int64)
+    queue = np.empty(n, dtype=np.int64)
+    head = 0
+    tail = 0
+    for g in goal_nodes:
+        hops[g] = 0
+        queue[tail] = g
+        tail += 1
+    hop2 = hop * hop
+    while head < tail:
+        a = queue[head]
+        head += 1
+        for b in range(n):
+            if hops[b] >= 0:
+                continue
+            dx = node_x[a] - node_x[b]
+            dy = node_y[a] - node_y[b]
+            if dx * dx + dy * dy > hop2:
+                continue
+            if node_lo[b] - node_hi[a] > dz_max + _EPS or node_lo[a] - node_hi[b] > dz_max + _EPS:
+                continue
+            hops[b] = hops[a] + 1
+            queue[tail] = b
+            tail += 1
+    return hops
