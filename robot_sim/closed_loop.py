@@ -125,7 +125,7 @@ def run_closed_loop(scenario: Scenario, plan: FootstepPlan | None = None, *,
             "t", "com", "zmp", "left_foot", "right_foot", "support", "com_measured",
             "left_measured", "right_measured", "tilt_deg")}
         while not controller.finished and sim.t < limit:
-            out = controller.tick(state.q)
+            out = controller.tick(state.q, state.imu_quaternion)
             state = sim.step_control(out.joint_targets)
             truth = sim.ground_truth()
             max_tilt = max(max_tilt, truth.torso_tilt_deg)

@@ -35,12 +35,10 @@ class ControllerParams:
                                 doc="(ours) time to lower the CoM to the MPC start height")
     settle_time: float = param(0.5, unit="s", ge=0.0,
                                doc="(ours) time after the plan's end before reporting done")
-    servo_gain: float = param(
-        1.0, ge=0.0, le=5.0,
-        doc="(ours) encoder feedback: command q_ik + gain (q_ik - q_measured), which divides "
-            "the position servos' sag under load by (1 + gain); 0 = pure open loop")
-    servo_boost_max: float = param(0.15, unit="rad", ge=0.0,
-                                   doc="(ours) largest correction the feedback may add")
+    foot_feedback: bool = param(
+        True, doc="(ours) hold each foot on the ground where it is estimated to be (yaw from "
+                  "IMU + encoders; pose at touch-down relative to the support foot from the "
+                  "encoders) and start each swing from there; False = open loop as planned")
 
 
 def _smooth(u: float) -> float:
@@ -90,6 +88,10 @@ class WalkingController:
         self._prepare_ticks = round(params.prepare_time / dt)
         self._done_after = self.generator.schedule.duration + params.settle_time
         self.last: TickOutput | None = None
+        self._foot_estimate = {"left": plan.start_left.copy(), "right": plan.start_right.copy()}
+        self._landed_index = {"left": -1, "right": -1}
+        self._lift_offset = {"left": np.zeros(4), "right": np.zeros(4)}
+        self._lifted = -1
 
     @property
     def walk_time(self) -> float:
@@ -102,12 +104,18 @@ class WalkingController:
         """Whether the plan is executed and the settle time passed."""
         return self.ticks > self._prepare_ticks and self.generator.time >= self._done_after
 
-    def tick(self, measured_joints: np.ndarray | None = None) -> TickOutput:
+    def tick(self, measured_joints: np.ndarray | None = None,
+             imu_quaternion: np.ndarray | None = None) -> TickOutput:
         """One control period: next references, IK, joint targets.
 
         Args:
-            measured_joints: Encoder angles [rad] (URDF joint order) for the
-                servo-sag feedback; None = open loop.
+            measured_joints: Encoder angles [rad] (URDF joint order).
+            imu_quaternion: Torso orientation (x, y, z, w) from the inertial unit.
+                Its yaw is used: integrating the 100 Hz gyro samples drifts by
+                degrees per step in simulation (the body vibrates between samples).
+
+        Without the sensors (or with ``foot_feedback`` off) the feet are
+        tracked open loop, exactly as planned.
         """
         self.ticks += 1
         if self.ticks <= self._prepare_ticks:
@@ -118,15 +126,15 @@ class WalkingController:
             phase = "prepare"
         else:
             reference = self.generator.tick()
-            com, left, right = reference.com, reference.left_foot, reference.right_foot
+            com = reference.com
+            measured = None
+            if (self.params.foot_feedback and measured_joints is not None
+                    and imu_quaternion is not None):
+                measured = self._measure_feet(np.asarray(measured_joints, dtype=np.float64),
+                                              np.asarray(imu_quaternion, dtype=np.float64))
+            left, right = self._foot_targets(reference, measured)
             phase = "done" if self.finished else "walk"
         targets = self.ik.solve(com, left, right)
-        if measured_joints is not None and self.params.servo_gain > 0.0:
-            measured = np.asarray(measured_joints, dtype=np.float64)
-            if measured.shape == targets.shape and np.all(np.isfinite(measured)):
-                boost = self.params.servo_gain * (targets - measured)
-                limit = self.params.servo_boost_max
-                targets = targets + np.clip(boost, -limit, limit)
         if not np.all(np.isfinite(targets)):  # never command NaN: hold the last targets
             targets = (self.last.joint_targets if self.last is not None
                        else self.ik.joint_positions())
@@ -135,3 +143,82 @@ class WalkingController:
                                left_target=np.asarray(left).copy(),
                                right_target=np.asarray(right).copy())
         return self.last
+
+    def _measure_feet(self, joints: np.ndarray, quaternion: np.ndarray
+                      ) -> dict[str, np.ndarray]:
+        """Each sole relative to the torso, in world orientation: (dx, dy, dz, yaw)."""
+        torso = _quaternion_matrix(quaternion)
+        out = {}
+        for side, (position, rotation) in self.ik.relative_sole_poses(joints).items():
+            out[side] = np.array([*(torso @ position), _yaw(torso @ rotation)])
+        return out
+
+    def _foot_targets(self, reference: GaitReference,
+                      measured: dict[str, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
+        """IK targets of the soles.
+
+        A foot on the ground is held where it is estimated to be: its yaw from
+        the IMU and encoders, and, at touch-down, its pose relative to the
+        support foot from the encoders (so the legs never fight each other in
+        double support). The swing foot follows the planned path, starting from
+        its estimate and blending linearly in s into the exact planned pose.
+        """
+        schedule = self.generator.schedule
+        swing = schedule.active_swing(reference.t)
+        planned = {"left": reference.left_foot, "right": reference.right_foot}
+        estimate = self._foot_estimate
+        # Estimates change only at lift-off and touch-down: following the measurement
+        # every tick would integrate the servos' tracking error into a drift.
+        for side in ("left", "right"):
+            if swing is not None and swing.side == side:
+                continue
+            index = self._swing_index(side, reference.t)
+            if index == self._landed_index[side]:
+                continue
+            self._landed_index[side] = index  # touch-down of this foot
+            anchor = "right" if side == "left" else "left"
+            estimate[side] = planned[side].copy()
+            if measured is not None:
+                estimate[anchor][3] = measured[anchor][3]
+                estimate[side][:3] = estimate[anchor][:3] + measured[side][:3] - \
+                    measured[anchor][:3]
+                estimate[side][3] = measured[side][3]
+        out = {}
+        for side in ("left", "right"):
+            if swing is not None and swing.side == side:
+                if self._lifted != swing.index:  # lift-off: re-read the support foot's yaw
+                    self._lifted = swing.index
+                    support = "right" if side == "left" else "left"
+                    if measured is not None:
+                        estimate[support][3] = measured[support][3]
+                    offset = estimate[side] - swing.start
+                    offset[3] = math.remainder(float(offset[3]), 2 * math.pi)
+                    self._lift_offset[side] = offset
+                s = (reference.t - swing.t_lift) / (swing.t_land - swing.t_lift)
+                out[side] = planned[side] + (1.0 - s) * self._lift_offset[side]
+            else:
+                out[side] = estimate[side].copy()
+        return out["left"], out["right"]
+
+    def _swing_index(self, side: str, t: float) -> int:
+        done = [s.index for s in self.generator.schedule.swings
+                if s.side == side and s.t_land <= t]
+        return done[-1] if done else -1
+
+
+def _rz(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _yaw(rotation: np.ndarray) -> float:
+    return math.atan2(float(rotation[1, 0]), float(rotation[0, 0]))
+
+
+def _quaternion_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion (x, y, z, w)."""
+    x, y, z, w = q / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from protocol.errors import ConfigError
 from runtime.config import param
 
+PEAK_SPEED_FACTOR = 3.75  # peak of the swing path's speed x (t_SS / distance): 1.875 / (1/2)
 _TICK_TOLERANCE = 1e-9  # [s] slack when checking durations against the control period
 
 
@@ -34,6 +35,26 @@ class TimingParams:
         0.48, unit="s", gt=0.0,
         doc="(ours) double support that brings the ZMP back to the final stance midpoint")
     control_period: float = param(0.01, unit="s", gt=0.0, doc="MPC + IK period (NAO: 100 Hz)")
+    max_swing_speed: float = param(
+        0.6, unit="m/s", ge=0.0,
+        doc="(ours) peak sole speed allowed on the shared swing path; a step whose swing would "
+            "be faster gets a longer single support (0 = always t_SS, as in the thesis). The "
+            "path moves the foot horizontally in the middle half of the swing, so its peak "
+            "speed is 3.75 d / t_SS: a 20 cm swing in 0.30 s needs 3.4x NAO's hip pitch speed")
+
+    def single_support_for(self, distance: float, rise: float) -> float:
+        """Single-support time [s] for a swing of ``distance`` [m] that rises ``rise`` [m].
+
+        At least t_SS; longer (whole control periods) when the swing path's peak
+        horizontal or vertical speed would exceed ``max_swing_speed``.
+        """
+        duration = self.single_support
+        if self.max_swing_speed > 0.0:
+            needed = PEAK_SPEED_FACTOR * max(distance, rise) / self.max_swing_speed
+            if needed > duration:
+                ticks = math.ceil(needed / self.control_period - 1e-9)
+                duration = ticks * self.control_period
+        return duration
 
     @property
     def step_duration(self) -> float:

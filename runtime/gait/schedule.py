@@ -6,7 +6,8 @@ The timeline of a plan with footsteps f_1..f_n (thesis Ch. 4.4.1, Fig. 4.3/4.5):
   first support foot;
 - for each footstep j: single support (t_SS) on the other foot while foot j
   swings along runtime.swing.swing_path with s = t / t_SS, then double
-  support (t_DS) while the box slides linearly to the next support foot;
+  support (t_DS) while the box slides linearly to the next support foot
+  (a long swing gets a longer single support, TimingParams.max_swing_speed);
 - after the last footstep, the final double support slides the box to the
   final stance midpoint, and it stays there.
 
@@ -23,7 +24,7 @@ import numpy as np
 
 from runtime.gait.params import TimingParams
 from runtime.gait.plan import FootstepPlan
-from runtime.swing import swing_path, swing_velocity
+from runtime.swing import apex_height, swing_path, swing_velocity
 
 DOUBLE, LEFT, RIGHT = 0, 1, 2  # support codes (DESIGN 4.3 `support`)
 
@@ -78,13 +79,16 @@ class GaitSchedule:
         for j, step in enumerate(steps):
             support_side = _other(step.side)
             support_pose = feet[support_side]
-            add(t, t + timing.single_support, support_pose, support_pose,
+            start = feet[step.side]
+            distance = float(np.linalg.norm(step.pose[:2] - start[:2]))
+            rise = apex_height(start, step.pose, step.swing_height) - min(start[2], step.pose[2])
+            single = timing.single_support_for(distance, rise)
+            add(t, t + single, support_pose, support_pose,
                 LEFT if support_side == "left" else RIGHT)
-            self.swings.append(Swing(index=j, side=step.side, t_lift=t,
-                                     t_land=t + timing.single_support,
-                                     start=feet[step.side].copy(), end=step.pose.copy(),
+            self.swings.append(Swing(index=j, side=step.side, t_lift=t, t_land=t + single,
+                                     start=start.copy(), end=step.pose.copy(),
                                      apex=step.swing_height))
-            t += timing.single_support
+            t += single
             feet[step.side] = step.pose.copy()
             if j + 1 < len(steps):
                 target = feet[_other(steps[j + 1].side)]

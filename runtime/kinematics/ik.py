@@ -108,6 +108,7 @@ class WholeBodyIk:
         self.dt = control_period
         self.model = pin.buildModelFromUrdf(params.urdf, pin.JointModelFreeFlyer())
         self.data = self.model.createData()
+        self._scratch = self.model.createData()
         self.joint_names, self.mimic = urdf_joint_order(params.urdf)
         m = self.model
         self._iq = np.array([m.joints[m.getJointId(n)].idx_q for n in self.joint_names])
@@ -166,6 +167,20 @@ class WholeBodyIk:
         """(x, y, z, yaw) of a sole in the controller's own (commanded) configuration."""
         placement = self.data.oMf[self.frame[side]]
         return np.array([*placement.translation, yaw_of(placement.rotation)])
+
+    def torso_yaw(self) -> float:
+        """Heading of the torso [rad] in the commanded configuration."""
+        return yaw_of(self.data.oMf[self.torso_frame].rotation)
+
+    def relative_sole_poses(self, joint_positions: np.ndarray
+                            ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """(position, rotation) of each sole in the torso frame for joint angles (URDF order)."""
+        q = pin.neutral(self.model)
+        q[self._iq] = joint_positions
+        data = self._scratch
+        pin.framesForwardKinematics(self.model, data, q)
+        return {side: (np.array(data.oMf[fid].translation), np.array(data.oMf[fid].rotation))
+                for side, fid in self.frame.items()}
 
     def com(self) -> np.ndarray:
         """Whole-body CoM [m] of the commanded configuration."""
