@@ -141,3 +141,11 @@ def head_camera_pose(scenario: Scenario, q: np.ndarray | None = None) -> CameraP
     odometry = LegOdometry.at_start(scenario, q)
     level = np.array([0.0, 0.0, math.sin(scenario.start[2] / 2), math.cos(scenario.start[2] / 2)])
     return odometry.update(q, level, {"left": 1.0, "right": 1.0})
+
+
+def matrix_quaternion(rotation: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of a rotation matrix."""
+    quat = pin.Quaternion(np.asarray(rotation, dtype=np.float64)).coeffs()  # x, y, z, w
+    out = np.array(quat, dtype=np.float64)
+    out /= np.linalg.norm(out)
+    return out if out[3] >= 0.0 else -out

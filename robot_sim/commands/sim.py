@@ -1,0 +1,57 @@
+"""The simulator on the bus: ``stairs sim serve --scenario FILE --clock live|lockstep``.
+
+``serve`` runs the sim daemon (:mod:`robot_sim.daemon`) until SIGTERM/SIGINT:
+a NAO standing at the scenario's start, publishing RobotState at 100 Hz and
+DepthFrame at the camera rate, applying JointCommands. ``--config`` reads a
+TOML (``config/sim.toml``), ``--set key=value`` overrides one setting (e.g.
+``--set camera.resolution=qvga``); ``--scenario``, ``--clock`` and ``--gui``
+are shortcuts for the settings of the same name. Bad input is a one-line error
+(exit 2) before anything starts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+from runtime.config import load_config
+from runtime.service import setup_logging
+
+
+def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
+    """Declare ``stairs sim serve`` (other subcommands plug in next to it)."""
+    sub = parser.add_subparsers(dest="sim_command", required=True, parser_class=type(parser))
+    serve = sub.add_parser("serve", help="run the simulated NAO + Xtion on the bus")
+    serve.add_argument("--scenario", help="scenario TOML (DESIGN 4.2)")
+    serve.add_argument("--clock", choices=("live", "lockstep"),
+                       help="live: paced to wall time; lockstep: one period per JointCommand")
+    serve.add_argument("--config", help="sim daemon TOML (default: built-in defaults)")
+    serve.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override one setting (repeatable), e.g. --set camera.rate_hz=15")
+    serve.add_argument("--gui", action="store_true", help="open pybullet's GUI (needs a display)")
+
+
+def _serve(args: argparse.Namespace) -> int:
+    from robot_sim.daemon import SimDaemon, SimDaemonConfig
+
+    overrides = list(args.set)
+    if args.scenario:
+        overrides.append(f"scenario={json.dumps(os.path.abspath(args.scenario))}")
+    if args.clock:
+        overrides.append(f'clock="{args.clock}"')
+    if args.gui:
+        overrides.append("gui=true")
+    config = load_config(SimDaemonConfig, args.config, overrides)
+    base_dir = os.path.dirname(os.path.abspath(args.config)) if args.config else ""
+    daemon = SimDaemon(config, base_dir=base_dir)  # loads the scenario: errors before start
+    setup_logging(config.log_level)
+    return int(daemon.run())
+
+
+COMMANDS = {"serve": _serve}
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the chosen ``stairs sim`` subcommand; return the exit code."""
+    return COMMANDS[args.sim_command](args)

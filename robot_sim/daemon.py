@@ -1,0 +1,326 @@
+"""The sim daemon: a simulated NAO and Xtion on the bus, where the real drivers would be.
+
+Publishes ``RobotState`` every control period (100 Hz) and ``DepthFrame`` at the
+camera rate on the keys of ``protocol.keys.Keys``; applies each ``JointCommand``.
+
+Clocks:
+
+* ``live``: one control period per 10 ms of wall time; the newest command is
+  applied each period (missing commands hold the last targets). Frames are
+  rendered in a child process (:mod:`robot_sim.render_worker`) so the physics
+  loop never waits; a frame that falls due while the renderer is still busy is
+  skipped and counted (``camera_skipped``): on a CPU the frame rate is what
+  software GL manages.
+* ``lockstep``: exactly one control period per JointCommand, in arrival order;
+  deterministic, as fast as the CPU allows. Camera frames fall due on the
+  simulated clock, and the loop waits for each one. While no command arrives
+  the current state is re-sent every ``lockstep_resend_s`` so a controller
+  that joins late can start.
+
+The published base pose and camera pose come from the robot's own estimate
+(:mod:`robot_sim.estimator`: kinematics, IMU, leg odometry). The image itself
+is rendered from where the simulated head really is: that is the world, not a
+measurement. After a fall the daemon publishes ``fallen`` and stops stepping
+(it keeps re-sending the final state until stopped).
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import os
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from protocol import DepthFrame, Envelope, JointCommand, RobotState
+from protocol.scenario import Scenario, load_scenario
+from robot_sim import model
+from robot_sim.camera import RESOLUTIONS, CameraPose, XtionCamera
+from robot_sim.estimator import LegOdometry, matrix_quaternion
+from robot_sim.nao import NaoSim, SimParams
+from robot_sim.nao import RobotState as SimState
+from robot_sim.render_worker import RenderRequest, RenderWorker
+from runtime.config import param
+from runtime.daemons.base import BusDaemon
+from runtime.service import BusConfig
+
+CONTACT_FORCE = 5.0  # [N] a foot whose FSRs carry this much is on the ground
+MAX_QUEUED_COMMANDS = 10_000  # lockstep backlog bound (a runaway sender is dropped, counted)
+MAX_LATE_S = 0.1  # [s] live clock: further behind than this, give up catching up
+RENDER_TIMEOUT_S = 60.0  # [s] lockstep: longest wait for one frame
+
+
+@dataclass
+class CameraConfig:
+    """The simulated Xtion."""
+
+    enabled: bool = param(True, doc="publish depth frames")
+    resolution: str = param("vga", choices=tuple(RESOLUTIONS))
+    rate_hz: float = param(30.0, unit="Hz", gt=0.0, le=60.0, doc="frame rate (sim clock)")
+    seed: int = param(0, ge=0, doc="noise seed (frames are reproducible in lockstep)")
+    noise: bool = param(True, doc="structured-light noise model on")
+    egl: bool = param(True, doc="use pybullet's EGL renderer where it loads")
+    only_when_subscribed: bool = param(True, doc="skip rendering while nobody listens")
+
+
+@dataclass
+class SimDaemonConfig:
+    """Configuration of ``stairs sim serve`` (``config/sim.toml``)."""
+
+    log_level: str = param("INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    scenario: str = param("", doc="scenario TOML (DESIGN 4.2); required")
+    clock: str = param("live", choices=("live", "lockstep"))
+    gui: bool = param(False, doc="pybullet GUI window (needs a display)")
+    lockstep_resend_s: float = param(0.2, unit="s", gt=0.0,
+                                     doc="lockstep: re-send the state this often while idle")
+    physics: SimParams = field(default_factory=SimParams)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    bus: BusConfig = field(default_factory=lambda: BusConfig(listen=("tcp/127.0.0.1:7449",)))
+
+
+def resolve_scenario(path: str, base_dir: str = "") -> Scenario:
+    """Load the scenario (relative paths: the working directory, then the config's folder)."""
+    if not path:
+        from protocol.errors import ConfigError
+
+        raise ConfigError("missing: give --scenario FILE or scenario = ... in the config",
+                          field="scenario")
+    if not os.path.isabs(path) and not os.path.exists(path) and base_dir:
+        candidate = os.path.join(base_dir, path)
+        if os.path.exists(candidate):
+            path = candidate
+    return load_scenario(path)
+
+
+def _unit(quat: np.ndarray) -> np.ndarray:
+    out = np.asarray(quat, dtype=np.float64)
+    return out / np.linalg.norm(out)
+
+
+class SimDaemon(BusDaemon):
+    """NAO + Xtion simulator serving the bus."""
+
+    def __init__(self, config: SimDaemonConfig, base_dir: str = "", **kwargs: Any) -> None:
+        """Validate the scenario before anything opens (a bad file is a one-line error)."""
+        super().__init__("sim", config.bus, base_dir=base_dir, **kwargs)
+        self.config = config
+        self.scenario = resolve_scenario(config.scenario, base_dir)
+        self.sim: NaoSim | None = None
+        self.tick = 0  # control periods stepped since spawn
+        self._commands: collections.deque[JointCommand] = collections.deque()
+        self._command_lock = threading.Condition()
+        self._latest_command: JointCommand | None = None
+        self._targets = model.STAND_POSTURE.copy()
+        self._name_index = {name: i for i, name in enumerate(model.JOINT_NAMES)}
+        self._count: collections.Counter[str] = collections.Counter()
+        self._next_frame_t = 0.0
+        self._deadline = 0.0
+        self._last_sent = 0.0
+        self._fall_reported = False
+        self.state: SimState | None = None
+        self.worker: RenderWorker | None = None
+        self._frame_id = 0
+        self._pending: dict[int, tuple[CameraPose, int]] = {}
+
+    # -- set-up -------------------------------------------------------------------------
+
+    def setup_bus(self) -> None:
+        """Spawn the robot, declare publishers and the command subscription."""
+        cam = self.config.camera
+        self.sim = NaoSim(self.scenario, self.config.physics, gui=self.config.gui)
+        self.odometry = LegOdometry.at_start(self.scenario)
+        self.camera = XtionCamera(resolution=cam.resolution, seed=cam.seed, noise=cam.noise,
+                                  use_egl=cam.egl)
+        if cam.enabled:
+            self.worker = RenderWorker(self.scenario, self.camera)
+        b = self.b
+        self.state_pub = b.publisher(self.keys.robot_state, RobotState, express=True)
+        self.depth_pub = b.publisher(self.keys.depth, DepthFrame)
+        b.subscribe(self.keys.joint_command, JointCommand, self._on_command)
+        self.state = self.sim.read_state()
+        self.odometry.update(self.state.q, self.state.imu_quaternion, self.state.foot_force)
+        self._publish_state()
+        self._deadline = time.monotonic()
+        self.state_word = f"running ({self.config.clock})"
+        self.log.info("scenario %s, clock %s, camera %s", self.scenario.name, self.config.clock,
+                      f"{cam.resolution} at {cam.rate_hz} Hz" if cam.enabled else "off")
+
+    def teardown_bus(self) -> None:
+        """Stop the renderer, close the physics client."""
+        if self.worker is not None:
+            self.worker.close()
+        if self.sim is not None:
+            self.sim.close()
+
+    def counters(self) -> dict[str, int]:
+        """Heartbeat counters: ticks, commands, frames, skips, overruns, drops."""
+        out = super().counters()
+        out.update(self._count)
+        out["ticks"] = self.tick
+        return out
+
+    # -- commands -----------------------------------------------------------------------
+
+    def _on_command(self, _envelope: Envelope, command: JointCommand) -> None:
+        with self._command_lock:
+            if self.config.clock == "lockstep":
+                if len(self._commands) >= MAX_QUEUED_COMMANDS:
+                    self._count["commands_dropped"] += 1
+                    return
+                self._commands.append(command)
+            else:
+                self._latest_command = command
+            self._command_lock.notify()
+
+    def _apply(self, command: JointCommand) -> None:
+        self._count["commands"] += 1
+        for name, value in zip(command.joint_names, command.positions, strict=True):
+            index = self._name_index.get(name)
+            if index is None:
+                self._count["unknown_joints"] += 1
+                if self._count["unknown_joints"] == 1:
+                    self.log.warning("JointCommand names an unknown joint %r (ignored)", name)
+                continue
+            if math.isfinite(float(value)):
+                self._targets[index] = float(value)
+        # one motor drives both HipYawPitch joints: the left one's value wins
+        for slave, (master, _, _) in model.MIMIC_JOINTS.items():
+            self._targets[self._name_index[slave]] = self._targets[self._name_index[master]]
+
+    # -- main loop ----------------------------------------------------------------------
+
+    def step(self) -> None:
+        """One iteration: a control period (or a wait for a command in lockstep)."""
+        assert self.sim is not None
+        if self.sim.fall is not None:
+            self._report_fall()
+            self.stop_event.wait(self.config.lockstep_resend_s)
+            self._publish_state()
+            return
+        if self.config.clock == "lockstep":
+            self._step_lockstep()
+        else:
+            self._step_live()
+
+    def _step_lockstep(self) -> None:
+        with self._command_lock:
+            if not self._commands:
+                self._command_lock.wait(self.config.lockstep_resend_s)
+            command = self._commands.popleft() if self._commands else None
+        if command is None:
+            self._publish_state()  # nobody drives the clock yet: repeat the present
+            return
+        self._apply(command)
+        self._advance()
+
+    def _step_live(self) -> None:
+        period = self.config.physics.control_period
+        with self._command_lock:
+            command, self._latest_command = self._latest_command, None
+        if command is not None:
+            self._apply(command)
+        self._advance()
+        self._deadline += period
+        late = time.monotonic() - self._deadline
+        if late > MAX_LATE_S:
+            self._count["overruns"] += 1
+            self._deadline = time.monotonic()
+        elif late < 0.0:
+            self.stop_event.wait(-late)
+
+    def _advance(self) -> None:
+        assert self.sim is not None
+        self.state = self.sim.step_control(self._targets)
+        self.tick += 1
+        self.odometry.update(self.state.q, self.state.imu_quaternion, self.state.foot_force)
+        self._publish_state()
+        if self.sim.fall is not None:
+            self._report_fall()
+            return
+        self._maybe_capture()
+
+    def _report_fall(self) -> None:
+        assert self.sim is not None and self.sim.fall is not None
+        if not self._fall_reported:
+            self._fall_reported = True
+            self.state_word = "fallen"
+            self.log.warning("NAO fell at t = %.2f s: %s; stepping stopped", self.sim.fall.t,
+                             self.sim.fall.reason)
+
+    def _maybe_capture(self) -> None:
+        assert self.sim is not None
+        cam = self.config.camera
+        if self.worker is None:
+            return
+        self._collect_frame(0.0)
+        if self.sim.t + 1e-9 < self._next_frame_t:
+            return
+        interval = 1.0 / cam.rate_hz
+        self._next_frame_t += interval
+        if self._next_frame_t <= self.sim.t:  # fell behind: skip the missed frames
+            missed = math.floor((self.sim.t - self._next_frame_t) / interval) + 1
+            self._count["camera_skipped"] += missed
+            self._next_frame_t += missed * interval
+        if cam.only_when_subscribed and not self._depth_wanted():
+            self._count["camera_unwatched"] += 1
+            return
+        if self.worker.busy:  # live: the renderer is still on the previous frame
+            self._count["camera_skipped"] += 1
+            return
+        truth = self.sim.ground_truth()  # where the robot really is: what the lens sees
+        self._frame_id += 1
+        self._pending[self._frame_id] = (self.odometry.camera, time.time_ns())
+        self.worker.request(RenderRequest(
+            frame_id=self._frame_id, base_position=truth.torso.position,
+            base_quaternion=matrix_quaternion(truth.torso.rotation), q=self.state_q(),
+            camera_position=truth.camera.position, camera_rotation=truth.camera.rotation))
+        if self.config.clock == "lockstep":
+            self._collect_frame(RENDER_TIMEOUT_S)  # deterministic: the frame belongs here
+
+    def state_q(self) -> np.ndarray:
+        """Joint angles of the present state."""
+        assert self.state is not None
+        return np.asarray(self.state.q, dtype=np.float64)
+
+    def _collect_frame(self, timeout: float) -> None:
+        assert self.worker is not None
+        result = self.worker.poll(timeout)
+        if result is None:
+            return
+        frame_id, depth = result
+        estimate, stamp = self._pending.pop(frame_id)
+        k = self.camera.intrinsics
+        # the pose published is what the robot believes (kinematics + IMU + leg odometry)
+        self.depth_pub.put(DepthFrame(
+            width=k.width, height=k.height, fx=k.fx, fy=k.fy, cx=k.cx, cy=k.cy,
+            depth=depth, camera_position=estimate.position.copy(),
+            camera_orientation=matrix_quaternion(estimate.rotation), capture_stamp_ns=stamp))
+        self._count["camera_frames"] += 1
+
+    def _depth_wanted(self) -> bool:
+        try:
+            return bool(self.depth_pub._publisher.matching_status.matching)
+        except Exception:  # no matching status in this zenoh: always render
+            return True
+
+    def _publish_state(self) -> None:
+        state = self.state
+        if state is None:
+            return
+        torso = self.odometry.torso
+        left, right = state.foot_force["left"], state.foot_force["right"]
+        self.state_pub.put(RobotState(
+            tick=self.tick, joint_names=list(model.JOINT_NAMES),
+            joint_positions=state.q, joint_velocities=state.dq,
+            base_position=torso.position.copy(),
+            base_orientation=matrix_quaternion(torso.rotation),
+            imu_orientation=_unit(state.imu_quaternion),
+            imu_angular_velocity=state.gyro, imu_linear_acceleration=state.accelerometer,
+            left_fsr=state.fsr_left, right_fsr=state.fsr_right,
+            left_contact=bool(left > CONTACT_FORCE), right_contact=bool(right > CONTACT_FORCE),
+            fallen=state.fallen))
+        self._last_sent = time.monotonic()

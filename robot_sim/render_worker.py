@@ -1,0 +1,127 @@
+"""Depth rendering in a child process, so the physics loop never waits for a frame.
+
+A software-GL frame takes longer than a 10 ms control period, and pybullet
+holds the GIL (and its EGL context is bound to one thread), so the live clock
+renders in a separate process: it keeps a mirror of the world (the scenario's
+terrain and a kinematic copy of NAO, posed each frame as the simulated robot
+really stands) and returns noisy Xtion frames. The mirror never steps physics.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import multiprocessing.connection
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pybullet as pb
+
+from protocol.scenario import Scenario
+from robot_sim import model
+from robot_sim.camera import CameraPose, XtionCamera, prepare_rendering
+from robot_sim.world import build_world
+
+
+@dataclass(frozen=True)
+class RenderRequest:
+    """Where the robot really is at capture time, and where its lens is."""
+
+    frame_id: int
+    base_position: np.ndarray  # [m] torso link frame, world
+    base_quaternion: np.ndarray  # (x, y, z, w)
+    q: np.ndarray  # [rad] joint angles, JOINT_NAMES order
+    camera_position: np.ndarray  # [m] optical frame, world
+    camera_rotation: np.ndarray  # world from optical frame
+
+
+class MirrorWorld:
+    """The terrain plus a posable NAO in a private client, for rendering only."""
+
+    def __init__(self, scenario: Scenario, camera: XtionCamera) -> None:
+        """Connect, prepare rendering (before any body), build terrain and robot."""
+        self.camera = camera
+        self.client = pb.connect(pb.DIRECT)
+        prepare_rendering(self.client, camera.use_egl)
+        build_world(self.client, scenario)
+        self.body = pb.loadURDF(str(model.URDF_PATH), useFixedBase=True,
+                                physicsClientId=self.client)
+        index = {pb.getJointInfo(self.body, i, physicsClientId=self.client)[1].decode(): i
+                 for i in range(pb.getNumJoints(self.body, physicsClientId=self.client))}
+        self.joint_ids = [index[name] for name in model.JOINT_NAMES]
+        dyn = pb.getDynamicsInfo(self.body, -1, physicsClientId=self.client)
+        self._inertial = (dyn[3], dyn[4])
+
+    def render(self, request: RenderRequest) -> np.ndarray:
+        """Pose the mirror robot and return the noisy depth image (uint16 mm)."""
+        pos, quat = pb.multiplyTransforms(request.base_position.tolist(),
+                                          request.base_quaternion.tolist(), *self._inertial)
+        pb.resetBasePositionAndOrientation(self.body, pos, quat, physicsClientId=self.client)
+        for jid, value in zip(self.joint_ids, request.q, strict=True):
+            pb.resetJointState(self.body, jid, float(value), physicsClientId=self.client)
+        pose = CameraPose(request.camera_position, request.camera_rotation)
+        return self.camera.capture(self.client, pose).depth_mm
+
+    def close(self) -> None:
+        """Disconnect."""
+        pb.disconnect(physicsClientId=self.client)
+
+
+def _worker_main(conn: multiprocessing.connection.Connection, scenario: Scenario,
+                 camera: XtionCamera) -> None:
+    world = MirrorWorld(scenario, camera)
+    try:
+        conn.send(("ready", None))
+        while True:
+            request = conn.recv()
+            if request is None:
+                break
+            conn.send((request.frame_id, world.render(request)))
+    except (EOFError, KeyboardInterrupt, BrokenPipeError):
+        pass
+    finally:
+        world.close()
+
+
+class RenderWorker:
+    """A child process that renders frames on request (one in flight at a time)."""
+
+    def __init__(self, scenario: Scenario, camera: XtionCamera, start_timeout: float = 60.0
+                 ) -> None:
+        """Start the child and wait until its world is built."""
+        context = mp.get_context("spawn")
+        self._conn, child = context.Pipe()
+        self.process = context.Process(target=_worker_main, args=(child, scenario, camera),
+                                       name="sim-render", daemon=True)
+        self.process.start()
+        child.close()
+        if not self._conn.poll(start_timeout):
+            self.close()
+            raise RuntimeError("render worker did not start")
+        self._conn.recv()
+        self.busy = False
+
+    def request(self, request: RenderRequest) -> None:
+        """Ask for one frame (call only when not busy)."""
+        self._conn.send(request)
+        self.busy = True
+
+    def poll(self, timeout: float = 0.0) -> tuple[int, np.ndarray] | None:
+        """The finished frame (frame_id, depth) if one is ready within ``timeout`` [s]."""
+        if not self.busy or not self._conn.poll(timeout):
+            return None
+        result: Any = self._conn.recv()
+        self.busy = False
+        return int(result[0]), result[1]
+
+    def close(self) -> None:
+        """Stop the child (it exits on the sentinel; terminated if it does not)."""
+        try:
+            self._conn.send(None)
+        except (OSError, BrokenPipeError):
+            pass
+        self.process.join(2.0)
+        if self.process.is_alive():
+            self.process.terminate()
+            self.process.join(2.0)
+        self._conn.close()
