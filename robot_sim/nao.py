@@ -56,6 +56,10 @@ class SimParams:
     position_gain: float = param(0.3, gt=0.0, le=1.0,
                                  doc="pybullet motor position gain (servo stiffness)")
     velocity_gain: float = param(1.0, ge=0.0, le=2.0, doc="pybullet motor velocity gain")
+    effort_scale: float = param(
+        1.0, gt=0.0, le=4.0,
+        doc="motor torque limit as a multiple of the URDF effort (NAO's documented values; "
+            "leg motors stall at 2.6-3.6x that: motor stall torque x gear ratio, reference A2)")
     settle_time: float = param(1.0, unit="s", ge=0.0,
                                doc="time the robot holds its stance after spawn")
     spawn_clearance: float = param(0.001, unit="m", ge=0.0,
@@ -244,7 +248,7 @@ class NaoSim:
         for i, jid in enumerate(self.joint_ids):
             pb.setJointMotorControl2(
                 self.body, jid, pb.POSITION_CONTROL, targetPosition=float(target[i]),
-                targetVelocity=0.0, force=float(model.JOINT_EFFORT_LIMIT[i]),
+                targetVelocity=0.0, force=float(model.JOINT_EFFORT_LIMIT[i] * p.effort_scale),
                 maxVelocity=float(model.JOINT_VELOCITY_LIMIT[i]),
                 positionGain=p.position_gain, velocityGain=p.velocity_gain,
                 physicsClientId=self.client)
