@@ -23,7 +23,7 @@ import numpy as np
 
 from protocol.scenario import Scenario, load_scenario
 from robot_sim.nao import NaoSim, SimParams
-from runtime.gait.controller import ControllerParams, WalkingController
+from runtime.gait.controller import ControllerParams, WalkingController, simulated_nao_params
 from runtime.gait.plan import FootstepPlan, plan_from_steps
 from runtime.gait.plot import plot_gait
 from runtime.kinematics.ik import WholeBodyIk
@@ -106,8 +106,11 @@ def run_closed_loop(scenario: Scenario, plan: FootstepPlan | None = None, *,
                     params: ControllerParams | None = None,
                     sim_params: SimParams | None = None,
                     max_time: float | None = None) -> ClosedLoopResult:
-    """Spawn NAO in ``scenario`` and execute ``plan`` (default: the scenario's footsteps)."""
-    params = params or ControllerParams()
+    """Spawn NAO in ``scenario`` and execute ``plan`` (default: the scenario's footsteps).
+
+    ``params`` default: :func:`runtime.gait.controller.simulated_nao_params`.
+    """
+    params = params or simulated_nao_params()
     with NaoSim(scenario, sim_params) as sim:
         state = sim.read_state()
         if plan is None:

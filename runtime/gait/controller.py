@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from runtime.config import param
+from runtime.config import load_config, param
 from runtime.gait.generator import GaitGenerator, GaitReference
 from runtime.gait.params import GaitParams
 from runtime.gait.plan import FootstepPlan
@@ -39,6 +39,21 @@ class ControllerParams:
         True, doc="(ours) hold each foot on the ground where it is estimated to be (yaw from "
                   "IMU + encoders; pose at touch-down relative to the support foot from the "
                   "encoders) and start each swing from there; False = open loop as planned")
+
+
+SIMULATED_NAO = ("gait.mpc.omega=6.14", "gait.mpc.zmp_height_target=stance-mean")
+"""Overrides (``--set`` syntax) for the simulated NAO (robot_sim), found in closed loop.
+
+omega = 6.68 1/s (thesis) puts the CoM 0.22 m above the ZMP: the simulated NAO
+then needs its knees near 2 rad and falls within a few steps; 6.14 1/s (0.26 m)
+walks. ``stance-mean`` keeps the CoM lower while the trailing foot is still on
+the lower step, which a 4 cm riser needs (NAO's leg is 0.20 m from hip to ankle).
+"""
+
+
+def simulated_nao_params(overrides: tuple[str, ...] = ()) -> ControllerParams:
+    """Controller parameters for the simulated NAO: thesis defaults + :data:`SIMULATED_NAO`."""
+    return load_config(ControllerParams, None, (*SIMULATED_NAO, *overrides))
 
 
 def _smooth(u: float) -> float:

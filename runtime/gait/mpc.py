@@ -137,16 +137,21 @@ class VariableHeightMpc:
         solver.settings.verbose = False
         return solver
 
-    def qp_vectors(self, centres: np.ndarray) -> list[tuple[np.ndarray, np.ndarray,
-                                                            np.ndarray, np.ndarray]]:
-        """(c, b, h_l, h_u) of each axis' QP for box centres [N, 3] at t_k + i delta."""
+    def qp_vectors(self, centres: np.ndarray, targets: np.ndarray | None = None
+                   ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        """(c, b, h_l, h_u) of each axis' QP for box centres [N, 3] at t_k + i delta.
+
+        ``targets`` [N, 3] are where the cost pulls the ZMP (default: the centres).
+        """
         s = self.state.values
         omega = self.params.omega
+        if targets is None:
+            targets = centres
         out = []
         for axis in range(AXES):
             c, cd, z = s[axis]
             f = centres[:, axis]
-            cost = self._cost_gain @ (z - f)
+            cost = self._cost_gain @ (z - targets[:, axis])
             b = c + cd / omega - z
             if axis == 2:
                 b -= self.params.com_height
@@ -158,13 +163,14 @@ class VariableHeightMpc:
         """(P, G, [A_x, A_y, A_z]): the constant matrices of the three QPs."""
         return self._p, self._g, self._a
 
-    def solve(self, t: float, centres: np.ndarray) -> np.ndarray:
+    def solve(self, t: float, centres: np.ndarray,
+              targets: np.ndarray | None = None) -> np.ndarray:
         """Solve the three QPs at plan time ``t`` [s]; returns the inputs [3, N] [m/s].
 
         On a failed QP the previous solution shifted to ``t`` is returned and
         the failure counted.
         """
-        vectors = self.qp_vectors(centres)
+        vectors = self.qp_vectors(centres, targets)
         solution = np.empty((AXES, self.n))
         ok = True
         status_text = "solved"
@@ -210,9 +216,10 @@ class VariableHeightMpc:
         if np.all(np.isfinite(new)):
             self.state.values = new
 
-    def step(self, t: float, centres: np.ndarray) -> np.ndarray:
+    def step(self, t: float, centres: np.ndarray,
+             targets: np.ndarray | None = None) -> np.ndarray:
         """Algorithm 2: solve at ``t``, apply the first input for one period; returns it [3]."""
-        solution = self.solve(t, centres)
+        solution = self.solve(t, centres, targets)
         u = solution[:, 0].copy()
         self.integrate(u)
         return u

@@ -36,7 +36,7 @@ class TimingParams:
         doc="(ours) double support that brings the ZMP back to the final stance midpoint")
     control_period: float = param(0.01, unit="s", gt=0.0, doc="MPC + IK period (NAO: 100 Hz)")
     max_swing_speed: float = param(
-        0.6, unit="m/s", ge=0.0,
+        0.5, unit="m/s", ge=0.0,
         doc="(ours) peak sole speed allowed on the shared swing path; a step whose swing would "
             "be faster gets a longer single support (0 = always t_SS, as in the thesis). The "
             "path moves the foot horizontally in the middle half of the swing, so its peak "
@@ -89,9 +89,15 @@ class MpcParams:
         0.0, unit="m", ge=0.0, doc="(ours) Delta x_c of (4.19): largest expected CoM offset "
                                    "from the support foot centre")
     zmp_weight: float = param(
-        100.0, unit="1/s^2", ge=0.0,
+        30.0, unit="1/s^2", ge=0.0,
         doc="(ours) beta: weight of the ZMP-to-footstep-centre term against the ZMP "
             "velocities in the cost (Ch. 4.5)")
+    zmp_height_target: str = param(
+        "support", choices=("support", "stance-mean"),
+        doc="what the cost pulls the ZMP height to: the support footstep's height (thesis, "
+            "Ch. 4.5) or (ours) the mean height of the two footholds, inside the same box: "
+            "the CoM then stays lower while the other foot is on a lower step, which a "
+            "short-legged robot's trailing leg needs to reach it")
     solver_eps: float = param(1e-6, gt=0.0, doc="piqp eps_abs = eps_rel")
     solver_max_iter: int = param(100, ge=1)
 
@@ -124,7 +130,7 @@ class SwingParams:
     """Swing feet; the path itself is runtime.swing.swing_path."""
 
     default_apex: float = param(
-        0.03, unit="m", gt=0.0, le=0.2,
+        0.02, unit="m", gt=0.0, le=0.2,
         doc="(ours) apex above the higher foothold for footsteps without swing_height "
             "(hand-written scenario steps); the planner's h_min..h_max otherwise")
 

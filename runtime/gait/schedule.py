@@ -59,7 +59,14 @@ class GaitSchedule:
         c1s: list[np.ndarray] = []
         supports: list[int] = []
 
-        def add(t0: float, t1: float, c0: np.ndarray, c1: np.ndarray, support: int) -> None:
+        z0s: list[float] = []
+        z1s: list[float] = []
+
+        def add(t0: float, t1: float, c0: np.ndarray, c1: np.ndarray, support: int,
+                z_target: tuple[float, float] | None = None) -> None:
+            # z_target: ZMP height the cost pulls to, for the "stance-mean" mode
+            z0s.append(float(c0[2]) if z_target is None else z_target[0])
+            z1s.append(float(c1[2]) if z_target is None else z_target[1])
             t0s.append(t0)
             t1s.append(t1)
             c0s.append(np.asarray(c0[:3], dtype=np.float64))
@@ -74,7 +81,8 @@ class GaitSchedule:
         steps = plan.footsteps
         if steps:
             first_support = feet[_other(steps[0].side)]
-            add(t, t + timing.first_double_support, midpoint(), first_support, DOUBLE)
+            add(t, t + timing.first_double_support, midpoint(), first_support, DOUBLE,
+                (float(midpoint()[2]), float(midpoint()[2])))
             t += timing.first_double_support
         for j, step in enumerate(steps):
             support_side = _other(step.side)
@@ -84,7 +92,9 @@ class GaitSchedule:
             rise = apex_height(start, step.pose, step.swing_height) - min(start[2], step.pose[2])
             single = timing.single_support_for(distance, rise)
             add(t, t + single, support_pose, support_pose,
-                LEFT if support_side == "left" else RIGHT)
+                LEFT if support_side == "left" else RIGHT,
+                (0.5 * float(support_pose[2] + start[2]),
+                 0.5 * float(support_pose[2] + step.pose[2])))
             self.swings.append(Swing(index=j, side=step.side, t_lift=t, t_land=t + single,
                                      start=start.copy(), end=step.pose.copy(),
                                      apex=step.swing_height))
@@ -92,10 +102,13 @@ class GaitSchedule:
             feet[step.side] = step.pose.copy()
             if j + 1 < len(steps):
                 target = feet[_other(steps[j + 1].side)]
-                add(t, t + timing.double_support, support_pose, target, DOUBLE)
+                mean = 0.5 * float(support_pose[2] + step.pose[2])
+                add(t, t + timing.double_support, support_pose, target, DOUBLE, (mean, mean))
                 t += timing.double_support
             else:
-                add(t, t + timing.final_double_support, support_pose, midpoint(), DOUBLE)
+                mean = 0.5 * float(support_pose[2] + step.pose[2])
+                add(t, t + timing.final_double_support, support_pose, midpoint(), DOUBLE,
+                    (mean, mean))
                 t += timing.final_double_support
         if not t0s:  # no footsteps: stand on the midpoint
             add(0.0, 0.0, midpoint(), midpoint(), DOUBLE)
@@ -105,21 +118,31 @@ class GaitSchedule:
         self._c0 = np.asarray(c0s)
         self._c1 = np.asarray(c1s)
         self._support = np.asarray(supports, dtype=np.int64)
+        self._z0 = np.asarray(z0s)
+        self._z1 = np.asarray(z1s)
         self._swings_by_side = {
             side: [s for s in self.swings if s.side == side] for side in ("left", "right")}
         self._lift_times = {side: [s.t_lift for s in swings]
                             for side, swings in self._swings_by_side.items()}
 
-    def zmp_centres(self, times: np.ndarray) -> np.ndarray:
-        """Box centres [len(times), 3] at the given plan times [s] (Fig. 4.5)."""
-        times = np.asarray(times, dtype=np.float64)
+    def _segment(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         idx = np.searchsorted(self._t1, times, side="right")
         idx = np.minimum(idx, len(self._t1) - 1)
         span = self._t1[idx] - self._t0[idx]
         alpha = np.where(span > 0.0, (times - self._t0[idx]) / np.where(span > 0, span, 1.0),
                          1.0)
-        alpha = np.clip(alpha, 0.0, 1.0)[:, None]
-        return self._c0[idx] + alpha * (self._c1[idx] - self._c0[idx])
+        return idx, np.clip(alpha, 0.0, 1.0)
+
+    def zmp_centres(self, times: np.ndarray) -> np.ndarray:
+        """Box centres [len(times), 3] at the given plan times [s] (Fig. 4.5)."""
+        idx, alpha = self._segment(np.asarray(times, dtype=np.float64))
+        return self._c0[idx] + alpha[:, None] * (self._c1[idx] - self._c0[idx])
+
+    def stance_mean_heights(self, times: np.ndarray) -> np.ndarray:
+        """Mean height [m] of the two footholds in use (the swing foot's lift-off height
+        sliding to its landing height over the single support), at the given times."""
+        idx, alpha = self._segment(np.asarray(times, dtype=np.float64))
+        return self._z0[idx] + alpha * (self._z1[idx] - self._z0[idx])
 
     def support(self, t: float) -> int:
         """Support code at plan time ``t``: 0 double, 1 left, 2 right."""

@@ -46,7 +46,9 @@ class KinematicsParams:
     urdf: str = param(DEFAULT_URDF, doc="URDF shared with the simulator")
     foot_weight: float = param(10.0, gt=0.0, doc="(ours) weight of each sole pose task")
     com_weight: float = param(3.0, gt=0.0, doc="(ours) weight of the CoM task")
-    torso_weight: float = param(0.3, gt=0.0, doc="(ours) weight of the torso orientation")
+    torso_weight: float = param(
+        0.05, gt=0.0, doc="(ours) weight of the torso orientation: low, so the torso may give "
+                          "way where NAO's ankle and hip roll ranges run out")
     damping: float = param(1e-3, gt=0.0, doc="(ours) DLS damping lambda^2")
     iterations: int = param(2, ge=1, le=20, doc="(ours) Gauss-Newton iterations per tick")
     limit_margin: float = param(0.01, unit="rad", ge=0.0,
