@@ -13,9 +13,11 @@ Clocks:
   software GL manages.
 * ``lockstep``: exactly one control period per JointCommand, in arrival order;
   deterministic, as fast as the CPU allows. Camera frames fall due on the
-  simulated clock, and the loop waits for each one. While no command arrives
-  the current state is re-sent every ``lockstep_resend_s`` so a controller
-  that joins late can start.
+  simulated clock, and the loop waits for each one. Until the first command
+  arrives the current state is re-sent every ``lockstep_resend_s`` so a
+  controller that joins late can start; once commands flow, only after
+  ``lockstep_idle_resend_s`` of silence (a re-sent state may draw a second
+  command for the same tick, so this is kept rare).
 
 The published base pose and camera pose come from the robot's own estimate
 (:mod:`robot_sim.estimator`: kinematics, IMU, leg odometry). The image itself
@@ -37,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from protocol import DepthFrame, Envelope, JointCommand, RobotState
+from protocol.errors import ConfigError
 from protocol.scenario import Scenario, load_scenario
 from robot_sim import model
 from robot_sim.camera import RESOLUTIONS, CameraPose, XtionCamera
@@ -76,7 +79,11 @@ class SimDaemonConfig:
     clock: str = param("live", choices=("live", "lockstep"))
     gui: bool = param(False, doc="pybullet GUI window (needs a display)")
     lockstep_resend_s: float = param(0.2, unit="s", gt=0.0,
-                                     doc="lockstep: re-send the state this often while idle")
+                                     doc="lockstep: re-send the state this often before "
+                                         "the first command")
+    lockstep_idle_resend_s: float = param(2.0, unit="s", gt=0.0,
+                                          doc="lockstep: re-send after this much silence "
+                                              "once commands flow")
     physics: SimParams = field(default_factory=SimParams)
     camera: CameraConfig = field(default_factory=CameraConfig)
     bus: BusConfig = field(default_factory=lambda: BusConfig(listen=("tcp/127.0.0.1:7449",)))
@@ -85,8 +92,6 @@ class SimDaemonConfig:
 def resolve_scenario(path: str, base_dir: str = "") -> Scenario:
     """Load the scenario (relative paths: the working directory, then the config's folder)."""
     if not path:
-        from protocol.errors import ConfigError
-
         raise ConfigError("missing: give --scenario FILE or scenario = ... in the config",
                           field="scenario")
     if not os.path.isabs(path) and not os.path.exists(path) and base_dir:
@@ -108,6 +113,8 @@ class SimDaemon(BusDaemon):
         """Validate the scenario before anything opens (a bad file is a one-line error)."""
         super().__init__("sim", config.bus, base_dir=base_dir, **kwargs)
         self.config = config
+        if config.gui and not os.environ.get("DISPLAY"):
+            raise ConfigError("needs a display (DISPLAY is not set)", field="gui")
         self.scenario = resolve_scenario(config.scenario, base_dir)
         self.sim: NaoSim | None = None
         self.tick = 0  # control periods stepped since spawn
@@ -212,7 +219,9 @@ class SimDaemon(BusDaemon):
                 self._command_lock.wait(self.config.lockstep_resend_s)
             command = self._commands.popleft() if self._commands else None
         if command is None:
-            self._publish_state()  # nobody drives the clock yet: repeat the present
+            idle = time.monotonic() - self._last_sent
+            if self._count["commands"] == 0 or idle >= self.config.lockstep_idle_resend_s:
+                self._publish_state()  # nobody drives the clock: repeat the present
             return
         self._apply(command)
         self._advance()
