@@ -80,12 +80,11 @@ class GaitGenerator:
     def tick(self) -> GaitReference:
         """One control period: MPC step from t_k, then the reference at t_{k+1}."""
         t = self.time
-        times = t + self.mpc.offsets
-        centres = self.schedule.zmp_centres(times)
+        centres = self.schedule.zmp_centres(t + self.mpc.box_offsets)
         targets = None
         if self.params.mpc.zmp_height_target == "stance-mean":
-            targets = centres.copy()
-            targets[:, 2] = self.schedule.stance_mean_heights(times)
+            targets = centres[1:].copy()
+            targets[:, 2] = self.schedule.stance_mean_heights(t + self.mpc.offsets)
         self.mpc.step(t, centres, targets)
         self.tick_index += 1
         return self.reference()

@@ -7,12 +7,16 @@ the input the ZMP velocity, piecewise constant over ``delta`` (4.13):
                       + (0, 0, 1) zd  [+ (0, -g, 0) on the z axis].
 
 Each control period (10 ms) the QP over the N inputs of the horizon starting
-*now* is solved: the prediction grid is t_k + i delta, i = 1..N, anchored at
-the current control instant (not at a fixed 60 ms grid), so the box centres
-are sampled from the footstep timeline at exactly those instants and the
+*now* is solved. Phase between the 10 ms control period and the 60 ms
+sampling: the prediction grid is t_k + i delta, i = 1..N, anchored at the
+current control instant (not at a fixed 60 ms grid), so the box centres are
+sampled from the footstep timeline at exactly those instants and the
 stability constraints (4.22)/(4.23), which assume N uniform intervals from
-t_k, hold as written. The first input is applied over one control period and
-(4.13) integrated exactly over it (matrix exponential), Algorithm 2.
+t_k, hold as written; and since only 10 ms of the first input is applied, the
+box is also imposed at t_k + 10 ms (one extra row), so the ZMP the robot
+actually gets never trails the sliding box of the double support. The first
+input is applied over one control period and (4.13) integrated exactly over
+it (matrix exponential), Algorithm 2.
 
 The rotation of (4.18) is dropped as on NAO (Ch. 4.6), so the three axes are
 independent QPs of N variables each: cost (Ch. 4.5)
@@ -108,10 +112,15 @@ class VariableHeightMpc:
         self.delta = delta
         self.offsets = delta * np.arange(1, n + 1)  # [s] prediction instants after t_k
         lower = np.tril(np.ones((n, n)))
-        self._g = np.asfortranarray(delta * lower)  # predicted ZMP = z_k + G U
+        prediction = delta * lower  # predicted ZMP at t_k + i delta = z_k + (delta L) U
+        # one more box row at t_k + control_period, where the first input is applied
+        first = np.zeros((1, n))
+        first[0, 0] = control_period
+        self._g = np.asfortranarray(np.vstack([first, prediction]))
+        self.box_offsets = np.concatenate([[control_period], self.offsets])  # [s]
         beta = params.zmp_weight
-        self._p = np.asfortranarray(2.0 * (np.eye(n) + beta * self._g.T @ self._g))
-        self._cost_gain = 2.0 * beta * self._g.T  # c = gain @ (z_k - f)
+        self._p = np.asfortranarray(2.0 * (np.eye(n) + beta * prediction.T @ prediction))
+        self._cost_gain = 2.0 * beta * prediction.T  # c = gain @ (z_k - f)
         decay = np.exp(-omega * delta * np.arange(n))
         periodic = (1.0 - np.exp(-delta * omega)) / (omega * (1.0 - np.exp(-n * delta * omega)))
         truncated = (1.0 - np.exp(-delta * omega)) / omega
@@ -139,14 +148,18 @@ class VariableHeightMpc:
 
     def qp_vectors(self, centres: np.ndarray, targets: np.ndarray | None = None
                    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-        """(c, b, h_l, h_u) of each axis' QP for box centres [N, 3] at t_k + i delta.
+        """(c, b, h_l, h_u) of each axis' QP.
 
-        ``targets`` [N, 3] are where the cost pulls the ZMP (default: the centres).
+        Args:
+            centres: Box centres [N + 1, 3] at :attr:`box_offsets` after t_k (the
+                end of this control period, then t_k + i delta, i = 1..N).
+            targets: Where the cost pulls the ZMP at t_k + i delta [N, 3]
+                (default: the box centres there).
         """
         s = self.state.values
         omega = self.params.omega
         if targets is None:
-            targets = centres
+            targets = centres[1:]
         out = []
         for axis in range(AXES):
             c, cd, z = s[axis]

@@ -139,8 +139,11 @@ class GaitSchedule:
         return self._c0[idx] + alpha[:, None] * (self._c1[idx] - self._c0[idx])
 
     def stance_mean_heights(self, times: np.ndarray) -> np.ndarray:
-        """Mean height [m] of the two footholds in use (the swing foot's lift-off height
-        sliding to its landing height over the single support), at the given times."""
+        """Mean height [m] of the two footholds in use, at the given times.
+
+        Over a single support the swing foot's height slides from its lift-off
+        to its landing height.
+        """
         idx, alpha = self._segment(np.asarray(times, dtype=np.float64))
         return self._z0[idx] + alpha * (self._z1[idx] - self._z0[idx])
 

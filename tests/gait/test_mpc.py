@@ -1,0 +1,124 @@
+"""The variable-height CoM IS-MPC alone (thesis Ch. 4): model, constraints, behaviour."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from runtime.gait.generator import GaitGenerator, run_offline
+from runtime.gait.mpc import VariableHeightMpc, discretise
+from runtime.gait.params import GaitParams, MpcParams
+from tests.gait.conftest import flat_plan, stairs_plan
+
+PARAMS = GaitParams()
+
+
+def test_exact_discretisation_matches_numerical_integration():
+    omega, g, dt = 6.68, 9.81, 0.01
+    ad, bd, dz = discretise(omega, g, dt)
+    state = np.array([0.02, -0.1, 0.01])
+    u = 0.3
+
+    def rhs(_t, s):
+        return [s[1], omega**2 * (s[0] - s[2]) - g, u]
+
+    ref = solve_ivp(rhs, (0.0, dt), state, rtol=1e-12, atol=1e-12).y[:, -1]
+    assert np.allclose(ad @ state + bd * u + dz, ref, atol=1e-10)
+
+
+def test_zmp_stays_in_the_box_and_com_settles_on_flat_ground():
+    plan = flat_plan(n=10, step=0.08)
+    traj = run_offline(plan, PARAMS)
+    assert traj.failures == 0
+    assert np.all(np.isfinite(traj.com)) and np.all(np.isfinite(traj.zmp))
+    gen = GaitGenerator(plan, PARAMS)
+    centres = gen.schedule.zmp_centres(traj.t)
+    half = np.asarray(PARAMS.mpc.shrunk_box()) / 2
+    # (4.18) holds at every 10 ms control instant, not only at the 60 ms samples
+    assert np.all(np.abs(traj.zmp - centres) <= half + 1e-6)
+    final_mid = 0.5 * (plan.final_poses()[0][:3] + plan.final_poses()[1][:3])
+    assert np.allclose(traj.com[-1, :2], final_mid[:2], atol=5e-3)
+    assert traj.com[-1, 2] == pytest.approx(PARAMS.mpc.com_height, abs=2e-3)
+    # the CoM actually walks: it passes every footstep's x
+    assert traj.com[:, 0].max() > 0.95 * final_mid[0]
+
+
+def test_com_and_zmp_climb_with_the_stairs():
+    traj = run_offline(stairs_plan(riser=0.04), PARAMS)
+    assert traj.failures == 0
+    assert traj.zmp[0, 2] == pytest.approx(0.0, abs=1e-6)
+    assert traj.zmp[-1, 2] == pytest.approx(0.04, abs=2e-3)  # on the upper step
+    assert traj.com[-1, 2] == pytest.approx(0.04 + PARAMS.mpc.com_height, abs=3e-3)
+    assert np.all(np.diff(traj.com[:, 2]) > -1e-3)  # no dip while climbing
+
+
+def test_stance_mean_target_keeps_the_com_lower_while_a_foot_is_below():
+    mean = dataclasses.replace(PARAMS, mpc=dataclasses.replace(
+        PARAMS.mpc, zmp_height_target="stance-mean"))
+    plan = stairs_plan(riser=0.04)
+    support = run_offline(plan, PARAMS)
+    stance = run_offline(plan, mean)
+    assert stance.failures == 0
+    # single support on the upper step while the right foot is still on the floor
+    swing = GaitGenerator(plan, PARAMS).schedule.swings[3]
+    during = (support.t > swing.t_lift) & (support.t < 0.5 * (swing.t_lift + swing.t_land))
+    lower = support.com[during, 2] - stance.com[during, 2]
+    assert np.all(lower > 2e-3) and np.mean(lower) > 5e-3
+    half_z = PARAMS.mpc.box_z / 2
+    assert np.all(stance.zmp[during, 2] >= 0.04 - half_z - 1e-6)  # still inside the box
+    assert stance.com[-1, 2] == pytest.approx(support.com[-1, 2], abs=2e-3)
+
+
+def test_failed_qp_is_counted_and_the_shifted_solution_keeps_commands_finite():
+    gen = GaitGenerator(flat_plan(n=4), PARAMS)
+    for _ in range(30):
+        gen.tick()
+    before = gen.mpc.last_solution.copy()
+    # kick the model state far outside what the box and stability constraint allow
+    gen.mpc.state.values[1, 1] = 50.0  # [m/s] lateral CoM velocity
+    ref = gen.tick()
+    assert gen.mpc.stats.failures >= 1
+    assert np.all(np.isfinite(ref.com)) and np.all(np.isfinite(ref.zmp))
+    # the input applied is the previous solution's next sample
+    shifted = gen.mpc.shifted_solution(gen.time - gen.dt)
+    assert np.allclose(shifted[:, : PARAMS.mpc.horizon_steps - 1], before[:, 1:]) or \
+        np.allclose(shifted, before)
+    for _ in range(200):
+        ref = gen.tick()
+        assert np.all(np.isfinite(ref.com))
+
+
+def test_stability_constraint_holds_at_every_solution():
+    mpc_params = MpcParams()
+    plan = flat_plan(n=6, step=0.06)
+    gen = GaitGenerator(plan, PARAMS)
+    omega = mpc_params.omega
+    for _ in range(150):
+        t = gen.time
+        centres = gen.schedule.zmp_centres(t + gen.mpc.box_offsets)
+        state = gen.mpc.state.values.copy()
+        u = gen.mpc.solve(t, centres)
+        p, g, a = gen.mpc.qp_matrices()
+        for axis in range(2):  # (4.22)
+            c, cd, z = state[axis]
+            assert float((a[axis] @ u[axis])[0]) == pytest.approx(c + cd / omega - z, abs=1e-5)
+        c, cd, z = state[2]  # (4.23)
+        assert float((a[2] @ u[2])[0]) == pytest.approx(
+            c + cd / omega - z - mpc_params.com_height, abs=1e-5)
+        gen.mpc.integrate(u[:, 0])
+        gen.tick_index += 1
+
+
+def test_shrunk_box_follows_equation_4_19():
+    p = MpcParams(box_x=0.05, box_z=0.05, com_height_min=0.2, com_offset_max=0.01)
+    dx, dy, dz = p.shrunk_box()
+    assert dx == pytest.approx(0.05 * (1 - 0.05 / 0.4) - 0.05 / 0.2 * 0.01)
+    assert dz == 0.05
+
+
+def test_mpc_rejects_an_empty_box():
+    from protocol.errors import ConfigError
+    with pytest.raises(ConfigError, match="box"):
+        VariableHeightMpc(MpcParams(box_x=0.01, box_z=0.1, com_height_min=0.05), 0.01,
+                          np.zeros((3, 3)))
