@@ -26,6 +26,96 @@ from runtime.planning.feasibility import StepChecker
 from runtime.planning.model import Goal, Tree
 from runtime.planning.rrt import GrowthOutcome, steps_lower_bound
 
+
+def foothold_cells(checker: StepChecker) -> tuple[np.ndarray, float]:
+    """Map cells that may hold a foothold centre, and the erosion radius rho [m].
+
+    A foot centred anywhere in a cell covers every cell whose centre is within
+    rho of that cell's centre: if those are unknown or differ by more than the
+    R2 band, no foothold centre lies in the cell (a superset of the real ones).
+    """
+    res = checker.res
+    elevation = checker.elevation
+    tolerance = checker.config.feasibility.flatness_tolerance
+    rho = checker.half_width - res * math.sqrt(0.5)
+    r_cells = max(0, math.floor(rho / res))
+    yy, xx = np.mgrid[-r_cells:r_cells + 1, -r_cells:r_cells + 1]
+    disk = (xx * xx + yy * yy) * res * res <= rho * rho + 1e-12
+    unknown = ~np.isfinite(elevation)
+    hi = ndimage.maximum_filter(np.where(unknown, np.inf, elevation), footprint=disk,
+                                mode="constant", cval=np.inf)
+    lo = ndimage.minimum_filter(np.where(unknown, -np.inf, elevation), footprint=disk,
+                                mode="constant", cval=-np.inf)
+    valid = np.isfinite(hi) & np.isfinite(lo) & (hi - lo <= 2.0 * tolerance + 1e-9)
+    return valid, rho
+
+
+def coarse_cells(elevation: np.ndarray, valid: np.ndarray,
+                 block: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Blocks of ``block`` cells: any valid cell, and the height interval of the valid ones."""
+    ny, nx = elevation.shape
+    b = block
+    nby, nbx = -(-ny // b), -(-nx // b)
+    pad_valid = np.zeros((nby * b, nbx * b), dtype=bool)
+    pad_valid[:ny, :nx] = valid
+    pad_z = np.zeros((nby * b, nbx * b))
+    pad_z[:ny, :nx] = np.where(valid, elevation, 0.0)
+    tiles_valid = pad_valid.reshape(nby, b, nbx, b)
+    tiles_z = pad_z.reshape(nby, b, nbx, b)
+    lo = np.where(tiles_valid, tiles_z, np.inf).min(axis=(1, 3))
+    hi = np.where(tiles_valid, tiles_z, -np.inf).max(axis=(1, 3))
+    return np.asarray(tiles_valid.any(axis=(1, 3))), lo, hi
+
+
+class LatticeBound:
+    """Exact steps-to-go of the relaxed problem without R3 and the other foot.
+
+    Footholds chain by catalogue primitives from the support foot (with R1 and a
+    superset of R2); the backward breadth-first count over (side, yaw, 2 cm cell)
+    (``kernels.lattice_cost_to_go``) is a lower bound on the real steps that also
+    counts the turning a detour needs. Only for catalogues whose yaws are
+    multiples of ``2 pi / YAW_BINS`` (both presets); otherwise it stays silent.
+    """
+
+    YAW_BINS = 24
+    CELL = 0.02  # [m]
+
+    def __init__(self, checker: StepChecker, goal: Goal, yaw0: float) -> None:
+        self.level: np.ndarray | None = None
+        width = 2.0 * math.pi / self.YAW_BINS
+        prims = np.stack([checker.offsets(False), checker.offsets(True)]).copy()
+        bins = prims[:, :, 2] / width
+        if np.abs(bins - np.round(bins)).max() > 1e-9:
+            return
+        prims[:, :, 2] = np.round(bins)
+        block = max(1, round(self.CELL / checker.res))
+        valid, _ = foothold_cells(checker)
+        cvalid, lo, hi = coarse_cells(checker.elevation, valid, block)
+        self.cell = block * checker.res
+        self.yaw0 = yaw0
+        self.width = width
+        self.ox, self.oy = checker.ox, checker.oy
+        self.level = kernels.lattice_cost_to_go(
+            cvalid, lo, hi, checker.ox, checker.oy, self.cell, prims, self.YAW_BINS, yaw0,
+            np.array([goal.x, goal.y, goal.radius]), checker.config.feasibility.dz_max)
+
+    def steps(self, support: np.ndarray, support_left: bool) -> int | None:
+        """Lower bound with ``support`` placed last (None: no plan from it; 0: no bound)."""
+        if self.level is None:
+            return 0
+        k = (support[3] - self.yaw0) / self.width
+        if abs(k - round(k)) > 1e-6:
+            return 0  # off the yaw lattice (e.g. a measured stance)
+        yb = round(k) % self.YAW_BINS
+        ix = math.floor((support[0] - self.ox) / self.cell)
+        iy = math.floor((support[1] - self.oy) / self.cell)
+        _, _, ny, nx = self.level.shape
+        if not (0 <= ix < nx and 0 <= iy < ny):
+            return 0
+        value = int(self.level[1 if support_left else 0, yb, iy, ix])
+        return None if value < 0 else value
+
+
 NO_NODE = -2  # block that cannot hold a foothold centre
 UNREACHABLE = -1  # block whose footholds cannot chain to the goal
 
@@ -37,35 +127,13 @@ class FootholdBound:
         res = checker.res
         elevation = checker.elevation
         feas = checker.config.feasibility
-        # a foot centred anywhere in a cell covers every cell whose centre is within
-        # rho of that cell's centre: if those differ by more than the R2 band, no
-        # foothold centre lies in the cell
-        rho = checker.half_width - res * math.sqrt(0.5)
-        r_cells = max(0, math.floor(rho / res))
-        yy, xx = np.mgrid[-r_cells:r_cells + 1, -r_cells:r_cells + 1]
-        disk = (xx * xx + yy * yy) * res * res <= rho * rho + 1e-12
-        unknown = ~np.isfinite(elevation)
-        hi = ndimage.maximum_filter(np.where(unknown, np.inf, elevation), footprint=disk,
-                                    mode="constant", cval=np.inf)
-        lo = ndimage.minimum_filter(np.where(unknown, -np.inf, elevation), footprint=disk,
-                                    mode="constant", cval=-np.inf)
-        valid = np.isfinite(hi) & np.isfinite(lo) & (hi - lo <= 2.0 * feas.flatness_tolerance
-                                                     + 1e-9)
+        valid, rho = foothold_cells(checker)
         # blocks no wider than the invalid band around a height edge (2 rho), so a
         # block never holds footholds of two levels that the band separates
         self.block = max(1, min(8, math.floor(2.0 * rho / res)))
         b = self.block
-        ny, nx = elevation.shape
-        nby, nbx = -(-ny // b), -(-nx // b)
-        pad_valid = np.zeros((nby * b, nbx * b), dtype=bool)
-        pad_valid[:ny, :nx] = valid
-        pad_z = np.zeros((nby * b, nbx * b))
-        pad_z[:ny, :nx] = np.where(valid, elevation, 0.0)
-        tiles_valid = pad_valid.reshape(nby, b, nbx, b)
-        tiles_z = pad_z.reshape(nby, b, nbx, b)
-        node_lo = np.where(tiles_valid, tiles_z, np.inf).min(axis=(1, 3))
-        node_hi = np.where(tiles_valid, tiles_z, -np.inf).max(axis=(1, 3))
-        has = tiles_valid.any(axis=(1, 3))
+        nby, nbx = -(-elevation.shape[0] // b), -(-elevation.shape[1] // b)
+        has, node_lo, node_hi = coarse_cells(elevation, valid, b)
         by, bx = np.nonzero(has)
         size = b * res
         cx = checker.ox + (bx + 0.5) * size
@@ -111,13 +179,17 @@ def search(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams) ->
     pq, yq = params.position_quantum, params.yaw_quantum
     reach = checker.catalogue.max_reach
     bound = FootholdBound(checker, goal)
+    lattice = LatticeBound(checker, goal, yaw0=float(tree.support[0, 3]))
     rejections = np.zeros(5, dtype=np.int64)
     best_g: dict[tuple[int, ...], int] = {}
     heap: list[tuple[int, int, int]] = []  # (f, -g, vertex): deeper first on ties
 
-    def heuristic(x: float, y: float, dist: float) -> int | None:
-        hops = bound.steps(x, y)
-        return None if hops is None else max(steps_lower_bound(dist, goal, reach), hops)
+    def heuristic(support: np.ndarray, support_left: bool, dist: float) -> int | None:
+        hops = bound.steps(float(support[0]), float(support[1]))
+        chain = lattice.steps(support, support_left)
+        if hops is None or chain is None:
+            return None  # no foothold chain reaches the goal from here
+        return max(steps_lower_bound(dist, goal, reach), hops, chain)
 
     for i in range(tree.count):
         dist = math.hypot(tree.mid_x[i] - goal.x, tree.mid_y[i] - goal.y)
@@ -125,7 +197,7 @@ def search(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams) ->
             return GrowthOutcome(i, 0, rejections)
         g = int(tree.depth[i])
         best_g[_key(tree.support[i], tree.swing[i], bool(tree.support_left[i]), pq, yq)] = g
-        h = heuristic(float(tree.support[i, 0]), float(tree.support[i, 1]), dist)
+        h = heuristic(tree.support[i], bool(tree.support_left[i]), dist)
         if h is not None:
             heapq.heappush(heap, (g + h, -g, i))
     closed: set[tuple[int, ...]] = set()
@@ -160,7 +232,7 @@ def search(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams) ->
             ckey = _key(pose, support, not support_left, pq, yq)
             if ckey in closed or best_g.get(ckey, math.inf) <= g + 1:
                 continue
-            h = heuristic(x, y, dist)
+            h = heuristic(pose, not support_left, dist)
             if h is None:
                 rejections[4] += 1
                 continue

@@ -104,20 +104,22 @@ class RrtParams:
 
 @dataclass
 class AnytimeParams:
-    """Anytime planning: repeated RRT with branch-and-bound on the step count."""
+    """Anytime planning: RRT with branch and bound on the step count, restarts when stalled."""
 
     budget: float = param(0.5, unit="s", gt=0.0, doc="time budget")
-    max_runs: int = param(100000, ge=1, doc="limit on RRT runs (for iteration-bounded use)")
+    stall_iterations: int = param(3000, ge=1,
+                                  doc="iterations without improvement before a fresh tree")
+    max_runs: int = param(100000, ge=1, doc="limit on trees grown (for iteration-bounded use)")
 
 
 @dataclass
 class AstarParams:
     """A* over the same catalogue and checks (optimal step count)."""
 
-    max_expansions: int = param(200000, ge=1)
-    position_quantum: float = param(0.002, unit="m", gt=0.0,
-                                    doc="stances closer than this are the same state")
-    yaw_quantum: float = param(0.01, unit="rad", gt=0.0)
+    max_expansions: int = param(200000, ge=1, doc="give up after this many expanded stances")
+    position_quantum: float = param(0.02, unit="m", gt=0.0,
+                                    doc="stances whose feet agree this closely are one state")
+    yaw_quantum: float = param(0.1, unit="rad", gt=0.0, doc="the same for the feet's yaw")
 
 
 @dataclass

@@ -370,6 +370,8 @@ def grow_tree(rng: np.random.Generator, elevation: np.ndarray, ox: float, oy: fl
             pz = elevation[iy, ix]
         near = nearest_vertex_indexed(mid_x, mid_y, mid_z, heading, active, bucket_head,
                                       bucket_next, geometry, ny, nx, px, py, pz, alpha)
+        if near < 0:
+            return GROW_LIMIT, i, count, -1  # every vertex retired (anytime bound)
         prim = min(int(rng.random() * n_prims), n_prims - 1)
         sup_left = support_left[near]
         offset = offsets_left_support[prim] if sup_left else offsets_right_support[prim]
@@ -494,3 +496,120 @@ def foothold_hops(node_lo: np.ndarray, node_hi: np.ndarray, node_x: np.ndarray,
             queue[tail] = b
             tail += 1
     return hops
+
+
+@njit(cache=True)
+def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float, oy: float,
+                       cell: float, prims: np.ndarray, yaw_bins: int, yaw0: float,
+                       goal: np.ndarray, dz_max: float) -> np.ndarray:
+    """Fewest steps to the goal from each foothold cell, ignoring R3 and the other foot.
+
+    A foothold state is (side, yaw bin, cell) of the foot placed last. Each step
+    puts the other foot at ``support + R(yaw) u`` for a primitive u of the
+    support's side (``prims[side]`` rows: dx, dy, dyaw in bins). Every real pose
+    lies in its cell, and its successor lies within half a cell of the
+    successor of the cell centre, so linking a cell to every cell that square
+    overlaps over-approximates the real steps: the counts are lower bounds.
+
+    Args:
+        valid: [ny, nx] cells that may hold a foothold centre.
+        lo: [ny, nx] lowest height [m] of those centres.
+        hi: [ny, nx] highest height [m] of those centres.
+        ox: World x [m] of the grid's outer corner.
+        oy: World y [m] of the grid's outer corner.
+        cell: Cell edge [m].
+        prims: [2, n, 3] primitives for a right (0) and a left (1) support.
+        yaw_bins: Yaw lattice size (the catalogue's yaws are multiples of 2 pi / yaw_bins).
+        yaw0: Yaw [rad] of bin 0.
+        goal: (x, y, radius): the goal circle for the feet midpoint.
+        dz_max: R1 limit [m].
+
+    Returns:
+        int32 [2, yaw_bins, ny, nx]: steps (>= 1) to put the midpoint in the goal,
+        -1 where no chain of footholds gets there.
+    """
+    ny, nx = valid.shape
+    n = prims.shape[1]
+    level = np.full((2, yaw_bins, ny, nx), -1, dtype=np.int32)
+    queue = np.empty((2 * yaw_bins * ny * nx, 4), dtype=np.int32)
+    tail = 0
+    slack = 0.5 * cell * math.sqrt(2.0)
+    bin_width = 2.0 * math.pi / yaw_bins
+    # level 1: one step puts the midpoint (support + successor) / 2 in the goal
+    for side in range(2):
+        for yb in range(yaw_bins):
+            yaw = yaw0 + yb * bin_width
+            c = math.cos(yaw)
+            s = math.sin(yaw)
+            for iy in range(ny):
+                for ix in range(nx):
+                    if not valid[iy, ix]:
+                        continue
+                    ax = ox + (ix + 0.5) * cell
+                    ay = oy + (iy + 0.5) * cell
+                    done = False
+                    for j in range(n):
+                        ux = c * prims[side, j, 0] - s * prims[side, j, 1]
+                        uy = s * prims[side, j, 0] + c * prims[side, j, 1]
+                        mx = ax + 0.5 * ux
+                        my = ay + 0.5 * uy
+                        if math.sqrt((mx - goal[0]) ** 2 + (my - goal[1]) ** 2) > goal[2] + slack:
+                            continue
+                        gx = ax + ux
+                        gy = ay + uy
+                        for jy in range(int(math.floor((gy - 0.5 * cell - oy) / cell)),
+                                        int(math.floor((gy + 0.5 * cell - oy) / cell)) + 1):
+                            for jx in range(int(math.floor((gx - 0.5 * cell - ox) / cell)),
+                                            int(math.floor((gx + 0.5 * cell - ox) / cell)) + 1):
+                                if (0 <= jy < ny and 0 <= jx < nx and valid[jy, jx]
+                                        and lo[jy, jx] - hi[iy, ix] <= dz_max + _EPS
+                                        and lo[iy, ix] - hi[jy, jx] <= dz_max + _EPS):
+                                    done = True
+                        if done:
+                            break
+                    if done:
+                        level[side, yb, iy, ix] = 1
+                        queue[tail, 0] = side
+                        queue[tail, 1] = yb
+                        queue[tail, 2] = iy
+                        queue[tail, 3] = ix
+                        tail += 1
+    # breadth first, backwards: A precedes B when A's successor square overlaps B
+    head = 0
+    while head < tail:
+        side_b = queue[head, 0]
+        yb_b = queue[head, 1]
+        iy_b = queue[head, 2]
+        ix_b = queue[head, 3]
+        head += 1
+        k = level[side_b, yb_b, iy_b, ix_b]
+        side_a = 1 - side_b
+        bx = ox + (ix_b + 0.5) * cell
+        by = oy + (iy_b + 0.5) * cell
+        for j in range(n):
+            yb_a = (yb_b - int(prims[side_a, j, 2])) % yaw_bins
+            yaw = yaw0 + yb_a * bin_width
+            c = math.cos(yaw)
+            s = math.sin(yaw)
+            tx = bx - (c * prims[side_a, j, 0] - s * prims[side_a, j, 1])
+            ty = by - (s * prims[side_a, j, 0] + c * prims[side_a, j, 1])
+            for iy in range(int(math.floor((ty - cell - oy) / cell)),
+                            int(math.floor((ty + cell - oy) / cell)) + 1):
+                if iy < 0 or iy >= ny or abs(oy + (iy + 0.5) * cell - ty) >= cell:
+                    continue
+                for ix in range(int(math.floor((tx - cell - ox) / cell)),
+                                int(math.floor((tx + cell - ox) / cell)) + 1):
+                    if ix < 0 or ix >= nx or abs(ox + (ix + 0.5) * cell - tx) >= cell:
+                        continue
+                    if level[side_a, yb_a, iy, ix] >= 0 or not valid[iy, ix]:
+                        continue
+                    if (lo[iy_b, ix_b] - hi[iy, ix] > dz_max + _EPS
+                            or lo[iy, ix] - hi[iy_b, ix_b] > dz_max + _EPS):
+                        continue
+                    level[side_a, yb_a, iy, ix] = k + 1
+                    queue[tail, 0] = side_a
+                    queue[tail, 1] = yb_a
+                    queue[tail, 2] = iy
+                    queue[tail, 3] = ix
+                    tail += 1
+    return level

@@ -123,45 +123,57 @@ class Planner:
 
     def _anytime(self, first_tree: Tree, start: Stance, goal: Goal, seed: int, clock: Clock,
                  reused: int) -> PlanResult:
-        """Repeated Algorithm 1 runs, each bounded by the best step count so far."""
+        """Algorithm 1, then branch and bound on the step count until the budget ends.
+
+        After each solution of D steps the same tree keeps growing, with every
+        vertex that cannot lead to fewer than D steps (depth + lower bound >= D)
+        retired from the nearest-vertex search and new ones refused; a tree that
+        stalls for ``anytime.stall_iterations`` is replaced by a fresh one.
+        """
         params = self.config.rrt
+        any_params = self.config.anytime
+        reach = self.checker.catalogue.max_reach
         t0 = clock()
-        deadline = t0 + self.config.anytime.budget
+        deadline = t0 + any_params.budget
         best_tree: Tree | None = None
         best_vertex = -1
         best_steps: int | None = None
         history: list[tuple[float, int]] = []
         iterations = 0
         rejections = np.zeros(5, dtype=np.int64)
-        runs = 0
+        runs = 1
+        attempt = 0
         tree = first_tree
-        pristine = _copy_tree(first_tree) if reused else None  # later runs restart from it
-        while runs < self.config.anytime.max_runs and (runs == 0 or clock() < deadline):
-            if runs > 0:
-                tree = (rrt.root_tree(start, self.grid.extent) if pristine is None
-                        else _copy_tree(pristine))
-            rng = np.random.default_rng([seed, runs])
-            out = rrt.grow(self.checker, tree, goal, rng, i_max=params.i_max, alpha=params.alpha,
+        pristine = _copy_tree(first_tree) if reused else None  # later trees restart from it
+        optimal = rrt.steps_lower_bound(self._start_distance(start, goal), goal, reach)
+        while runs <= any_params.max_runs and (attempt == 0 or clock() < deadline):
+            limit = params.i_max if best_steps is None else any_params.stall_iterations
+            rng = np.random.default_rng([seed, attempt])
+            attempt += 1
+            out = rrt.grow(self.checker, tree, goal, rng, i_max=limit, alpha=params.alpha,
                            exploitation_probability=params.exploitation_probability,
                            bound=best_steps, deadline=deadline, clock=clock, jit=params.jit)
-            runs += 1
             iterations += out.iterations
             rejections += out.rejections
-            if out.goal_vertex >= 0:
-                steps = int(tree.depth[out.goal_vertex])
-                if best_steps is None or steps < best_steps:
-                    best_tree, best_vertex, best_steps = tree, out.goal_vertex, steps
-                    history.append((1e3 * (clock() - t0), steps))
-                    if steps <= rrt.steps_lower_bound(self._start_distance(start, goal), goal,
-                                                      self.checker.catalogue.max_reach):
-                        break  # provably optimal: nothing left to improve
+            if out.goal_vertex >= 0:  # the bound admits only improvements
+                best_tree, best_vertex = tree, out.goal_vertex
+                best_steps = int(tree.depth[out.goal_vertex])
+                history.append((1e3 * (clock() - t0), best_steps))
+                if best_steps <= optimal or not _retire(tree, goal, reach, best_steps):
+                    break  # provably optimal: nothing left to improve
+                continue
+            if out.timed_out:
+                break
+            tree = (rrt.root_tree(start, self.grid.extent) if pristine is None
+                    else _copy_tree(pristine))
+            runs += 1
         stats = PlanStats(iterations=iterations,
                           tree_size=(best_tree or tree).count,
                           time_ms=1e3 * (clock() - t0),
                           rejections=_rejection_counts(rejections), algorithm="anytime",
                           runs=runs, history=history, reused=reused)
-        reason = (f"goal region not reached in {runs} runs within "
-                  f"{self.config.anytime.budget} s (rejected: {_rejection_text(stats.rejections)})")
+        reason = (f"goal region not reached in {runs} trees within "
+                  f"{any_params.budget} s (rejected: {_rejection_text(stats.rejections)})")
         return self._result(start, goal, best_tree or tree, best_vertex, stats, reason)
 
     @staticmethod
@@ -233,6 +245,18 @@ class Planner:
                 return j
             feet[step.side] = step.pose.as_array()
         return -1
+
+
+def _retire(tree: Tree, goal: Goal, reach: float, bound: int) -> bool:
+    """Take vertices that cannot reach the goal in < ``bound`` steps out of the search.
+
+    Returns whether any vertex is left to grow from.
+    """
+    n = tree.count
+    gap = np.hypot(tree.mid_x[:n] - goal.x, tree.mid_y[:n] - goal.y) - goal.radius
+    lower = np.where(gap > 0.0, np.ceil(gap / reach - 1e-9), 0.0)
+    tree.active[:n] &= tree.depth[:n] + lower < bound
+    return bool(tree.active[:n].any())
 
 
 def _copy_tree(tree: Tree) -> Tree:

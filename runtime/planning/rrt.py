@@ -104,6 +104,8 @@ def grow(checker: StepChecker, tree: Tree, goal: Goal, rng: np.random.Generator,
         near = kernels.nearest_vertex_indexed(
             tree.mid_x, tree.mid_y, tree.mid_z, tree.heading, tree.active, tree.bucket_head,
             tree.bucket_next, tree.index_geometry, *tree.index_shape, px, py, pz, alpha)
+        if near < 0:
+            return GrowthOutcome(-1, i, rejections)  # every vertex retired (anytime bound)
         # line 7: a random primitive relative to the support foot (mirrored for the left)
         prim = min(int(rng.random() * n_prims), n_prims - 1)
         support = tree.support[near]

@@ -83,7 +83,7 @@ def _walled_goal():
 def test_walled_off_goal_fails_with_a_reason(algorithm):
     grid = _walled_goal().rasterise()
     config = load_config(PlannerConfig, None, ["rrt.i_max=2000", "anytime.budget=0.2",
-                                                "astar.max_expansions=20000"])
+                                                "astar.max_expansions=5000"])
     planner = Planner(grid, config)
     result = planner.plan(planner.start_stance(0.0, 0.0, 0.0), Goal(1.0, 0.0, 0.1), seed=1,
                           algorithm=algorithm)
