@@ -150,3 +150,22 @@ def test_camera_pose_from_kinematics_matches_the_simulated_head():
         err = terrain[:, 2] - scenario.ground_height(terrain[:, 0], terrain[:, 1])
         assert len(terrain) > 0.5 * frame.depth_mm.size
         assert np.median(np.abs(err)) < 3e-3
+
+
+def test_leg_odometry_anchor_switches_without_jumps():
+    scenario = load_scenario(SCENARIOS / "flat-10-steps.toml")
+    odometry = LegOdometry.at_start(scenario)
+    level = np.array([0.0, 0.0, 0.0, 1.0])
+    q = model.STAND_POSTURE.copy()
+    start = odometry.update(q, level, {"left": 26.0, "right": 26.0}).position.copy()
+    assert odometry.support == "left"
+    # weight onto the right foot: the anchor moves to it, the estimate does not jump
+    moved = odometry.update(q, level, {"left": 2.0, "right": 50.0}).position.copy()
+    assert odometry.support == "right"
+    np.testing.assert_allclose(moved, start, atol=1e-9)
+    # swinging the unloaded left leg leaves the torso (and camera) where they are
+    q[model.joint_index("LKneePitch")] += 0.4
+    q[model.joint_index("LHipPitch")] -= 0.3
+    swung = odometry.update(q, level, {"left": 0.0, "right": 52.0})
+    np.testing.assert_allclose(swung.position, start, atol=1e-9)
+    np.testing.assert_allclose(odometry.anchors["right"][:3], [0.0, -0.053, 0.0], atol=1e-6)
