@@ -238,29 +238,43 @@ class XtionCamera:
 
     def measure(self, true_depth: np.ndarray) -> np.ndarray:
         """Turn an ideal z-depth image [m] into an Xtion reading (uint16 mm, 0 = none)."""
-        z = np.array(true_depth, dtype=np.float64)
+        z = np.asarray(true_depth, dtype=np.float32)
         h, w = z.shape
         if self.noise:
             rng = self._rng
             # lateral: each pixel reads the scene a fraction of a pixel away
-            jitter = rng.standard_normal((2, h, w), dtype=np.float32) * self.lateral_sigma_px
-            rows = np.clip(np.rint(jitter[0] + np.arange(h, dtype=np.float32)[:, None]),
-                           0, h - 1).astype(np.intp)
-            cols = np.clip(np.rint(jitter[1] + np.arange(w, dtype=np.float32)[None, :]),
-                           0, w - 1).astype(np.intp)
-            z = z[rows, cols]
-            finite = np.isfinite(z)
-            zf = z[finite]
-            sigma = 0.0012 + 0.0019 * (zf - 0.4) ** 2  # [m] axial (Nguyen 2012)
-            zf += rng.standard_normal(zf.shape, dtype=np.float32) * sigma
-            # disparity d = f b / z, quantised to 1/8 px (PS1080 sub-pixel step)
-            fb = self.intrinsics.fx * BASELINE
-            disparity = np.rint(fb / np.maximum(zf, 1e-6) * 8.0) / 8.0
-            z[finite] = fb / np.maximum(disparity, 1.0 / 8.0)
-        valid = np.isfinite(z) & (z >= self.min_range) & (z <= self.max_range)
-        out = np.zeros((h, w), dtype=np.uint16)
-        out[valid] = np.rint(z[valid] * 1000.0).astype(np.uint16)
-        return out
+            jitter = rng.standard_normal((2, h, w), dtype=np.float32)
+            jitter *= np.float32(self.lateral_sigma_px)
+            np.rint(jitter, out=jitter)
+            rows = jitter[0].astype(np.int32)
+            cols = jitter[1].astype(np.int32)
+            rows += np.arange(h, dtype=np.int32)[:, None]
+            cols += np.arange(w, dtype=np.int32)[None, :]
+            np.clip(rows, 0, h - 1, out=rows)
+            np.clip(cols, 0, w - 1, out=cols)
+            rows *= w
+            rows += cols
+            sampled = np.take(z.ravel(), rows.ravel())
+        else:
+            sampled = z.ravel()
+        finite = np.flatnonzero(np.isfinite(sampled))
+        zf = sampled[finite]
+        if self.noise:
+            sigma = zf - np.float32(0.4)  # axial sigma(z) [m] (Nguyen et al. 2012)
+            sigma *= sigma
+            sigma *= np.float32(0.0019)
+            sigma += np.float32(0.0012)
+            zf = zf + self._rng.standard_normal(zf.shape, dtype=np.float32) * sigma
+            # disparity f b / z in 1/8 px steps (PS1080 sub-pixel resolution)
+            fb8 = np.float32(self.intrinsics.fx * BASELINE * 8.0)
+            steps = fb8 / np.maximum(zf, np.float32(1e-6))
+            np.rint(steps, out=steps)
+            np.maximum(steps, np.float32(1.0), out=steps)
+            zf = fb8 / steps
+        valid = (zf >= self.min_range) & (zf <= self.max_range)
+        out = np.zeros(h * w, dtype=np.uint16)
+        out[finite[valid]] = np.rint(zf[valid] * np.float32(1000.0)).astype(np.uint16)
+        return out.reshape(h, w)
 
     def capture(self, client: int, pose: CameraPose, t: float = 0.0) -> DepthImage:
         """Render the world of ``client`` from ``pose`` and return a noisy frame."""
