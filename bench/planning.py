@@ -131,7 +131,12 @@ def main() -> int:
     args = parser.parse_args()
     seeds = 10 if args.quick else 50
     any_seeds = 3 if args.quick else 10
-    expansions = 50_000 if args.quick else 300_000
+    expansions = 300_000
+    # A* needs ~50k expansions (~40 s) on obstacle-avoidance: only in the full run
+    anytime_scenarios = ["multiple-staircases-up", "multiple-staircases-down", "ordinary-stairs",
+                         "stair-climbing-unknown"]
+    if not args.quick:
+        anytime_scenarios.insert(0, "obstacle-avoidance")
 
     rows: dict[str, dict] = {}
     default = PlannerConfig()
@@ -158,12 +163,12 @@ def main() -> int:
               f"{r['prep_ms']:4.1f}ms{ref}")
 
     print(f"\nAnytime (median over {any_seeds} seeds) vs A* optimum "
-          f"(<= {expansions} expansions)")
+          f"(<= {expansions} expansions, stances merged within 2 cm / 0.1 rad)")
     print(f"{'scenario':28s} {'A*':>5s} {'A* time':>9s} {'first':>6s} {'100ms':>6s} "
           f"{'500ms':>6s}  ratio@500ms")
     ratios100, ratios500 = [], []
-    for name in ("obstacle-avoidance", "multiple-staircases-up", "multiple-staircases-down",
-                 "ordinary-stairs", "stair-climbing-unknown"):
+    obstacle_ratio = None
+    for name in anytime_scenarios:
         sc = load_scenario(SCENARIOS / f"{name}.toml")
         a = run_anytime(sc, sc.rasterise(), any_seeds, expansions)
         ratio = ""
@@ -171,6 +176,8 @@ def main() -> int:
             ratios100.append(a["at100"] / a["optimum"])
             ratios500.append(a["at500"] / a["optimum"])
             ratio = f"{a['at500'] / a['optimum']:.2f}"
+            if name == "obstacle-avoidance":
+                obstacle_ratio = a["at500"] / a["optimum"]
         opt = str(a["optimum"]) if a["optimum"] else "n/a"
         print(f"{name:28s} {opt:>5s} {a['astar_ms'] / 1e3:8.1f}s {a['first']:6.0f} "
               f"{a['at100']:6.0f} {a['at500']:6.0f}  {ratio or 'A* did not finish'}")
@@ -181,8 +188,10 @@ def main() -> int:
         "noisy_map_median_ms": rows.get("depth map", rows["truth + 2 mm noise"])["median_ms"],
         "noise_2mm_median_ms": rows["truth + 2 mm noise"]["median_ms"],
         "success_rate": float(np.mean([r["success"] for r in rows.values()])),
-        "anytime_steps_vs_optimal_100ms": float(np.median(ratios100)) if ratios100 else None,
-        "anytime_steps_vs_optimal_500ms": float(np.median(ratios500)) if ratios500 else None,
+        # mean over the scenarios where A* finished (median steps per scenario)
+        "anytime_steps_vs_optimal_100ms": float(np.mean(ratios100)) if ratios100 else None,
+        "anytime_steps_vs_optimal_500ms": float(np.mean(ratios500)) if ratios500 else None,
+        "obstacle_avoidance_anytime_steps_vs_optimal_500ms": obstacle_ratio,
         "seeds": seeds,
     }
     print(json.dumps(figures))
