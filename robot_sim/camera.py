@@ -184,7 +184,7 @@ def prepare_rendering(client: int, use_egl: bool = True) -> int:
     """Choose the renderer of a freshly connected client (before any body is added)."""
     if not use_egl:
         _RENDERERS[client] = pb.ER_TINY_RENDERER
-        log.info("depth camera: tiny renderer (EGL not requested)")
+        log.info("depth camera: pybullet's tiny renderer")
         return pb.ER_TINY_RENDERER
     return renderer_for(client)
 
@@ -205,7 +205,9 @@ class XtionCamera:
         lateral_sigma_px: Jitter of the sampling position [px].
         min_range: Nearest valid depth [m].
         max_range: Farthest valid depth [m].
-        use_egl: Try pybullet's EGL renderer first.
+        use_egl: Use pybullet's EGL renderer (True), the tiny renderer (False), or
+            choose (None): EGL at VGA, tiny at QVGA, the faster of the two with
+            software GL on these CPUs (EGL has a large fixed cost per frame).
     """
 
     resolution: str = "vga"
@@ -214,7 +216,7 @@ class XtionCamera:
     lateral_sigma_px: float = 0.8
     min_range: float = MIN_RANGE
     max_range: float = MAX_RANGE
-    use_egl: bool = True
+    use_egl: bool | None = None
     intrinsics: Intrinsics = field(init=False)
     _rng: np.random.Generator = field(init=False, repr=False)
 
@@ -222,12 +224,17 @@ class XtionCamera:
         self.intrinsics = Intrinsics.xtion(self.resolution)
         self._rng = np.random.default_rng(self.seed)
 
+    @property
+    def egl_wanted(self) -> bool:
+        """Whether this camera asks for the EGL renderer (see ``use_egl``)."""
+        return self.use_egl if self.use_egl is not None else self.resolution == "vga"
+
     def render_true_depth(self, client: int, pose: CameraPose) -> np.ndarray:
         """Noise-free z-depth [m] (float64, ``inf`` = no return) seen from ``pose``."""
         k = self.intrinsics
-        renderer = renderer_for(client) if self.use_egl else pb.ER_TINY_RENDERER
-        if not self.use_egl:
-            _RENDERERS.setdefault(client, renderer)
+        renderer = _RENDERERS.get(client)
+        if renderer is None:
+            renderer = prepare_rendering(client, self.egl_wanted)
         _, _, _, zbuf, _ = pb.getCameraImage(
             k.width, k.height, view_matrix(pose), projection_matrix(k), renderer=renderer,
             flags=pb.ER_NO_SEGMENTATION_MASK, physicsClientId=client)
@@ -296,7 +303,7 @@ class ScenarioCamera:
         """Build the terrain in a private DIRECT client."""
         self.camera = camera or XtionCamera()
         self.client = pb.connect(pb.DIRECT)
-        prepare_rendering(self.client, self.camera.use_egl)
+        prepare_rendering(self.client, self.camera.egl_wanted)
         build_world(self.client, scenario)
 
     def capture(self, pose: CameraPose, t: float = 0.0) -> DepthImage:

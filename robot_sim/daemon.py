@@ -44,6 +44,7 @@ from protocol.scenario import Scenario, load_scenario
 from robot_sim import model
 from robot_sim.camera import RESOLUTIONS, CameraPose, XtionCamera
 from robot_sim.estimator import LegOdometry, matrix_quaternion
+from robot_sim.judge import RunJudge
 from robot_sim.nao import NaoSim, SimParams
 from robot_sim.nao import RobotState as SimState
 from robot_sim.render_worker import RenderRequest, RenderWorker
@@ -66,7 +67,8 @@ class CameraConfig:
     rate_hz: float = param(30.0, unit="Hz", gt=0.0, le=60.0, doc="frame rate (sim clock)")
     seed: int = param(0, ge=0, doc="noise seed (frames are reproducible in lockstep)")
     noise: bool = param(True, doc="structured-light noise model on")
-    egl: bool = param(True, doc="use pybullet's EGL renderer where it loads")
+    renderer: str = param("auto", choices=("auto", "egl", "tiny"),
+                          doc="auto: EGL at VGA, tiny at QVGA (faster with software GL)")
     only_when_subscribed: bool = param(True, doc="skip rendering while nobody listens")
 
 
@@ -86,6 +88,8 @@ class SimDaemonConfig:
                                               "once commands flow")
     physics: SimParams = field(default_factory=SimParams)
     camera: CameraConfig = field(default_factory=CameraConfig)
+    judge_out: str = param("", doc="write the referee's findings (ground truth: falls, tilt, "
+                                   "landings) to this JSON file at exit; '' = no referee")
     bus: BusConfig = field(default_factory=lambda: BusConfig(listen=("tcp/127.0.0.1:7449",)))
 
 
@@ -128,6 +132,7 @@ class SimDaemon(BusDaemon):
         self._deadline = 0.0
         self._last_sent = 0.0
         self._fall_reported = False
+        self.judge = RunJudge(self.scenario) if config.judge_out else None
         self.state: SimState | None = None
         self.worker: RenderWorker | None = None
         self._frame_id = 0
@@ -140,8 +145,9 @@ class SimDaemon(BusDaemon):
         cam = self.config.camera
         self.sim = NaoSim(self.scenario, self.config.physics, gui=self.config.gui)
         self.odometry = LegOdometry.at_start(self.scenario)
+        use_egl = {"auto": None, "egl": True, "tiny": False}[cam.renderer]
         self.camera = XtionCamera(resolution=cam.resolution, seed=cam.seed, noise=cam.noise,
-                                  use_egl=cam.egl)
+                                  use_egl=use_egl)
         if cam.enabled:
             self.worker = RenderWorker(self.scenario, self.camera)
         b = self.b
@@ -157,7 +163,9 @@ class SimDaemon(BusDaemon):
                       f"{cam.resolution} at {cam.rate_hz} Hz" if cam.enabled else "off")
 
     def teardown_bus(self) -> None:
-        """Stop the renderer, close the physics client."""
+        """Stop the renderer, close the physics client, write the referee's findings."""
+        if self.judge is not None:
+            self.judge.write(self.config.judge_out)
         if self.worker is not None:
             self.worker.close()
         if self.sim is not None:
@@ -245,6 +253,8 @@ class SimDaemon(BusDaemon):
         assert self.sim is not None
         self.state = self.sim.step_control(self._targets)
         self.tick += 1
+        if self.judge is not None:
+            self.judge.update(self.sim.ground_truth())
         self.odometry.update(self.state.q, self.state.imu_quaternion, self.state.foot_force)
         self._publish_state()
         if self.sim.fall is not None:
@@ -256,6 +266,8 @@ class SimDaemon(BusDaemon):
         assert self.sim is not None and self.sim.fall is not None
         if not self._fall_reported:
             self._fall_reported = True
+            if self.judge is not None:
+                self.judge.fall(self.sim.fall.reason)
             self.state_word = "fallen"
             self.log.warning("NAO fell at t = %.2f s: %s; stepping stopped", self.sim.fall.t,
                              self.sim.fall.reason)

@@ -158,9 +158,9 @@ class NaoSim:
             scenario: The world and the start stance.
             params: Physics and robot settings.
             gui: Open pybullet's GUI window (needs a display).
-            rendering: Prepare depth rendering (loads the EGL plugin, which must
-                happen before the world is built); needed for ``XtionCamera.capture``
-                to use EGL on ``self.client``.
+            rendering: Load the EGL renderer plugin (it must load before the world
+                is built) so that ``XtionCamera.capture`` on ``self.client`` uses
+                EGL; without it captures use the tiny renderer (faster at QVGA).
         """
         self.scenario = scenario
         self.params = params or SimParams()

@@ -42,7 +42,7 @@ class MirrorWorld:
         """Connect, prepare rendering (before any body), build terrain and robot."""
         self.camera = camera
         self.client = pb.connect(pb.DIRECT)
-        prepare_rendering(self.client, camera.use_egl)
+        prepare_rendering(self.client, camera.egl_wanted)
         build_world(self.client, scenario)
         self.body = pb.loadURDF(str(model.URDF_PATH), useFixedBase=True,
                                 physicsClientId=self.client)
