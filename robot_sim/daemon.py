@@ -13,7 +13,9 @@ Clocks:
   software GL manages.
 * ``lockstep``: exactly one control period per JointCommand, in arrival order;
   deterministic, as fast as the CPU allows. Camera frames fall due on the
-  simulated clock, and the loop waits for each one. Until the first command
+  simulated clock; each is rendered (in the child process, while physics
+  goes on) from the state at its due time, and published before the next one
+  is asked for. Until the first command
   arrives the current state is re-sent every ``lockstep_resend_s`` so a
   controller that joins late can start; once commands flow, only after
   ``lockstep_idle_resend_s`` of silence (a re-sent state may draw a second
@@ -289,9 +291,11 @@ class SimDaemon(BusDaemon):
         if cam.only_when_subscribed and not self._depth_wanted():
             self._count["camera_unwatched"] += 1
             return
-        if self.worker.busy:  # live: the renderer is still on the previous frame
-            self._count["camera_skipped"] += 1
-            return
+        if self.worker.busy:  # the renderer is still on the previous frame
+            if self.config.clock == "live":
+                self._count["camera_skipped"] += 1
+                return
+            self._collect_frame(RENDER_TIMEOUT_S)  # lockstep: every due frame is rendered
         truth = self.sim.ground_truth()  # where the robot really is: what the lens sees
         self._frame_id += 1
         self._pending[self._frame_id] = (self.odometry.camera, time.time_ns())
@@ -299,8 +303,6 @@ class SimDaemon(BusDaemon):
             frame_id=self._frame_id, base_position=truth.torso.position,
             base_quaternion=matrix_quaternion(truth.torso.rotation), q=self.state_q(),
             camera_position=truth.camera.position, camera_rotation=truth.camera.rotation))
-        if self.config.clock == "lockstep":
-            self._collect_frame(RENDER_TIMEOUT_S)  # deterministic: the frame belongs here
 
     def state_q(self) -> np.ndarray:
         """Joint angles of the present state."""

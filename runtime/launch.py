@@ -16,6 +16,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -97,6 +98,8 @@ class Stack:
         self.executable = list(executable or [sys.executable, "-m", "runtime.cli"])
         self.children: dict[str, _Child] = {}
         self._tmp = tempfile.TemporaryDirectory(prefix="stairs-launch-")
+        self._stopping = threading.Event()
+        self._drainer: threading.Thread | None = None
 
     def bus_overrides(self, spec: DaemonSpec) -> list[str]:
         """``--set`` arguments that put ``spec`` on the stack's private loopback mesh."""
@@ -123,9 +126,10 @@ class Stack:
             self.children[spec.name] = _Child(spec, proc, notify, notify_path, log_file,
                                               log_path)
         deadline = time.monotonic() + timeout_s
+        self._drainer = threading.Thread(target=self._drain_notify, name="notify", daemon=True)
+        self._drainer.start()
         while time.monotonic() < deadline:
             for child in self.children.values():
-                child.poll_notify()
                 if child.proc.poll() is not None:
                     raise LaunchError(child.spec.name,
                                       f"exited with code {child.proc.returncode} during start",
@@ -138,6 +142,18 @@ class Stack:
         raise LaunchError(",".join(late), f"not ready after {timeout_s:.0f} s",
                           " / ".join(self.children[n].tail(3) for n in late))
 
+    def _drain_notify(self) -> None:
+        # Read every child's notifications for as long as the stack runs, as systemd
+        # does: a supervisor that stops reading would fill the sockets.
+        while not self._stopping.is_set():
+            for child in list(self.children.values()):
+                child.poll_notify()
+            self._stopping.wait(0.05)
+
+    def status(self) -> dict[str, str]:
+        """The last STATUS= line of each child."""
+        return {name: child.status for name, child in self.children.items()}
+
     def check_alive(self) -> None:
         """Raise LaunchError if a child has died."""
         for child in self.children.values():
@@ -147,6 +163,9 @@ class Stack:
 
     def stop(self, grace_s: float = 3.0) -> dict[str, int | None]:
         """SIGTERM every child, SIGKILL what is left after ``grace_s``; return exit codes."""
+        self._stopping.set()
+        if self._drainer is not None:
+            self._drainer.join(1.0)
         for child in self.children.values():
             if child.proc.poll() is None:
                 child.proc.send_signal(signal.SIGTERM)

@@ -71,8 +71,9 @@ class SdNotifier:
             try:
                 if self._socket is None:
                     self._socket = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-                self._socket.sendto(payload, self._address)
-            except OSError:
+                # Never block the daemon on its supervisor: a full socket drops the message.
+                self._socket.sendto(payload, socket.MSG_DONTWAIT, self._address)
+            except OSError:  # BlockingIOError (full), ConnectionRefused (no listener), ...
                 return False
         return True
 

@@ -1,4 +1,8 @@
-"""The simulator on the bus: ``stairs sim serve --scenario FILE --clock live|lockstep``.
+"""The simulator on the bus: ``stairs sim serve`` and ``stairs sim run``.
+
+``run`` (DESIGN 4.3) starts the whole stack on one scenario (:mod:`runtime.stack`)
+and writes ``DIR/summary.json`` and ``DIR/run.rrd``; it exits 0 when the robot
+reached the goal without falling, 1 otherwise, 2 on bad input.
 
 ``serve`` runs the sim daemon (:mod:`robot_sim.daemon`) until SIGTERM/SIGINT:
 a NAO standing at the scenario's start, publishing RobotState at 100 Hz and
@@ -30,6 +34,20 @@ def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
     serve.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override one setting (repeatable), e.g. --set camera.rate_hz=15")
     serve.add_argument("--gui", action="store_true", help="open pybullet's GUI (needs a display)")
+    serve.add_argument("--judge-out", metavar="FILE",
+                       help="write the referee's ground-truth findings here at exit")
+    run = sub.add_parser("run", help="the whole stack on one scenario, judged (DESIGN 4.3)")
+    run.add_argument("--scenario", required=True, help="scenario TOML (DESIGN 4.2)")
+    run.add_argument("--out", required=True, help="directory for summary.json and run.rrd")
+    view = run.add_mutually_exclusive_group()
+    view.add_argument("--headless", action="store_true", default=True,
+                      help="pybullet DIRECT, no window (the default)")
+    view.add_argument("--gui", dest="headless", action="store_false",
+                      help="open pybullet's GUI (needs a display)")
+    run.add_argument("--timeout", type=float, default=900.0,
+                     help="wall-time limit for the whole run [s]")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="setting passed to the gait and planner daemons (repeatable)")
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -42,6 +60,8 @@ def _serve(args: argparse.Namespace) -> int:
         overrides.append(f'clock="{args.clock}"')
     if args.gui:
         overrides.append("gui=true")
+    if args.judge_out:
+        overrides.append(f"judge_out={json.dumps(os.path.abspath(args.judge_out))}")
     config = load_config(SimDaemonConfig, args.config, overrides)
     base_dir = os.path.dirname(os.path.abspath(args.config)) if args.config else ""
     daemon = SimDaemon(config, base_dir=base_dir)  # loads the scenario: errors before start
@@ -49,7 +69,20 @@ def _serve(args: argparse.Namespace) -> int:
     return int(daemon.run())
 
 
-COMMANDS = {"serve": _serve}
+def _run(args: argparse.Namespace) -> int:
+    from protocol.scenario import load_scenario
+    from runtime.stack import RunOptions, run_scenario
+
+    load_scenario(args.scenario)  # a bad file is a one-line error before anything starts
+    setup_logging("INFO")
+    summary = run_scenario(RunOptions(scenario=args.scenario, out=args.out,
+                                      headless=args.headless, timeout_s=args.timeout,
+                                      extra=tuple(args.set)))
+    print(json.dumps(summary, indent=2))
+    return 0 if summary["reached_goal"] and not summary["fell"] else 1
+
+
+COMMANDS = {"serve": _serve, "run": _run}
 
 
 def run(args: argparse.Namespace) -> int:

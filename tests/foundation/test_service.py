@@ -127,3 +127,17 @@ def test_notifier_abstract_socket_and_no_socket():
     assert not quiet.enabled and not quiet.ready()
     other_pid = SdNotifier({"WATCHDOG_USEC": "100", "WATCHDOG_PID": "1"})
     assert other_pid.watchdog_interval_s is None
+
+
+def test_notifier_never_blocks_on_a_supervisor_that_stopped_reading(tmp_path):
+    path = tmp_path / "full.sock"
+    server = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    server.bind(str(path))
+    try:
+        notifier = SdNotifier({"NOTIFY_SOCKET": str(path)})
+        started = time.monotonic()
+        results = [notifier.status("x" * 200) for _ in range(5000)]
+        assert time.monotonic() - started < 2.0
+        assert results[0] and not all(results), "the full socket drops, it does not block"
+    finally:
+        server.close()

@@ -1,0 +1,106 @@
+"""The referee of a simulated run: falls, torso tilt, where each foot really landed.
+
+It reads simulator ground truth, which is why it lives in the simulator and
+its findings leave the process only as a file written at exit (``--judge-out``),
+never on the bus: no controller can see them. ``stairs sim run`` compares the
+landings with the plan.
+
+A landing is detected from the soles' clearance above the ground-truth terrain
+(with hysteresis): a foot that was up comes down; its pose is taken
+``settle_s`` after touch-down (or when it lifts again, if sooner), when it
+carries the robot flat on the ground.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from protocol.scenario import Scenario
+from robot_sim.nao import GroundTruth
+
+UP_CLEARANCE = 0.008  # [m] a sole this far above the terrain is in the air
+DOWN_CLEARANCE = 0.003  # [m] and this close is on it
+SETTLE_S = 0.10  # [s] after touch-down, the landing pose is read
+
+
+@dataclass
+class _FootTrack:
+    up: bool = False
+    touch_down_t: float | None = None
+    recorded: bool = True
+
+
+@dataclass
+class RunJudge:
+    """Watches ground truth every control period; summarises the run."""
+
+    scenario: Scenario
+    max_tilt_deg: float = 0.0
+    landings: list[dict[str, Any]] = field(default_factory=list)
+    fell: bool = False
+    fall_reason: str = ""
+    t: float = 0.0
+    last: GroundTruth | None = None
+    _feet: dict[str, _FootTrack] = field(default_factory=lambda: {"left": _FootTrack(),
+                                                                   "right": _FootTrack()})
+
+    def update(self, truth: GroundTruth) -> None:
+        """Look at one instant."""
+        self.t = truth.t
+        self.last = truth
+        self.max_tilt_deg = max(self.max_tilt_deg, truth.torso_tilt_deg)
+        for side, sole in truth.soles.items():
+            track = self._feet[side]
+            x, y, z = (float(v) for v in sole.position)
+            clearance = z - float(self.scenario.ground_height(x, y))
+            if not track.up and clearance > UP_CLEARANCE:
+                if not track.recorded:
+                    self._record(side, truth)  # lifted again before settling
+                track.up = True
+            elif track.up and clearance < DOWN_CLEARANCE:
+                track.up = False
+                track.touch_down_t = truth.t
+                track.recorded = False
+            if (not track.recorded and track.touch_down_t is not None
+                    and truth.t - track.touch_down_t >= SETTLE_S):
+                self._record(side, truth)
+
+    def _record(self, side: str, truth: GroundTruth) -> None:
+        track = self._feet[side]
+        track.recorded = True
+        pose = truth.soles[side].xyz_yaw()
+        self.landings.append({"side": side, "t": round(truth.t, 4),
+                              **{k: float(v) for k, v in zip("xyz", pose[:3], strict=True)},
+                              "yaw": float(pose[3])})
+
+    def fall(self, reason: str) -> None:
+        """The simulator declared a fall."""
+        self.fell = True
+        self.fall_reason = reason
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-friendly findings."""
+        final = None
+        if self.last is not None:
+            left = self.last.soles["left"].xyz_yaw()
+            right = self.last.soles["right"].xyz_yaw()
+            yaw = float(np.arctan2(np.sin(left[3]) + np.sin(right[3]),
+                                   np.cos(left[3]) + np.cos(right[3])))
+            final = [*(0.5 * (left[:3] + right[:3])).tolist(), yaw]
+        return {"scenario": self.scenario.name, "fell": self.fell,
+                "fall_reason": self.fall_reason, "max_torso_tilt_deg": self.max_tilt_deg,
+                "sim_time_s": self.t, "landings": self.landings, "final_midpoint": final}
+
+    def write(self, path: str) -> None:
+        """Write the summary atomically."""
+        directory = os.path.dirname(os.path.abspath(path))
+        os.makedirs(directory, exist_ok=True)
+        tmp = path + ".tmp"
+        with open(tmp, "w") as handle:
+            json.dump(self.summary(), handle, indent=1)
+        os.replace(tmp, path)
