@@ -19,6 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from protocol import (
     ExecutionState,
     ExecutionStatus,
@@ -27,13 +29,20 @@ from protocol import (
     Goal,
     GoalReply,
     Keys,
+    PlanAck,
 )
+from protocol.errors import ScenarioError
 from protocol.mapfile import save_map
+from protocol.messages import FootPose, Footstep, Side, Stance
 from protocol.scenario import Scenario, load_scenario
 from runtime.bus import Bus
 from runtime.client import TERMINAL_STATES, send_goal
 from runtime.launch import DaemonSpec, LaunchError, Stack
+from runtime.planning.config import PlannerConfig
+from runtime.planning.kernels import CODE_NAMES, CODE_OK
+from runtime.planning.planner import Planner
 from runtime.service import BusConfig, open_session
+from runtime.swing import swing_path
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
 
@@ -82,6 +91,43 @@ def daemon_specs(scenario: Scenario, options: RunOptions, out: Path) -> list[Dae
     ]
 
 
+def _foot_pose(pose: np.ndarray) -> FootPose:
+    x, y, z, yaw = (float(v) for v in pose)
+    return FootPose(x=x, y=y, z=z, yaw=yaw)
+
+
+def handwritten_plan(scenario: Scenario, left: np.ndarray, right: np.ndarray,
+                     config: PlannerConfig | None = None) -> FootstepPlan:
+    """The scenario's ``[[footstep]]`` list as a plan from where the feet are.
+
+    Each step is checked against the ground-truth map with the planner's own
+    R1-R3 (which also gives its swing apex), so a hand-written plan is held
+    to the same rules as a planned one; the gait validates it once more.
+
+    Raises:
+        ScenarioError: A footstep breaks R1-R3, naming it.
+    """
+    config = config or PlannerConfig()
+    checker = Planner(scenario.rasterise(), config).checker
+    feet = {"left": np.asarray(left, dtype=np.float64), "right": np.asarray(right, float)}
+    start = Stance(left=_foot_pose(feet["left"]), right=_foot_pose(feet["right"]))
+    phases = np.linspace(0.0, 1.0, config.feasibility.swing_samples)
+    steps = []
+    for i, step in enumerate(scenario.footsteps):
+        other = "right" if step.side == "left" else "left"
+        code, z, apex = checker.check(feet[other], feet[step.side], step.x, step.y, step.yaw)
+        if code != CODE_OK:
+            raise ScenarioError(f"breaks {CODE_NAMES[code]} on the ground-truth map",
+                                field=f"footstep[{i}]", source=scenario.path)
+        target = np.array([step.x, step.y, z, step.yaw])
+        steps.append(Footstep(side=Side(step.side), x=step.x, y=step.y, z=z, yaw=step.yaw,
+                              swing_height=apex,
+                              swing=swing_path(feet[step.side], target, apex, phases)[:, :3]))
+        feet[step.side] = target
+    return FootstepPlan(plan_id=f"{scenario.name}-handwritten"[:64], start=start,
+                        footsteps=steps)
+
+
 def footstep_errors(plan: FootstepPlan | None, landings: list[dict[str, Any]],
                     ) -> tuple[int, float, float]:
     """Steps executed and the largest position [m] and yaw [deg] landing errors.
@@ -106,6 +152,27 @@ def footstep_errors(plan: FootstepPlan | None, landings: list[dict[str, Any]],
         yaw = abs(math.degrees(math.remainder(step.yaw - got["yaw"], 2 * math.pi)))
         worst, worst_yaw = max(worst, error), max(worst_yaw, yaw)
     return executed, worst, worst_yaw
+
+
+def send_plan(bus: Bus, keys: Keys, plan: FootstepPlan, plans: list[FootstepPlan],
+              timeout_s: float = 5.0) -> GoalReply:
+    """Send a hand-written plan straight to the gait (SPEC 6.2) and await its PlanAck."""
+    acks: list[PlanAck] = []
+    bus.subscribe(keys.plan_ack, PlanAck, lambda _e, ack: acks.append(ack))
+    publisher = bus.publisher(keys.plan, FootstepPlan)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        publisher.put(plan)  # until the gait has heard it (it ignores repeats while busy)
+        for _ in range(10):
+            mine = [a for a in acks if a.plan_id == plan.plan_id]
+            if mine:
+                if mine[0].accepted:
+                    plans.append(plan)
+                return GoalReply(goal_id="run", accepted=mine[0].accepted,
+                                 reason=mine[0].reason, plan_id=plan.plan_id,
+                                 steps=len(plan.footsteps))
+            time.sleep(0.05)
+    return GoalReply(goal_id="run", accepted=False, reason="the robot did not acknowledge")
 
 
 def run_scenario(options: RunOptions) -> dict[str, Any]:
@@ -138,10 +205,16 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
                 if time.monotonic() > deadline:
                     raise LaunchError("gait", "no GaitState from the standing robot")
                 time.sleep(0.05)
-            gx, gy = scenario.goal_position
-            reply: GoalReply | None = send_goal(
-                session, keys, Goal(goal_id="run", x=gx, y=gy, radius=scenario.goal_radius),
-                timeout_s=max(1.0, deadline - time.monotonic()))
+            reply: GoalReply | None
+            if scenario.footsteps:
+                reply = send_plan(bus, keys, handwritten_plan(
+                    scenario, gait.get().left_foot, gait.get().right_foot),  # type: ignore[union-attr]
+                    plan_box)
+            else:
+                gx, gy = scenario.goal_position
+                reply = send_goal(
+                    session, keys, Goal(goal_id="run", x=gx, y=gy, radius=scenario.goal_radius),
+                    timeout_s=max(1.0, deadline - time.monotonic()))
             if reply is None:
                 summary["reason"] = "no answer from the planner"
             elif not reply.accepted:

@@ -47,6 +47,7 @@ from runtime.config import param
 from runtime.daemons.base import BusDaemon
 from runtime.mapping.config import MappingConfig
 from runtime.mapping.mapper import ElevationMapper, grid_map_of
+from runtime.mapping.projection import CameraIntrinsics, CameraPose
 from runtime.mapping.safe_zone import apply_safe_zone
 from runtime.mapping.visibility import visibility_cleanup
 from runtime.planning.cli import document
@@ -108,8 +109,27 @@ class PlannerDaemon(BusDaemon):
         self._frames_seen = 0
 
     # --- bus -------------------------------------------------------------
+    def warm_up(self) -> None:
+        """Compile the JIT kernels (planner and mapping) before READY.
+
+        A fresh process would otherwise pay about 3 s of compilation on its first
+        goal and first depth frame; numba's on-disk cache makes later starts fast.
+        """
+        started = time.monotonic()
+        flat = GridMap(elevation=np.zeros((60, 60), dtype=np.float32), resolution=0.02,
+                       origin=np.array([-0.6, -0.6]))
+        planner = Planner(flat, self.config.planner)
+        planner.plan(planner.start_stance(0.0, 0.0, 0.0), PlanGoal(0.25, 0.0, 0.1), seed=0)
+        mapper = ElevationMapper(self.config.mapping)
+        depth = np.full((8, 8), 1000, dtype=np.uint16)  # [mm] a floor 1 m below the camera
+        mapper.add_depth_frame(depth, CameraIntrinsics(6.0, 6.0, 3.5, 3.5, 8, 8),
+                               CameraPose.looking_at([0.0, 0.0, 1.0], [0.01, 0.0, 0.0]), 0.0)
+        grid_map_of(mapper.snapshot())
+        self.log.info("kernels ready in %.1f s", time.monotonic() - started)
+
     def setup_bus(self) -> None:
-        """Declare publishers, the goal queryable and the subscriptions."""
+        """Warm up, then declare publishers, the goal queryable and the subscriptions."""
+        self.warm_up()
         b = self.b
         self.map_pub = b.publisher(self.keys.map, ElevationMap)
         self.plan_pub = b.publisher(self.keys.plan, FootstepPlan)
