@@ -56,7 +56,8 @@ class RunOptions:
     headless: bool = True
     timeout_s: float = 600.0  # [s] wall time for the whole run
     settle_s: float = 1.0  # [s] sim time standing before the goal is sent
-    extra: tuple[str, ...] = ()  # extra --set for every daemon
+    extra: tuple[str, ...] = ()  # extra --set for the gait and planner daemons
+    camera: bool | None = None  # depth camera on; None: only where the map comes from depth
 
 
 def stance_midpoint(scenario: Scenario) -> tuple[float, float, float, float]:
@@ -77,6 +78,9 @@ def daemon_specs(scenario: Scenario, options: RunOptions, out: Path) -> list[Dae
                         "--set", "planner.feasibility.flatness_tolerance=0.0"]
     sim = ["sim", "serve", "--scenario", options.scenario, "--clock", "lockstep",
            "--judge-out", str(out / "judge.json")]
+    camera = options.camera if options.camera is not None else scenario.map_source == "depth"
+    if not camera:
+        sim += ["--set", "camera.enabled=false"]  # rendering is most of a lockstep tick
     if not options.headless:
         sim.append("--gui")
     extra = [a for s in options.extra for a in ("--set", s)]
