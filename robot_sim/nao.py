@@ -56,6 +56,8 @@ class SimParams:
     position_gain: float = param(0.3, gt=0.0, le=1.0,
                                  doc="pybullet motor position gain (servo stiffness)")
     velocity_gain: float = param(1.0, ge=0.0, le=2.0, doc="pybullet motor velocity gain")
+    interpolate_targets: bool = param(
+        True, doc="ramp each command linearly over its control period (as NAO's DCM does)")
     effort_scale: float = param(
         1.0, gt=0.0, le=4.0,
         doc="motor torque limit as a multiple of the URDF effort (NAO's documented values; "
@@ -238,11 +240,16 @@ class NaoSim:
         """Simulated time since the settled robot was handed over [s]."""
         return self._ticks * self.params.physics_dt
 
-    def _command(self, targets: np.ndarray) -> None:
+    def _limited(self, targets: np.ndarray) -> np.ndarray:
+        """Targets clipped to the joint limits, with the mimic joint following its master."""
         target = np.clip(np.asarray(targets, dtype=np.float64),
                          model.JOINT_LOWER, model.JOINT_UPPER)
         for slave, master in self._mimic:
             target[slave] = target[master]  # one HipYawPitch motor drives both joints
+        return target
+
+    def _command(self, targets: np.ndarray) -> None:
+        target = self._limited(targets)
         self._targets = target
         p = self.params
         for i, jid in enumerate(self.joint_ids):
@@ -259,6 +266,8 @@ class NaoSim:
         Args:
             joint_targets: Target angles [rad] in ``model.JOINT_NAMES`` order
                 (clipped to the joint limits; RHipYawPitch follows LHipYawPitch).
+                With ``params.interpolate_targets`` the motors' targets ramp
+                linearly from the previous command to this one over the period.
             period: Control period [s]; default ``params.control_period``.
 
         Returns:
@@ -272,8 +281,15 @@ class NaoSim:
             return self.read_state()
         period = self.params.control_period if period is None else period
         steps = max(1, round(period / self.params.physics_dt))
-        self._command(targets)
-        for _ in range(steps):
+        start = self._targets.copy()
+        goal = self._limited(targets)
+        for k in range(1, steps + 1):
+            if self.params.interpolate_targets:
+                # NAO's motor boards (the DCM) ramp each 10 ms command over the period;
+                # a jump every period would jerk the servos and make the feet chatter
+                self._command(start + (k / steps) * (goal - start))
+            elif k == 1:
+                self._command(goal)
             pb.stepSimulation(physicsClientId=self.client)
             self._ticks += 1
         velocity = self._imu_velocity()
