@@ -149,7 +149,12 @@ class WalkingController:
                                               np.asarray(imu_quaternion, dtype=np.float64))
             left, right = self._foot_targets(reference, measured)
             phase = "done" if self.finished else "walk"
-        targets = self.ik.solve(com, left, right)
+        contacts: tuple[str, ...] = ("left", "right")
+        if reference is not None:
+            swing = self.generator.schedule.active_swing(reference.t)
+            if swing is not None:
+                contacts = ("right",) if swing.side == "left" else ("left",)
+        targets = self.ik.solve(com, left, right, contacts=contacts)
         if not np.all(np.isfinite(targets)):  # never command NaN: hold the last targets
             targets = (self.last.joint_targets if self.last is not None
                        else self.ik.joint_positions())

@@ -44,7 +44,10 @@ class KinematicsParams:
     """Weights and limits of the kinematic controller."""
 
     urdf: str = param(DEFAULT_URDF, doc="URDF shared with the simulator")
-    foot_weight: float = param(10.0, gt=0.0, doc="(ours) weight of each sole pose task")
+    foot_weight: float = param(10.0, gt=0.0, doc="(ours) weight of a swing sole's pose task")
+    contact_weight: float = param(
+        1000.0, gt=0.0, doc="(ours) weight of a sole on the ground: far above the others, so "
+                            "an unreachable CoM or swing target never drags the support foot")
     com_weight: float = param(3.0, gt=0.0, doc="(ours) weight of the CoM task")
     torso_weight: float = param(
         0.05, gt=0.0, doc="(ours) weight of the torso orientation: low, so the torso may give "
@@ -195,7 +198,8 @@ class WholeBodyIk:
     # -- control ------------------------------------------------------------------------
 
     def solve(self, com: np.ndarray, left_foot: np.ndarray, right_foot: np.ndarray,
-              torso_yaw: float | None = None) -> np.ndarray:
+              torso_yaw: float | None = None,
+              contacts: tuple[str, ...] = ("left", "right")) -> np.ndarray:
         """Track the references; returns the joint position targets [rad] (URDF order).
 
         Args:
@@ -203,6 +207,8 @@ class WholeBodyIk:
             left_foot: Left sole (x, y, z, yaw) [m, rad].
             right_foot: Right sole (x, y, z, yaw).
             torso_yaw: Torso heading [rad]; default the mean of the feet yaws.
+            contacts: Feet on the ground ("left", "right"): weighted
+                ``contact_weight`` instead of ``foot_weight``.
         """
         p = self.params
         m, d = self.model, self.data
@@ -211,8 +217,10 @@ class WholeBodyIk:
             dyaw = math.remainder(float(right_foot[3]) - float(left_foot[3]), 2 * math.pi)
             torso_yaw = float(left_foot[3]) + 0.5 * dyaw
         torso_target = _rz(torso_yaw) @ _ry(p.torso_pitch)
-        weights = np.concatenate([np.full(12, p.foot_weight), np.full(3, p.com_weight),
-                                  np.full(3, p.torso_weight)])
+        foot = {side: p.contact_weight if side in contacts else p.foot_weight
+                for side in ("left", "right")}
+        weights = np.concatenate([np.full(6, foot["left"]), np.full(6, foot["right"]),
+                                  np.full(3, p.com_weight), np.full(3, p.torso_weight)])
         step_limit = p.velocity_scale * self.velocity_limit * self.dt
         start = self.joint_positions()
         for _ in range(p.iterations):
