@@ -99,7 +99,7 @@ def test_stability_constraint_holds_at_every_solution():
         centres = gen.schedule.zmp_centres(t + gen.mpc.box_offsets)
         state = gen.mpc.state.values.copy()
         u = gen.mpc.solve(t, centres)
-        p, g, a = gen.mpc.qp_matrices()
+        _, _, a = gen.mpc.qp_matrices()
         for axis in range(2):  # (4.22)
             c, cd, z = state[axis]
             assert float((a[axis] @ u[axis])[0]) == pytest.approx(c + cd / omega - z, abs=1e-5)
@@ -112,7 +112,7 @@ def test_stability_constraint_holds_at_every_solution():
 
 def test_shrunk_box_follows_equation_4_19():
     p = MpcParams(box_x=0.05, box_z=0.05, com_height_min=0.2, com_offset_max=0.01)
-    dx, dy, dz = p.shrunk_box()
+    dx, _, dz = p.shrunk_box()
     assert dx == pytest.approx(0.05 * (1 - 0.05 / 0.4) - 0.05 / 0.2 * 0.01)
     assert dz == 0.05
 
