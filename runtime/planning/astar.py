@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections.abc import Callable
 
 import numpy as np
 from scipy import ndimage
@@ -95,9 +96,26 @@ class LatticeBound:
         self.yaw0 = yaw0
         self.width = width
         self.ox, self.oy = checker.ox, checker.oy
+        # successor of a cell centre at yaw bin b by primitive j: offset v / cell; the
+        # successor square overlaps the cells floor(v) and floor(v) + 1 on each axis
+        yaws = yaw0 + np.arange(self.YAW_BINS) * width
+        c, s = np.cos(yaws)[None, :, None], np.sin(yaws)[None, :, None]
+        vx = (c * prims[:, None, :, 0] - s * prims[:, None, :, 1]) / self.cell
+        vy = (s * prims[:, None, :, 0] + c * prims[:, None, :, 1]) / self.cell
+        fx, fy = np.floor(vx).astype(np.int32), np.floor(vy).astype(np.int32)
+        shifts = np.empty((*fx.shape, 4, 2), dtype=np.int32)
+        for q, (ddx, ddy) in enumerate(((0, 0), (1, 0), (0, 1), (1, 1))):
+            shifts[..., q, 0] = fx + ddx
+            shifts[..., q, 1] = fy + ddy
         self.level = kernels.lattice_cost_to_go(
-            cvalid, lo, hi, checker.ox, checker.oy, self.cell, prims, self.YAW_BINS, yaw0,
-            np.array([goal.x, goal.y, goal.radius]), checker.config.feasibility.dz_max)
+            cvalid, lo, hi, checker.ox, checker.oy, self.cell, prims, shifts, self.YAW_BINS,
+            yaw0, np.array([goal.x, goal.y, goal.radius]), checker.config.feasibility.dz_max)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(level, geometry) for ``kernels.lattice_steps`` (the RRT's branch and bound)."""
+        if self.level is None:
+            return np.full((2, 1, 1, 1), -1, dtype=np.int32), np.zeros(6)
+        return self.level, np.array([self.ox, self.oy, self.cell, self.yaw0, self.width, 1.0])
 
     def steps(self, support: np.ndarray, support_left: bool) -> int | None:
         """Lower bound with ``support`` placed last (None: no plan from it; 0: no bound)."""
@@ -174,22 +192,52 @@ def _key(support: np.ndarray, swing: np.ndarray, support_left: bool, pq: float,
             round(swing[0] / pq), round(swing[1] / pq), round(kernels.wrap_angle(swing[3]) / yq))
 
 
-def search(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams) -> GrowthOutcome:
-    """Expand ``tree`` (rooted at the start; every vertex an open state) by A*."""
-    pq, yq = params.position_quantum, params.yaw_quantum
-    reach = checker.catalogue.max_reach
-    bound = FootholdBound(checker, goal)
-    lattice = LatticeBound(checker, goal, yaw0=float(tree.support[0, 3]))
-    rejections = np.zeros(5, dtype=np.int64)
-    best_g: dict[tuple[int, ...], int] = {}
-    heap: list[tuple[int, int, int]] = []  # (f, -g, vertex): deeper first on ties
+class StepsToGo:
+    """Admissible steps-to-go for a stance: max of the planar, foothold-hop and lattice bounds.
 
-    def heuristic(support: np.ndarray, support_left: bool, dist: float) -> int | None:
-        hops = bound.steps(float(support[0]), float(support[1]))
-        chain = lattice.steps(support, support_left)
+    Built once per map, goal and yaw lattice origin; A* passes share it.
+    """
+
+    def __init__(self, checker: StepChecker, goal: Goal, yaw0: float) -> None:
+        self.goal = goal
+        self.reach = checker.catalogue.max_reach
+        self.hops = FootholdBound(checker, goal)
+        self.lattice = LatticeBound(checker, goal, yaw0)
+
+    def __call__(self, support: np.ndarray, support_left: bool, dist: float) -> int | None:
+        """Lower bound on the steps left; None when no plan exists from this stance."""
+        hops = self.hops.steps(float(support[0]), float(support[1]))
+        chain = self.lattice.steps(support, support_left)
         if hops is None or chain is None:
             return None  # no foothold chain reaches the goal from here
-        return max(steps_lower_bound(dist, goal, reach), hops, chain)
+        return max(steps_lower_bound(dist, self.goal, self.reach), hops, chain)
+
+
+def search(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams, *,
+           heuristic: StepsToGo | None = None, weight: float = 1.0, bound: int | None = None,
+           deadline: float | None = None, clock: Callable[[], float] | None = None
+           ) -> GrowthOutcome:
+    """Expand ``tree`` (rooted at the start; every vertex an open state) by (weighted) A*.
+
+    Args:
+        checker: R1-R3 on the map.
+        tree: Tree holding the start stance (or a replanning subtree).
+        goal: Goal region.
+        params: Expansion limit and state quantum.
+        heuristic: Steps-to-go (built here when None).
+        weight: f = g + weight * h; 1 is optimal, more is faster and at most
+            ``weight`` times longer.
+        bound: Only look for plans of fewer steps (prunes g + h >= bound).
+        deadline: Give up (timed_out) once ``clock()`` passes it.
+        clock: Time source [s].
+    """
+    pq, yq = params.position_quantum, params.yaw_quantum
+    if heuristic is None:
+        heuristic = StepsToGo(checker, goal, yaw0=float(tree.support[0, 3]))
+    limit = math.inf if bound is None else bound
+    rejections = np.zeros(5, dtype=np.int64)
+    best_g: dict[tuple[int, ...], int] = {}
+    heap: list[tuple[float, int, int]] = []  # (f, -g, vertex): deeper first on ties
 
     for i in range(tree.count):
         dist = math.hypot(tree.mid_x[i] - goal.x, tree.mid_y[i] - goal.y)
@@ -198,11 +246,14 @@ def search(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams) ->
         g = int(tree.depth[i])
         best_g[_key(tree.support[i], tree.swing[i], bool(tree.support_left[i]), pq, yq)] = g
         h = heuristic(tree.support[i], bool(tree.support_left[i]), dist)
-        if h is not None:
-            heapq.heappush(heap, (g + h, -g, i))
+        if h is not None and g + h < limit:
+            heapq.heappush(heap, (g + weight * h, -g, i))
     closed: set[tuple[int, ...]] = set()
     expansions = 0
     while heap and expansions < params.max_expansions:
+        if deadline is not None and clock is not None and expansions % 64 == 63 \
+                and clock() > deadline:
+            return GrowthOutcome(-1, expansions, rejections, timed_out=True)
         _, neg_g, near = heapq.heappop(heap)
         g = -neg_g
         support = tree.support[near].copy()
@@ -225,18 +276,97 @@ def search(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams) ->
             dist = math.hypot(mx - goal.x, my - goal.y)
             pose = np.array([x, y, z, yaw])
             if dist <= goal.radius:
-                # unit costs, admissible heuristic >= 1 off the goal: the first goal
-                # child of the cheapest open state has the fewest steps
+                # unit costs, admissible heuristic >= 1 off the goal: with weight 1 the
+                # first goal child of the cheapest open state has the fewest steps
+                if g + 1 >= limit:
+                    continue
                 child = tree.add(pose, support, not support_left, near, float(apex))
                 return GrowthOutcome(child, expansions, rejections)
             ckey = _key(pose, support, not support_left, pq, yq)
             if ckey in closed or best_g.get(ckey, math.inf) <= g + 1:
                 continue
             h = heuristic(pose, not support_left, dist)
-            if h is None:
+            if h is None or g + 1 + h >= limit:
                 rejections[4] += 1
                 continue
             best_g[ckey] = g + 1
             child = tree.add(pose, support, not support_left, near, float(apex))
-            heapq.heappush(heap, (g + 1 + h, -(g + 1), child))
+            heapq.heappush(heap, (g + 1 + weight * h, -(g + 1), child))
     return GrowthOutcome(-1, expansions, rejections)
+
+
+def depth_first(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams,
+                heuristic: StepsToGo, bound: int, rng: np.random.Generator,
+                deadline: float | None = None, clock: Callable[[], float] | None = None,
+                on_solution: Callable[[int], None] | None = None) -> GrowthOutcome:
+    """Depth-first branch and bound from the root of ``tree`` for plans of < ``bound`` steps.
+
+    Children are tried in order of the steps-to-go bound (ties in random order),
+    so the first descent is the bound's greedy plan; every plan found lowers the
+    bound, and a branch is cut once depth + bound reaches it. Run to the end it
+    proves the last plan optimal (up to the state quantum).
+
+    Returns:
+        The best goal vertex found (-1 if none beat ``bound``); ``timed_out`` when
+        the deadline cut the search short.
+    """
+    pq, yq = params.position_quantum, params.yaw_quantum
+    rejections = np.zeros(5, dtype=np.int64)
+    best_g: dict[tuple[int, ...], int] = {}
+    best_vertex = -1
+    expansions = 0
+    stack: list[tuple[int, list[int]]] = []
+
+    def children(vertex: int) -> list[int]:
+        nonlocal expansions
+        expansions += 1
+        support = tree.support[vertex].copy()
+        swing = tree.swing[vertex].copy()
+        support_left = bool(tree.support_left[vertex])
+        g = int(tree.depth[vertex])
+        results = kernels.check_batch(checker.elevation, checker.ox, checker.oy, checker.res,
+                                      support, swing, checker.offsets(support_left),
+                                      checker.half_length, checker.half_width,
+                                      *checker.kernel_args)
+        scored = []
+        for code, x, y, z, yaw, apex in results:
+            if code != kernels.CODE_OK:
+                rejections[int(code) - 1] += 1
+                continue
+            pose = np.array([x, y, z, yaw])
+            dist = math.hypot(0.5 * (x + support[0]) - goal.x, 0.5 * (y + support[1]) - goal.y)
+            h = 0 if dist <= goal.radius else heuristic(pose, not support_left, dist)
+            if h is None or g + 1 + h >= bound:
+                rejections[4] += 1
+                continue
+            key = _key(pose, support, not support_left, pq, yq)
+            if best_g.get(key, math.inf) <= g + 1:
+                continue
+            best_g[key] = g + 1
+            child = tree.add(pose, support, not support_left, vertex, float(apex))
+            scored.append((h, rng.random(), child))
+        scored.sort(reverse=True)  # pop() takes the smallest bound first
+        return [child for _, _, child in scored]
+
+    stack.append((0, children(0)))
+    while stack:
+        if deadline is not None and clock is not None and expansions % 16 == 15 \
+                and clock() > deadline:
+            return GrowthOutcome(best_vertex, expansions, rejections, timed_out=True)
+        if expansions >= params.max_expansions:
+            break
+        _, todo = stack[-1]
+        if not todo:
+            stack.pop()
+            continue
+        child = todo.pop()
+        depth = int(tree.depth[child])
+        if depth >= bound:
+            continue  # the bound fell since the child was queued
+        if goal.contains(float(tree.mid_x[child]), float(tree.mid_y[child])):
+            best_vertex, bound = child, depth
+            if on_solution is not None:
+                on_solution(child)
+            continue
+        stack.append((child, children(child)))
+    return GrowthOutcome(best_vertex, expansions, rejections)

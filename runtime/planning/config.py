@@ -107,6 +107,11 @@ class AnytimeParams:
     """Anytime planning: RRT with branch and bound on the step count, restarts when stalled."""
 
     budget: float = param(0.5, unit="s", gt=0.0, doc="time budget")
+    lattice_bound: bool = param(True, doc="after the first plan, bound with the A* steps-to-go "
+                                          "lattice (built once per map and goal)")
+    depth_first_expansions: int = param(200, ge=1,
+                                        doc="stances the depth-first stage may expand before "
+                                            "handing over to Algorithm 1 with the bound")
     stall_iterations: int = param(3000, ge=1,
                                   doc="iterations without improvement before a fresh tree")
     max_runs: int = param(100000, ge=1, doc="limit on trees grown (for iteration-bounded use)")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -91,10 +92,10 @@ class StepChecker:
         self.half_length = 0.5 * config.foot.length
         self.half_width = 0.5 * config.foot.width
         self._offsets = (self.catalogue.for_support(False), self.catalogue.for_support(True))
-        self.kernel_args = (feas.flatness_tolerance, feas.dz_max, feas.swing_clearance,
-                      feas.swing_margin, feas.unknown_blocks_swing, feas.h_min, feas.h_max,
-                      feas.dh, self.basis.blend, self.basis.c_start, self.basis.c_end,
-                      self.basis.c_top, self.blocks, BLOCK_CELLS)
+        self.kernel_args: tuple[Any, ...] = (
+            feas.flatness_tolerance, feas.dz_max, feas.swing_clearance, feas.swing_margin,
+            feas.unknown_blocks_swing, feas.h_min, feas.h_max, feas.dh, self.basis.blend,
+            self.basis.c_start, self.basis.c_end, self.basis.c_top, self.blocks, BLOCK_CELLS)
 
     def offsets(self, support_left: bool) -> np.ndarray:
         """Catalogue offsets [n, 3] of the swing foot w.r.t. the support foot."""

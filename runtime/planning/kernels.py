@@ -320,6 +320,31 @@ def nearest_vertex_indexed(mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarr
     return arg
 
 
+@njit(cache=True)
+def lattice_steps(level: np.ndarray, lattice: np.ndarray, x: float, y: float, yaw: float,
+                  support_left: bool) -> int:
+    """Steps-to-go from ``lattice_cost_to_go`` for a foot placed last at (x, y, yaw).
+
+    ``lattice`` = (ox, oy, cell, yaw0, bin width, enabled). Returns 0 where it
+    knows nothing (disabled, off the grid or off the yaw lattice) and a large
+    number where no foothold chain reaches the goal.
+    """
+    if lattice[5] <= 0.0:
+        return 0
+    k = (yaw - lattice[3]) / lattice[4]
+    kr = math.floor(k + 0.5)
+    if abs(k - kr) > 1e-6:
+        return 0
+    bins = level.shape[1]
+    yb = int(kr) % bins
+    ix = int(math.floor((x - lattice[0]) / lattice[2]))
+    iy = int(math.floor((y - lattice[1]) / lattice[2]))
+    if ix < 0 or iy < 0 or iy >= level.shape[2] or ix >= level.shape[3]:
+        return 0
+    value = level[1 if support_left else 0, yb, iy, ix]
+    return 1 << 30 if value < 0 else int(value)
+
+
 GROW_GOAL = 0  # a new vertex's midpoint is in the goal region
 GROW_LIMIT = 1  # the iteration limit (or the chunk end) was reached
 GROW_FULL = 2  # the tree arrays are full: grow them and call again
@@ -329,7 +354,8 @@ GROW_FULL = 2  # the tree arrays are full: grow them and call again
 def grow_tree(rng: np.random.Generator, elevation: np.ndarray, ox: float, oy: float,
               res: float, extent: np.ndarray, goal: np.ndarray, alpha: float,
               exploitation_probability: float, offsets_right_support: np.ndarray,
-              offsets_left_support: np.ndarray, reach: float, bound: int, i_start: int,
+              offsets_left_support: np.ndarray, reach: float, bound: int,
+              level: np.ndarray, lattice: np.ndarray, i_start: int,
               i_stop: int, half_length: float, half_width: float, flatness_tolerance: float,
               dz_max: float, clearance: float, swing_tolerance: float, unknown_blocks: bool,
               h_min: float, h_max: float, dh: float, blend: np.ndarray, c_start: np.ndarray,
@@ -397,6 +423,7 @@ def grow_tree(rng: np.random.Generator, elevation: np.ndarray, ox: float, oy: fl
         if bound >= 0:
             gap = dist - gr
             lower = 0 if gap <= 0.0 else int(math.ceil(gap / reach - 1e-9))
+            lower = max(lower, lattice_steps(level, lattice, x, y, yaw, not sup_left))
             if depth[near] + 1 + lower >= bound:
                 rejections[4] += 1
                 continue
@@ -500,16 +527,16 @@ def foothold_hops(node_lo: np.ndarray, node_hi: np.ndarray, node_x: np.ndarray,
 
 @njit(cache=True)
 def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float, oy: float,
-                       cell: float, prims: np.ndarray, yaw_bins: int, yaw0: float,
-                       goal: np.ndarray, dz_max: float) -> np.ndarray:
+                       cell: float, prims: np.ndarray, shifts: np.ndarray, yaw_bins: int,
+                       yaw0: float, goal: np.ndarray, dz_max: float) -> np.ndarray:
     """Fewest steps to the goal from each foothold cell, ignoring R3 and the other foot.
 
     A foothold state is (side, yaw bin, cell) of the foot placed last. Each step
     puts the other foot at ``support + R(yaw) u`` for a primitive u of the
-    support's side (``prims[side]`` rows: dx, dy, dyaw in bins). Every real pose
-    lies in its cell, and its successor lies within half a cell of the
-    successor of the cell centre, so linking a cell to every cell that square
-    overlaps over-approximates the real steps: the counts are lower bounds.
+    support's side. Every real pose lies in its cell, and its successor lies
+    within half a cell of the successor of the cell centre, so linking a cell to
+    every cell that square overlaps (``shifts``) over-approximates the real
+    steps: the counts are lower bounds.
 
     Args:
         valid: [ny, nx] cells that may hold a foothold centre.
@@ -518,7 +545,10 @@ def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: fl
         ox: World x [m] of the grid's outer corner.
         oy: World y [m] of the grid's outer corner.
         cell: Cell edge [m].
-        prims: [2, n, 3] primitives for a right (0) and a left (1) support.
+        prims: [2, n, 3] primitives (dx, dy, dyaw in bins) for a right (0) and a
+            left (1) support.
+        shifts: [2, yaw_bins, n, 4, 2] cell offsets (dix, diy) of the cells the
+            successor square of primitive n at that yaw may overlap.
         yaw_bins: Yaw lattice size (the catalogue's yaws are multiples of 2 pi / yaw_bins).
         yaw0: Yaw [rad] of bin 0.
         goal: (x, y, radius): the goal circle for the feet midpoint.
@@ -535,36 +565,36 @@ def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: fl
     tail = 0
     slack = 0.5 * cell * math.sqrt(2.0)
     bin_width = 2.0 * math.pi / yaw_bins
+    reach = 0.0
+    for j in range(n):
+        reach = max(reach, math.sqrt(prims[0, j, 0] ** 2 + prims[0, j, 1] ** 2))
     # level 1: one step puts the midpoint (support + successor) / 2 in the goal
-    for side in range(2):
-        for yb in range(yaw_bins):
-            yaw = yaw0 + yb * bin_width
-            c = math.cos(yaw)
-            s = math.sin(yaw)
-            for iy in range(ny):
-                for ix in range(nx):
-                    if not valid[iy, ix]:
-                        continue
-                    ax = ox + (ix + 0.5) * cell
-                    ay = oy + (iy + 0.5) * cell
+    near = goal[2] + slack + 0.5 * reach
+    for iy in range(ny):
+        ay = oy + (iy + 0.5) * cell
+        for ix in range(nx):
+            ax = ox + (ix + 0.5) * cell
+            if not valid[iy, ix] or math.sqrt((ax - goal[0]) ** 2 + (ay - goal[1]) ** 2) > near:
+                continue
+            for side in range(2):
+                for yb in range(yaw_bins):
+                    yaw = yaw0 + yb * bin_width
+                    c = math.cos(yaw)
+                    s = math.sin(yaw)
                     done = False
                     for j in range(n):
-                        ux = c * prims[side, j, 0] - s * prims[side, j, 1]
-                        uy = s * prims[side, j, 0] + c * prims[side, j, 1]
-                        mx = ax + 0.5 * ux
-                        my = ay + 0.5 * uy
+                        mx = ax + 0.5 * (c * prims[side, j, 0] - s * prims[side, j, 1])
+                        my = ay + 0.5 * (s * prims[side, j, 0] + c * prims[side, j, 1])
                         if math.sqrt((mx - goal[0]) ** 2 + (my - goal[1]) ** 2) > goal[2] + slack:
                             continue
-                        gx = ax + ux
-                        gy = ay + uy
-                        for jy in range(int(math.floor((gy - 0.5 * cell - oy) / cell)),
-                                        int(math.floor((gy + 0.5 * cell - oy) / cell)) + 1):
-                            for jx in range(int(math.floor((gx - 0.5 * cell - ox) / cell)),
-                                            int(math.floor((gx + 0.5 * cell - ox) / cell)) + 1):
-                                if (0 <= jy < ny and 0 <= jx < nx and valid[jy, jx]
-                                        and lo[jy, jx] - hi[iy, ix] <= dz_max + _EPS
-                                        and lo[iy, ix] - hi[jy, jx] <= dz_max + _EPS):
-                                    done = True
+                        for q in range(4):
+                            jx = ix + shifts[side, yb, j, q, 0]
+                            jy = iy + shifts[side, yb, j, q, 1]
+                            if (0 <= jy < ny and 0 <= jx < nx and valid[jy, jx]
+                                    and lo[jy, jx] - hi[iy, ix] <= dz_max + _EPS
+                                    and lo[iy, ix] - hi[jy, jx] <= dz_max + _EPS):
+                                done = True
+                                break
                         if done:
                             break
                     if done:
@@ -584,32 +614,23 @@ def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: fl
         head += 1
         k = level[side_b, yb_b, iy_b, ix_b]
         side_a = 1 - side_b
-        bx = ox + (ix_b + 0.5) * cell
-        by = oy + (iy_b + 0.5) * cell
+        lo_b = lo[iy_b, ix_b]
+        hi_b = hi[iy_b, ix_b]
         for j in range(n):
             yb_a = (yb_b - int(prims[side_a, j, 2])) % yaw_bins
-            yaw = yaw0 + yb_a * bin_width
-            c = math.cos(yaw)
-            s = math.sin(yaw)
-            tx = bx - (c * prims[side_a, j, 0] - s * prims[side_a, j, 1])
-            ty = by - (s * prims[side_a, j, 0] + c * prims[side_a, j, 1])
-            for iy in range(int(math.floor((ty - cell - oy) / cell)),
-                            int(math.floor((ty + cell - oy) / cell)) + 1):
-                if iy < 0 or iy >= ny or abs(oy + (iy + 0.5) * cell - ty) >= cell:
+            for q in range(4):
+                ix = ix_b - shifts[side_a, yb_a, j, q, 0]
+                iy = iy_b - shifts[side_a, yb_a, j, q, 1]
+                if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
                     continue
-                for ix in range(int(math.floor((tx - cell - ox) / cell)),
-                                int(math.floor((tx + cell - ox) / cell)) + 1):
-                    if ix < 0 or ix >= nx or abs(ox + (ix + 0.5) * cell - tx) >= cell:
-                        continue
-                    if level[side_a, yb_a, iy, ix] >= 0 or not valid[iy, ix]:
-                        continue
-                    if (lo[iy_b, ix_b] - hi[iy, ix] > dz_max + _EPS
-                            or lo[iy, ix] - hi[iy_b, ix_b] > dz_max + _EPS):
-                        continue
-                    level[side_a, yb_a, iy, ix] = k + 1
-                    queue[tail, 0] = side_a
-                    queue[tail, 1] = yb_a
-                    queue[tail, 2] = iy
-                    queue[tail, 3] = ix
-                    tail += 1
+                if level[side_a, yb_a, iy, ix] >= 0 or not valid[iy, ix]:
+                    continue
+                if lo_b - hi[iy, ix] > dz_max + _EPS or lo[iy, ix] - hi_b > dz_max + _EPS:
+                    continue
+                level[side_a, yb_a, iy, ix] = k + 1
+                queue[tail, 0] = side_a
+                queue[tail, 1] = yb_a
+                queue[tail, 2] = iy
+                queue[tail, 3] = ix
+                tail += 1
     return level

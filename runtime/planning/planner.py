@@ -53,6 +53,14 @@ class Planner:
         self.grid = grid
         self.config = config if config is not None else PlannerConfig()
         self.checker = StepChecker(grid, self.config)
+        self._steps_to_go: dict[tuple[float, ...], astar.StepsToGo] = {}
+
+    def steps_to_go(self, goal: Goal, yaw0: float) -> astar.StepsToGo:
+        """The A* heuristic for ``goal`` on this map (built once, then cached)."""
+        key = (goal.x, goal.y, goal.radius, round(float(kernels.wrap_angle(yaw0)), 9))
+        if key not in self._steps_to_go:
+            self._steps_to_go[key] = astar.StepsToGo(self.checker, goal, yaw0)
+        return self._steps_to_go[key]
 
     # -- stances -----------------------------------------------------------------------
     def start_stance(self, x: float, y: float, yaw: float, support: str | None = None) -> Stance:
@@ -95,7 +103,8 @@ class Planner:
         t0 = clock()
         params = self.config.rrt
         if algorithm == "astar":
-            out = astar.search(self.checker, tree, goal, self.config.astar)
+            out = astar.search(self.checker, tree, goal, self.config.astar,
+                               heuristic=self.steps_to_go(goal, float(tree.support[0, 3])))
             stats = PlanStats(iterations=out.iterations, tree_size=tree.count,
                               rejections=_rejection_counts(out.rejections), algorithm="astar",
                               reused=reused)
@@ -146,20 +155,53 @@ class Planner:
         tree = first_tree
         pristine = _copy_tree(first_tree) if reused else None  # later trees restart from it
         optimal = rrt.steps_lower_bound(self._start_distance(start, goal), goal, reach)
+        lattice = rrt.NO_LATTICE
         while runs <= any_params.max_runs and (attempt == 0 or clock() < deadline):
+            if best_steps is not None and lattice is rrt.NO_LATTICE and any_params.lattice_bound:
+                # after the first plan: the steps-to-go lattice bounds everything that
+                # follows; first a depth-first branch and bound along it (greedy
+                # descent first), then Algorithm 1 with branch and bound
+                bound_model = self.steps_to_go(goal, float(first_tree.support[0, 3]))
+                lattice = bound_model.lattice.arrays()
+                dfs_tree = (rrt.root_tree(start, self.grid.extent) if pristine is None
+                            else _copy_tree(pristine))
+
+                def found(vertex: int, dfs_tree: Tree = dfs_tree) -> None:
+                    history.append((1e3 * (clock() - t0), int(dfs_tree.depth[vertex])))
+
+                dfs_params = copy.copy(self.config.astar)
+                dfs_params.max_expansions = any_params.depth_first_expansions
+                out = astar.depth_first(self.checker, dfs_tree, goal, dfs_params, bound_model,
+                                        best_steps, np.random.default_rng([seed, 1 << 20]),
+                                        deadline=deadline, clock=clock, on_solution=found)
+                iterations += out.iterations
+                rejections += out.rejections
+                if out.goal_vertex >= 0:
+                    best_tree, best_vertex = dfs_tree, out.goal_vertex
+                    best_steps = int(dfs_tree.depth[out.goal_vertex])
+                if out.timed_out or out.iterations < any_params.depth_first_expansions:
+                    break  # out of time, or the search space is exhausted: optimal
+                root = bound_model(tree.support[0], bool(tree.support_left[0]),
+                                   self._start_distance(start, goal))
+                optimal = max(optimal, root if root is not None else optimal)
+                if best_steps <= optimal or not _retire(tree, goal, reach, best_steps,
+                                                        lattice):
+                    break
+                continue
             limit = params.i_max if best_steps is None else any_params.stall_iterations
             rng = np.random.default_rng([seed, attempt])
             attempt += 1
             out = rrt.grow(self.checker, tree, goal, rng, i_max=limit, alpha=params.alpha,
                            exploitation_probability=params.exploitation_probability,
-                           bound=best_steps, deadline=deadline, clock=clock, jit=params.jit)
+                           bound=best_steps, deadline=deadline, clock=clock, jit=params.jit,
+                           lattice=lattice)
             iterations += out.iterations
             rejections += out.rejections
             if out.goal_vertex >= 0:  # the bound admits only improvements
                 best_tree, best_vertex = tree, out.goal_vertex
                 best_steps = int(tree.depth[out.goal_vertex])
                 history.append((1e3 * (clock() - t0), best_steps))
-                if best_steps <= optimal or not _retire(tree, goal, reach, best_steps):
+                if best_steps <= optimal or not _retire(tree, goal, reach, best_steps, lattice):
                     break  # provably optimal: nothing left to improve
                 continue
             if out.timed_out:
@@ -247,7 +289,8 @@ class Planner:
         return -1
 
 
-def _retire(tree: Tree, goal: Goal, reach: float, bound: int) -> bool:
+def _retire(tree: Tree, goal: Goal, reach: float, bound: int,
+            lattice: tuple[np.ndarray, np.ndarray]) -> bool:
     """Take vertices that cannot reach the goal in < ``bound`` steps out of the search.
 
     Returns whether any vertex is left to grow from.
@@ -255,6 +298,19 @@ def _retire(tree: Tree, goal: Goal, reach: float, bound: int) -> bool:
     n = tree.count
     gap = np.hypot(tree.mid_x[:n] - goal.x, tree.mid_y[:n] - goal.y) - goal.radius
     lower = np.where(gap > 0.0, np.ceil(gap / reach - 1e-9), 0.0)
+    level, geometry = lattice
+    if geometry[5] > 0.0:
+        support = tree.support[:n]
+        k = (support[:, 3] - geometry[3]) / geometry[4]
+        bins = np.floor(k + 0.5)
+        ix = np.floor((support[:, 0] - geometry[0]) / geometry[2]).astype(np.int64)
+        iy = np.floor((support[:, 1] - geometry[1]) / geometry[2]).astype(np.int64)
+        known = ((np.abs(k - bins) <= 1e-6) & (ix >= 0) & (iy >= 0)
+                 & (iy < level.shape[2]) & (ix < level.shape[3]))
+        side = tree.support_left[:n].astype(np.int64)
+        steps = level[side[known], bins[known].astype(np.int64) % level.shape[1], iy[known],
+                      ix[known]]
+        lower[known] = np.maximum(lower[known], np.where(steps < 0, np.inf, steps))
     tree.active[:n] &= tree.depth[:n] + lower < bound
     return bool(tree.active[:n].any())
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -20,6 +21,7 @@ from runtime.planning.feasibility import StepChecker
 from runtime.planning.model import Goal, Stance, Tree
 
 Clock = Callable[[], float]
+NO_LATTICE = (np.full((2, 1, 1, 1), -1, dtype=np.int32), np.zeros(6))  # bound: planar only
 
 
 @dataclass
@@ -61,7 +63,8 @@ def steps_lower_bound(distance: float, goal: Goal, reach: float) -> int:
 def grow(checker: StepChecker, tree: Tree, goal: Goal, rng: np.random.Generator, *,
          i_max: int, alpha: float, exploitation_probability: float,
          bound: int | None = None, deadline: float | None = None,
-         clock: Clock | None = None, jit: bool = True) -> GrowthOutcome:
+         clock: Clock | None = None, jit: bool = True,
+         lattice: tuple[np.ndarray, np.ndarray] = NO_LATTICE) -> GrowthOutcome:
     """Run Algorithm 1's loop on ``tree`` until a vertex's midpoint is in ``goal`` or i_max.
 
     Args:
@@ -78,10 +81,12 @@ def grow(checker: StepChecker, tree: Tree, goal: Goal, rng: np.random.Generator,
         clock: Time source [s] for ``deadline``.
         jit: Run the compiled loop (``kernels.grow_tree``); False runs the same
             steps in Python below (the readable reference; same result per seed).
+        lattice: (level, geometry) of a steps-to-go lattice that tightens ``bound``
+            (``astar.LatticeBound.arrays``); NO_LATTICE for the planar bound alone.
     """
     if jit:
         return _grow_compiled(checker, tree, goal, rng, i_max, alpha, exploitation_probability,
-                              bound, deadline, clock)
+                              bound, deadline, clock, lattice)
     x_min, x_max, y_min, y_max = checker.grid.extent
     offsets = (checker.offsets(False), checker.offsets(True))
     n_prims = offsets[0].shape[0]
@@ -119,10 +124,12 @@ def grow(checker: StepChecker, tree: Tree, goal: Goal, rng: np.random.Generator,
             continue
         mx, my = 0.5 * (x + support[0]), 0.5 * (y + support[1])
         dist = math.sqrt((mx - gx) ** 2 + (my - gy) ** 2)
-        if bound is not None and tree.depth[near] + 1 + steps_lower_bound(dist, goal,
-                                                                          reach) >= bound:
-            rejections[4] += 1
-            continue
+        if bound is not None:
+            lower = max(steps_lower_bound(dist, goal, reach),
+                        kernels.lattice_steps(*lattice, x, y, yaw, not support_left))
+            if tree.depth[near] + 1 + lower >= bound:
+                rejections[4] += 1
+                continue
         # lines 15-17: v_new = (f_cand, f_sup_near), child of v_near
         new = tree.add(np.array([x, y, z, yaw]), support.copy(), not support_left, near, apex)
         if dist <= gr:  # line 18
@@ -136,7 +143,7 @@ CHUNK = 32  # [iterations] between deadline checks
 def _grow_compiled(checker: StepChecker, tree: Tree, goal: Goal, rng: np.random.Generator,
                    i_max: int, alpha: float, exploitation_probability: float,
                    bound: int | None, deadline: float | None,
-                   clock: Clock | None) -> GrowthOutcome:
+                   clock: Clock | None, lattice: tuple[np.ndarray, np.ndarray]) -> GrowthOutcome:
     extent = np.array(checker.grid.extent, dtype=np.float64)
     goal_arr = np.array([goal.x, goal.y, goal.radius])
     rejections = np.zeros(5, dtype=np.int64)
@@ -146,14 +153,15 @@ def _grow_compiled(checker: StepChecker, tree: Tree, goal: Goal, rng: np.random.
         if timed and i > 0 and clock() > deadline:  # type: ignore[misc,operator]
             return GrowthOutcome(-1, i, rejections, timed_out=True)
         stop = min(i_max, i + CHUNK * 8) if timed else i_max
-        status, i, count, vertex = kernels.grow_tree(
+        args: tuple[Any, ...] = (
             rng, checker.elevation, checker.ox, checker.oy, checker.res, extent, goal_arr,
             alpha, exploitation_probability, checker.offsets(False), checker.offsets(True),
-            checker.catalogue.max_reach, -1 if bound is None else bound, i, stop,
+            checker.catalogue.max_reach, -1 if bound is None else bound, *lattice, i, stop,
             checker.half_length, checker.half_width, *checker.kernel_args,
             tree.support, tree.swing, tree.support_left, tree.parent, tree.depth, tree.apex,
             tree.mid_x, tree.mid_y, tree.mid_z, tree.heading, tree.active, tree.bucket_head,
             tree.bucket_next, tree.index_geometry, *tree.index_shape, tree.count, rejections)
+        status, i, count, vertex = kernels.grow_tree(*args)
         tree.count = count
         if status == kernels.GROW_GOAL:
             return GrowthOutcome(vertex, i, rejections)

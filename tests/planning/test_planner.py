@@ -214,10 +214,22 @@ def test_anytime_improves_and_stays_valid():
     assert steps == sorted(steps, reverse=True) and len(set(steps)) == len(steps)
     assert steps[0] == len(first.footsteps)  # the first run is plain Algorithm 1
     assert len(result.footsteps) == steps[-1] < steps[0]
-    assert result.stats.runs > 1
     assert _valid(result, grid, config, goal) == []
     again = planner.plan(start, goal, seed=0, algorithm="anytime", clock=FakeClock(0.001))
     assert _steps(again) == _steps(result)  # deterministic for a seed and a clock
+
+
+def test_anytime_reaches_the_optimum_on_ordinary_stairs():
+    sc = load("ordinary-stairs")
+    grid = sc.rasterise()
+    planner = Planner(grid, PlannerConfig())
+    start = planner.start_stance(*sc.start)
+    goal = Goal(*sc.goal_position, sc.goal_radius)
+    optimum = planner.plan(start, goal, algorithm="astar")
+    result = planner.plan(start, goal, seed=1, algorithm="anytime", clock=FakeClock(0.001))
+    assert optimum.ok and result.ok
+    assert len(result.footsteps) == len(optimum.footsteps)
+    assert _valid(result, grid, PlannerConfig(), goal) == []
 
 
 # -- replanning ----------------------------------------------------------------------------
