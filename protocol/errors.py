@@ -18,6 +18,7 @@ class InputError(ValueError):
     def __init__(self, message: str, *, field: str = "", source: str = "") -> None:
         self.field = field
         self.source = source
+        self.detail = message  # the message without the source and field prefixes
         prefix = f"{source}: " if source else ""
         where = f"{field}: " if field else ""
         super().__init__(f"{prefix}{where}{message}")

@@ -254,7 +254,7 @@ def parse_scenario(data: dict[str, Any], path: str = "") -> Scenario:
             ))
     except ScenarioError as exc:
         if path and not exc.source:
-            raise ScenarioError(str(exc), field=exc.field, source=path) from None
+            raise ScenarioError(exc.detail, field=exc.field, source=path) from None
         raise
     return Scenario(name=name, description=description,
                     start=(start[0], start[1], start[2]),

@@ -1,15 +1,24 @@
 """Simulated NAO v5 and ASUS Xtion Pro in a World of Stairs (pybullet).
 
-Modules:
-
-* :mod:`robot_sim.model`: the URDF (written by ``model.urdf_gen``), ``JOINT_NAMES``,
-  limits, the stand posture.
-* :mod:`robot_sim.world`: a scenario's floor and patches as pybullet bodies.
-* :mod:`robot_sim.nao`: ``NaoSim``, the in-process simulator (spawn, position
-  motors, sensors, fall judge; ground truth for tests only).
-* :mod:`robot_sim.camera`: ``XtionCamera`` (rendering + structured-light noise),
-  ``ScenarioCamera`` / ``render_scenario_depth`` for arbitrary poses.
-* :mod:`robot_sim.estimator`: camera pose from kinematics, IMU and leg odometry.
-* :mod:`robot_sim.daemon` and :mod:`robot_sim.render_worker`: ``stairs sim serve``.
-* :mod:`robot_sim.commands`: the ``stairs scenario`` and ``stairs sim`` subcommands.
+pybullet prints a "build time" banner on stderr when first imported, which
+would break the one-line errors of the command line; it is imported here once,
+with stderr silenced for the duration of the import only (later imports are
+the cached module).
 """
+
+import os as _os
+
+
+def _import_pybullet_quietly() -> None:
+    saved = _os.dup(2)
+    devnull = _os.open(_os.devnull, _os.O_WRONLY)
+    try:
+        _os.dup2(devnull, 2)
+        import pybullet  # noqa: F401
+    finally:
+        _os.dup2(saved, 2)
+        _os.close(saved)
+        _os.close(devnull)
+
+
+_import_pybullet_quietly()
