@@ -173,7 +173,9 @@ def truncate_after_current_step(controller: WalkingController, current: int) -> 
     timing = controller.params.gait.timing
     controller.plan = truncated
     controller.generator.schedule = GaitSchedule(truncated, timing)
-    controller.set_end(controller.generator.schedule.duration)
+    # the controller reports `finished` once the (new) schedule and its settle time end
+    controller._done_after = (controller.generator.schedule.duration
+                              + controller.params.settle_time)
     return keep
 
 
@@ -290,7 +292,7 @@ class GaitDaemon(BusDaemon):
         targets = self.hold
         reference = None
         if self.controller is not None and self.exec_state == ExecutionState.EXECUTING:
-            out = self.controller.tick(state.joint_positions)
+            out = self.controller.tick(state.joint_positions, state.imu_orientation)
             targets = out.joint_targets
             reference = out.reference
             if self.controller.finished:
