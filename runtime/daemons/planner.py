@@ -312,7 +312,9 @@ class PlannerDaemon(BusDaemon):
         grid = self.current_map()
         assert grid is not None
         left, right = np.asarray(gait.left_foot), np.asarray(gait.right_foot)
-        grid = apply_safe_zone(grid, left.tolist(), right.tolist(), self.config.mapping.safe_zone)
+        if self.file_map is None:  # a map file is complete; a camera never sees under the feet
+            grid = apply_safe_zone(grid, left.tolist(), right.tolist(),
+                                   self.config.mapping.safe_zone)
         if not grid.contains(goal.x, goal.y):
             return GoalReply(goal_id=goal_id, accepted=False,
                              reason=f"goal ({goal.x:.2f}, {goal.y:.2f}) is off the map")
