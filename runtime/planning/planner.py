@@ -134,10 +134,15 @@ class Planner:
                  reused: int) -> PlanResult:
         """Algorithm 1, then branch and bound on the step count until the budget ends.
 
-        After each solution of D steps the same tree keeps growing, with every
-        vertex that cannot lead to fewer than D steps (depth + lower bound >= D)
-        retired from the nearest-vertex search and new ones refused; a tree that
-        stalls for ``anytime.stall_iterations`` is replaced by a fresh one.
+        1. Algorithm 1 until the first plan (D steps).
+        2. The A* steps-to-go lattice (cached per map and goal) becomes the lower
+           bound; a depth-first branch and bound follows it (greedy descent
+           first) for ``anytime.depth_first_expansions`` stances. Exhausting them
+           proves the plan optimal (up to the A* state quantum).
+        3. Algorithm 1 again, with branch and bound: the same tree keeps growing,
+           every vertex that cannot lead to fewer than D steps (depth + bound >= D)
+           retired from the nearest-vertex search and new ones refused; a tree
+           that stalls for ``anytime.stall_iterations`` is replaced by a fresh one.
         """
         params = self.config.rrt
         any_params = self.config.anytime
