@@ -147,3 +147,8 @@ def test_stand_posture_soles_flat(bullet):
     # the CoM is over the support polygon (between the soles, inside the foot length)
     assert abs(com[0] - soles["left"][0][0]) < 0.03
     assert abs(com[1]) < 0.01
+
+
+def test_committed_urdf_is_the_generators_output():
+    """config/robots/nao_v5.urdf is regenerated, not hand-edited."""
+    assert URDF_PATH.read_text() == urdf_gen.urdf_text()
