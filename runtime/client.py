@@ -67,19 +67,31 @@ def _session(args: argparse.Namespace) -> Any:
 
 
 def send_goal(session: Any, keys: Keys, goal: Goal, timeout_s: float) -> GoalReply | None:
-    """Query the planner with ``goal``; the reply, or None when nobody answered."""
-    for reply in session.get(keys.goal, payload=encode(goal, sender="client"),
-                             timeout=timeout_s):
-        if reply.ok is None:
-            continue
-        try:
-            message = decode(reply.ok.payload.to_bytes())
-        except ProtocolError as exc:
-            print(f"stairs goal: ignoring a malformed reply: {exc}", file=sys.stderr)
-            continue
-        if isinstance(message, GoalReply):
-            return message
-    return None
+    """Query the planner with ``goal``; the reply, or None when nobody answered.
+
+    A query that ends at once without any reply found no planner yet (a
+    session just opened may not have heard of the planner's queryable): it is
+    sent again until ``timeout_s``. A query that was delivered is never repeated.
+    """
+    deadline = time.monotonic() + timeout_s
+    payload = encode(goal, sender="client")
+    while True:
+        sent = time.monotonic()
+        replies = list(session.get(keys.goal, payload=payload,
+                                   timeout=max(0.1, deadline - sent)))
+        for reply in replies:
+            if reply.ok is None:
+                continue
+            try:
+                message = decode(reply.ok.payload.to_bytes())
+            except ProtocolError as exc:
+                print(f"stairs goal: ignoring a malformed reply: {exc}", file=sys.stderr)
+                continue
+            if isinstance(message, GoalReply):
+                return message
+        if replies or time.monotonic() - sent > 1.0 or time.monotonic() > deadline:
+            return None
+        time.sleep(0.2)
 
 
 def _run_goal(args: argparse.Namespace) -> int:
