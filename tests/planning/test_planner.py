@@ -7,11 +7,12 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 from plan_validator import violations
 from planning_helpers import limits_for, load
 
+from protocol.errors import ScenarioError
 from protocol.mapfile import GridMap
 from protocol.scenario import parse_scenario
 from runtime.config import load_config
@@ -50,10 +51,10 @@ patch_strategy = st.tuples(
        seed=st.integers(0, 2**31 - 1),
        preset=st.sampled_from(["default", "thesis"]))
 def test_random_worlds_every_plan_is_valid(patches, goal, seed, preset):
-    # patches of one height per world avoid overlapping patches at different heights
-    height = patches[0][2]
-    patches = [(c, s, height, y) for c, s, _, y in patches]
-    sc = _world(patches, goal=goal, resolution=0.02)
+    try:
+        sc = _world(patches, goal=goal, resolution=0.02)
+    except ScenarioError:
+        assume(False)  # overlapping patches at different heights: not a World of Stairs
     grid = sc.rasterise()
     config = load_config(PlannerConfig, None, [f"catalogue.preset={preset}",
                                                 "rrt.i_max=1500"])
@@ -62,11 +63,13 @@ def test_random_worlds_every_plan_is_valid(patches, goal, seed, preset):
     target = Goal(goal[0], goal[1], 0.1)
     result = planner.plan(start, target, seed=seed)
     assert result.status in ("ok", "failed")
+    event("plan found" if result.ok else "no plan within i_max")
     if result.ok:
         assert _valid(result, grid, config, target) == []
         assert result.stats.iterations <= 1500
     else:
         assert result.reason and result.stats.iterations == 1500
+
 
 
 # -- impossible goals ----------------------------------------------------------------------
