@@ -224,13 +224,19 @@ class SimDaemon(BusDaemon):
             self._step_live()
 
     def _step_lockstep(self) -> None:
+        rendering = self.worker is not None and self.worker.busy
         with self._command_lock:
             if not self._commands:
-                self._command_lock.wait(self.config.lockstep_resend_s)
+                # a frame in the renderer: wake up soon to publish it
+                self._command_lock.wait(0.005 if rendering else self.config.lockstep_resend_s)
             command = self._commands.popleft() if self._commands else None
+        if rendering:
+            self._collect_frame(0.0)
         if command is None:
             idle = time.monotonic() - self._last_sent
-            if self._count["commands"] == 0 or idle >= self.config.lockstep_idle_resend_s:
+            wait = (self.config.lockstep_resend_s if self._count["commands"] == 0
+                    else self.config.lockstep_idle_resend_s)
+            if idle >= wait - 1e-3:
                 self._publish_state()  # nobody drives the clock: repeat the present
             return
         self._apply(command)
