@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from protocol.scenario import Scenario, load_scenario
+from protocol.scenario import Scenario, load_scenario, parse_scenario
 from robot_sim.nao import NaoSim, RobotState, SimParams
 from runtime.gait.controller import ControllerParams, WalkingController, simulated_nao_params
 from runtime.gait.plan import FootstepPlan, plan_from_steps
@@ -182,6 +182,54 @@ def run_closed_loop(scenario: Scenario, plan: FootstepPlan | None = None, *,
             log={k: np.array(v) for k, v in log.items()})
 
 
+SOLE_LENGTH = 0.15  # [m]
+STEP_CLEARANCE = 0.01  # [m] support toe behind the riser, landing heel beyond it
+
+
+def step_up_scenario(riser: float, step: float, width: float = 0.11) -> Scenario:
+    """Both feet climb one full-width riser of ``riser`` [m] in a step-to.
+
+    The left foot lands ``step`` [m] ahead on top, the right joins it. The riser
+    stands 1 cm ahead of the start toes; a step shorter than a sole length plus
+    2 cm would put the left heel on the riser edge and is rejected.
+    """
+    if step < SOLE_LENGTH + 2 * STEP_CLEARANCE - 1e-9:
+        raise ValueError(f"step {step} m cannot clear the riser with a {SOLE_LENGTH} m sole")
+    edge = SOLE_LENGTH / 2 + STEP_CLEARANCE
+    half = width / 2
+    return parse_scenario({
+        "name": f"step-up-{riser * 100:.0f}cm-{step * 100:.0f}cm",
+        "robot": {"start": [0.0, 0.0, 0.0]},
+        "goal": {"position": [step, 0.0]},
+        "map": {"source": "ground-truth"},
+        "patch": [{"center": [edge + 0.5, 0.0], "size": [1.0, 1.0], "height": riser}],
+        "footstep": [{"side": "left", "x": step, "y": half, "z": riser},
+                     {"side": "right", "x": step, "y": -half, "z": riser}],
+    })
+
+
+def passed(result: ClosedLoopResult, position_tolerance: float = 0.01,
+           yaw_tolerance_deg: float = 3.0, tilt_limit_deg: float = 10.0) -> bool:
+    """The acceptance of the gait tests: no fall, upright, every foot where planned."""
+    return (not result.fell and result.finished and result.max_torso_tilt_deg < tilt_limit_deg
+            and len(result.landings) == result.steps_planned
+            and result.max_position_error < position_tolerance
+            and result.max_yaw_error_deg < yaw_tolerance_deg)
+
+
+def step_up_sweep(riser: float, steps: list[float]) -> list[dict[str, object]]:
+    """Run :func:`step_up_scenario` for each step length.
+
+    Returns one summary per step, with ``step_m`` and ``passes_gait_criteria``
+    (:func:`passed`) added.
+    """
+    out = []
+    for step in steps:
+        result = run_closed_loop(step_up_scenario(riser, step))
+        out.append({"step_m": step, "passes_gait_criteria": passed(result), **result.summary()})
+    return out
+
+
 def write_plot(result: ClosedLoopResult, path: str | os.PathLike[str]) -> None:
     """Fig. 5.4/5.6-style PNG of a closed-loop run (planned CoM/ZMP, measured CoM dashed)."""
     log = result.log
@@ -193,11 +241,29 @@ def write_plot(result: ClosedLoopResult, path: str | os.PathLike[str]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one scenario's hand-written footsteps in closed loop; write plot and summary."""
+    """Run one scenario's footsteps in closed loop, or sweep step lengths up a riser."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", required=True)
-    parser.add_argument("--out", required=True, help="folder for closed_loop.png, summary.json")
+    parser.add_argument("--scenario", help="scenario TOML with [[footstep]] entries")
+    parser.add_argument("--out", help="folder for closed_loop.png and summary.json")
+    parser.add_argument("--sweep-riser", type=float, metavar="H",
+                        help="instead: find the longest step-to up a full-width riser of H m")
+    parser.add_argument("--steps", default="0.17,0.18,0.19,0.20,0.21,0.22,0.23",
+                        help="step lengths [m] for --sweep-riser")
     args = parser.parse_args(argv)
+    if args.sweep_riser is not None:
+        rows = step_up_sweep(args.sweep_riser, [float(v) for v in args.steps.split(",")])
+        for row in rows:
+            print(json.dumps(row))
+        print(json.dumps({
+            "riser_m": args.sweep_riser,
+            "longest_step_without_fall_m": max(
+                (r["step_m"] for r in rows if not r["fell"]), default=None),  # type: ignore[type-var]
+            "longest_step_passing_m": max(
+                (r["step_m"] for r in rows if r["passes_gait_criteria"]), default=None),  # type: ignore[type-var]
+        }))
+        return 0
+    if not args.scenario or not args.out:
+        parser.error("--scenario and --out are required (or use --sweep-riser)")
     scenario = load_scenario(args.scenario)
     os.makedirs(args.out, exist_ok=True)
     result = run_closed_loop(scenario)
@@ -205,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
     with open(os.path.join(args.out, "summary.json"), "w", encoding="utf-8") as handle:
         json.dump(result.summary(), handle, indent=2)
     print(json.dumps(result.summary()))
-    return 0 if not result.fell else 1
+    return 0 if passed(result) else 1
 
 
 if __name__ == "__main__":
