@@ -90,9 +90,12 @@ class LatticeBound:
             return
         prims[:, :, 2] = np.round(bins)
         block = max(1, round(self.CELL / checker.res))
-        valid, _ = foothold_cells(checker)
-        cvalid, lo, hi = coarse_cells(checker.elevation, valid, block)
         self.cell = block * checker.res
+        ny, nx = -(-checker.elevation.shape[0] // block), -(-checker.elevation.shape[1] // block)
+        cvalid, lo, hi = kernels.oriented_footholds(
+            checker.elevation, checker.ox, checker.oy, checker.res, block, ny, nx,
+            checker.half_length, checker.half_width, yaw0, self.YAW_BINS,
+            checker.config.feasibility.flatness_tolerance)
         self.yaw0 = yaw0
         self.width = width
         self.ox, self.oy = checker.ox, checker.oy
@@ -301,7 +304,8 @@ def depth_first(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParam
                 on_solution: Callable[[int], None] | None = None) -> GrowthOutcome:
     """Depth-first branch and bound from the root of ``tree`` for plans of < ``bound`` steps.
 
-    Children are tried in order of the steps-to-go bound (ties in random order),
+    Children are tried in order of the steps-to-go bound (ties: nearer the goal first,
+    then in random order),
     so the first descent is the bound's greedy plan; every plan found lowers the
     bound, and a branch is cut once depth + bound reaches it. Run to the end it
     proves the last plan optimal (up to the state quantum).
@@ -344,9 +348,9 @@ def depth_first(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParam
                 continue
             best_g[key] = g + 1
             child = tree.add(pose, support, not support_left, vertex, float(apex))
-            scored.append((h, rng.random(), child))
+            scored.append((h, dist, rng.random(), child))
         scored.sort(reverse=True)  # pop() takes the smallest bound first
-        return [child for _, _, child in scored]
+        return [child for _, _, _, child in scored]
 
     stack.append((0, children(0)))
     while stack:

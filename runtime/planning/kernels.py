@@ -526,6 +526,45 @@ def foothold_hops(node_lo: np.ndarray, node_hi: np.ndarray, node_x: np.ndarray,
 
 
 @njit(cache=True)
+def oriented_footholds(elevation: np.ndarray, ox: float, oy: float, res: float, block: int,
+                       ny: int, nx: int, half_length: float, half_width: float, yaw0: float,
+                       yaw_bins: int, tolerance: float) -> tuple[np.ndarray, np.ndarray,
+                                                                 np.ndarray]:
+    """Per yaw bin and block of ``block`` cells: can a foot centred in it stand there?
+
+    A sole centred anywhere in the block, at the bin's yaw, covers every cell
+    whose centre lies in the sole box shrunk by the block's half diagonal (and
+    half a cell when the block centre is a cell corner) around the block centre.
+    If those are unknown or spread beyond the R2 band, no foothold lies there.
+
+    Returns:
+        valid [bins, ny, nx] and the footstep height interval [z_lo, z_hi] [m].
+    """
+    size = block * res
+    shrink = size * math.sqrt(0.5) + (res * math.sqrt(0.5) if block % 2 == 0 else 0.0)
+    hl = half_length - shrink - 0.5 * res
+    hw = half_width - shrink - 0.5 * res
+    valid = np.zeros((yaw_bins, ny, nx), dtype=np.bool_)
+    z_lo = np.full((yaw_bins, ny, nx), np.inf)
+    z_hi = np.full((yaw_bins, ny, nx), -np.inf)
+    if hl <= 0.0 or hw <= 0.0:
+        return valid, z_lo, z_hi
+    for b in range(yaw_bins):
+        yaw = yaw0 + b * 2.0 * math.pi / yaw_bins
+        for iy in range(ny):
+            cy = oy + (iy + 0.5) * size
+            for ix in range(nx):
+                cx = ox + (ix + 0.5) * size
+                lo, hi = footprint_range(elevation, ox, oy, res, cx, cy, yaw, hl, hw)
+                if math.isnan(lo) or hi - lo > 2.0 * tolerance + _EPS:
+                    continue
+                valid[b, iy, ix] = True
+                z_lo[b, iy, ix] = hi - tolerance  # the footstep is within the band of
+                z_hi[b, iy, ix] = lo + tolerance  # every covered cell
+    return valid, z_lo, z_hi
+
+
+@njit(cache=True)
 def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float, oy: float,
                        cell: float, prims: np.ndarray, shifts: np.ndarray, yaw_bins: int,
                        yaw0: float, goal: np.ndarray, dz_max: float) -> np.ndarray:
@@ -539,9 +578,9 @@ def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: fl
     steps: the counts are lower bounds.
 
     Args:
-        valid: [ny, nx] cells that may hold a foothold centre.
-        lo: [ny, nx] lowest height [m] of those centres.
-        hi: [ny, nx] highest height [m] of those centres.
+        valid: [yaw_bins, ny, nx] cells that may hold a foothold centre at that yaw.
+        lo: [yaw_bins, ny, nx] lowest footstep height [m] there.
+        hi: [yaw_bins, ny, nx] highest footstep height [m] there.
         ox: World x [m] of the grid's outer corner.
         oy: World y [m] of the grid's outer corner.
         cell: Cell edge [m].
@@ -558,7 +597,7 @@ def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: fl
         int32 [2, yaw_bins, ny, nx]: steps (>= 1) to put the midpoint in the goal,
         -1 where no chain of footholds gets there.
     """
-    ny, nx = valid.shape
+    ny, nx = valid.shape[1], valid.shape[2]
     n = prims.shape[1]
     level = np.full((2, yaw_bins, ny, nx), -1, dtype=np.int32)
     queue = np.empty((2 * yaw_bins * ny * nx, 4), dtype=np.int32)
@@ -574,10 +613,12 @@ def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: fl
         ay = oy + (iy + 0.5) * cell
         for ix in range(nx):
             ax = ox + (ix + 0.5) * cell
-            if not valid[iy, ix] or math.sqrt((ax - goal[0]) ** 2 + (ay - goal[1]) ** 2) > near:
+            if math.sqrt((ax - goal[0]) ** 2 + (ay - goal[1]) ** 2) > near:
                 continue
             for side in range(2):
                 for yb in range(yaw_bins):
+                    if not valid[yb, iy, ix]:
+                        continue
                     yaw = yaw0 + yb * bin_width
                     c = math.cos(yaw)
                     s = math.sin(yaw)
@@ -587,12 +628,13 @@ def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: fl
                         my = ay + 0.5 * (s * prims[side, j, 0] + c * prims[side, j, 1])
                         if math.sqrt((mx - goal[0]) ** 2 + (my - goal[1]) ** 2) > goal[2] + slack:
                             continue
+                        yg = (yb + int(prims[side, j, 2])) % yaw_bins
                         for q in range(4):
                             jx = ix + shifts[side, yb, j, q, 0]
                             jy = iy + shifts[side, yb, j, q, 1]
-                            if (0 <= jy < ny and 0 <= jx < nx and valid[jy, jx]
-                                    and lo[jy, jx] - hi[iy, ix] <= dz_max + _EPS
-                                    and lo[iy, ix] - hi[jy, jx] <= dz_max + _EPS):
+                            if (0 <= jy < ny and 0 <= jx < nx and valid[yg, jy, jx]
+                                    and lo[yg, jy, jx] - hi[yb, iy, ix] <= dz_max + _EPS
+                                    and lo[yb, iy, ix] - hi[yg, jy, jx] <= dz_max + _EPS):
                                 done = True
                                 break
                         if done:
@@ -614,8 +656,8 @@ def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: fl
         head += 1
         k = level[side_b, yb_b, iy_b, ix_b]
         side_a = 1 - side_b
-        lo_b = lo[iy_b, ix_b]
-        hi_b = hi[iy_b, ix_b]
+        lo_b = lo[yb_b, iy_b, ix_b]
+        hi_b = hi[yb_b, iy_b, ix_b]
         for j in range(n):
             yb_a = (yb_b - int(prims[side_a, j, 2])) % yaw_bins
             for q in range(4):
@@ -623,9 +665,10 @@ def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: fl
                 iy = iy_b - shifts[side_a, yb_a, j, q, 1]
                 if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
                     continue
-                if level[side_a, yb_a, iy, ix] >= 0 or not valid[iy, ix]:
+                if level[side_a, yb_a, iy, ix] >= 0 or not valid[yb_a, iy, ix]:
                     continue
-                if lo_b - hi[iy, ix] > dz_max + _EPS or lo[iy, ix] - hi_b > dz_max + _EPS:
+                if (lo_b - hi[yb_a, iy, ix] > dz_max + _EPS
+                        or lo[yb_a, iy, ix] - hi_b > dz_max + _EPS):
                     continue
                 level[side_a, yb_a, iy, ix] = k + 1
                 queue[tail, 0] = side_a
