@@ -91,14 +91,21 @@ class LatticeBound:
         prims[:, :, 2] = np.round(bins)
         block = max(1, round(self.CELL / checker.res))
         self.cell = block * checker.res
-        ny, nx = -(-checker.elevation.shape[0] // block), -(-checker.elevation.shape[1] // block)
+        # only the blocks over known cells can hold footholds (maps from depth are
+        # mostly unknown): the lattice covers their bounding box
+        rows, cols = np.nonzero(np.isfinite(checker.elevation))
+        if rows.size == 0:
+            return
+        by0, bx0 = rows.min() // block, cols.min() // block
+        ny, nx = rows.max() // block - by0 + 1, cols.max() // block - bx0 + 1
+        self.ox = checker.ox + bx0 * self.cell
+        self.oy = checker.oy + by0 * self.cell
         cvalid, lo, hi = kernels.oriented_footholds(
-            checker.elevation, checker.ox, checker.oy, checker.res, block, ny, nx,
-            checker.half_length, checker.half_width, yaw0, self.YAW_BINS,
-            checker.config.feasibility.flatness_tolerance)
+            checker.elevation, checker.ox, checker.oy, checker.res, block, int(by0),
+            int(bx0), int(ny), int(nx), checker.half_length, checker.half_width, yaw0,
+            self.YAW_BINS, checker.config.feasibility.flatness_tolerance)
         self.yaw0 = yaw0
         self.width = width
-        self.ox, self.oy = checker.ox, checker.oy
         # successor of a cell centre at yaw bin b by primitive j: offset v / cell; the
         # successor square overlaps the cells floor(v) and floor(v) + 1 on each axis
         yaws = yaw0 + np.arange(self.YAW_BINS) * width
@@ -111,7 +118,7 @@ class LatticeBound:
             shifts[..., q, 0] = fx + ddx
             shifts[..., q, 1] = fy + ddy
         self.level = kernels.lattice_cost_to_go(
-            cvalid, lo, hi, checker.ox, checker.oy, self.cell, prims, shifts, self.YAW_BINS,
+            cvalid, lo, hi, self.ox, self.oy, self.cell, prims, shifts, self.YAW_BINS,
             yaw0, np.array([goal.x, goal.y, goal.radius]), checker.config.feasibility.dz_max)
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray]:

@@ -527,7 +527,8 @@ def foothold_hops(node_lo: np.ndarray, node_hi: np.ndarray, node_x: np.ndarray,
 
 @njit(cache=True)
 def oriented_footholds(elevation: np.ndarray, ox: float, oy: float, res: float, block: int,
-                       ny: int, nx: int, half_length: float, half_width: float, yaw0: float,
+                       by0: int, bx0: int, ny: int, nx: int, half_length: float,
+                       half_width: float, yaw0: float,
                        yaw_bins: int, tolerance: float) -> tuple[np.ndarray, np.ndarray,
                                                                  np.ndarray]:
     """Per yaw bin and block of ``block`` cells: can a foot centred in it stand there?
@@ -536,6 +537,8 @@ def oriented_footholds(elevation: np.ndarray, ox: float, oy: float, res: float, 
     whose centre lies in the sole box shrunk by the block's half diagonal (and
     half a cell when the block centre is a cell corner) around the block centre.
     If those are unknown or spread beyond the R2 band, no foothold lies there.
+
+    Blocks ``by0 .. by0 + ny``, ``bx0 .. bx0 + nx`` of the map are evaluated.
 
     Returns:
         valid [bins, ny, nx] and the footstep height interval [z_lo, z_hi] [m].
@@ -552,9 +555,9 @@ def oriented_footholds(elevation: np.ndarray, ox: float, oy: float, res: float, 
     for b in range(yaw_bins):
         yaw = yaw0 + b * 2.0 * math.pi / yaw_bins
         for iy in range(ny):
-            cy = oy + (iy + 0.5) * size
+            cy = oy + (by0 + iy + 0.5) * size
             for ix in range(nx):
-                cx = ox + (ix + 0.5) * size
+                cx = ox + (bx0 + ix + 0.5) * size
                 lo, hi = footprint_range(elevation, ox, oy, res, cx, cy, yaw, hl, hw)
                 if math.isnan(lo) or hi - lo > 2.0 * tolerance + _EPS:
                     continue
