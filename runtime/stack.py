@@ -34,6 +34,7 @@ from protocol import (
 from protocol.errors import ScenarioError
 from protocol.mapfile import save_map
 from protocol.messages import FootPose, Footstep, Side, Stance
+from protocol.plan_json import plan_to_document
 from protocol.scenario import Scenario, load_scenario
 from runtime.bus import Bus
 from runtime.client import TERMINAL_STATES, send_goal
@@ -245,6 +246,8 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
     finally:
         stack.stop()
     plan = plan_box[-1] if plan_box else None
+    if plan is not None:  # the executed plan, as `stairs plan --json` prints one
+        (out / "plan.json").write_text(json.dumps(plan_to_document(plan)) + "\n")
     judge = _read_judge(out / "judge.json")
     executed, error, yaw_error = footstep_errors(plan, judge.get("landings", []))
     final = judge.get("final_midpoint")
