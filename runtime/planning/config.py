@@ -104,14 +104,18 @@ class RrtParams:
 
 @dataclass
 class AnytimeParams:
-    """Anytime planning: RRT with branch and bound on the step count, restarts when stalled."""
+    """Anytime planning: Algorithm 1, then bounded weighted A*, then RRT branch and bound."""
+
+    def validate(self) -> None:
+        """Weights of at least 1."""
+        if any(w < 1.0 for w in self.weights):
+            raise ConfigError(f"must all be >= 1, got {list(self.weights)}", field="weights")
 
     budget: float = param(0.5, unit="s", gt=0.0, doc="time budget")
     lattice_bound: bool = param(True, doc="after the first plan, bound with the A* steps-to-go "
                                           "lattice (built once per map and goal)")
-    depth_first_expansions: int = param(200, ge=1,
-                                        doc="stances the depth-first stage may expand before "
-                                            "handing over to Algorithm 1 with the bound")
+    weights: tuple[float, ...] = param((2.0, 1.5, 1.0), doc="weighted A* passes after the "
+                                       "first plan (f = g + w h); 1 is plain A*")
     stall_iterations: int = param(3000, ge=1,
                                   doc="iterations without improvement before a fresh tree")
     max_runs: int = param(100000, ge=1, doc="limit on trees grown (for iteration-bounded use)")

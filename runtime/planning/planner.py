@@ -136,9 +136,9 @@ class Planner:
 
         1. Algorithm 1 until the first plan (D steps).
         2. The A* steps-to-go lattice (cached per map and goal) becomes the lower
-           bound; a depth-first branch and bound follows it (greedy descent
-           first) for ``anytime.depth_first_expansions`` stances. Exhausting them
-           proves the plan optimal (up to the A* state quantum).
+           bound; weighted A* passes (``anytime.weights``, decreasing) look for
+           plans shorter than the best so far. A pass that runs out of stances, or
+           a plain A* pass, proves the plan optimal (up to the A* state quantum).
         3. Algorithm 1 again, with branch and bound: the same tree keeps growing,
            every vertex that cannot lead to fewer than D steps (depth + bound >= D)
            retired from the nearest-vertex search and new ones refused; a tree
@@ -164,28 +164,32 @@ class Planner:
         while runs <= any_params.max_runs and (attempt == 0 or clock() < deadline):
             if best_steps is not None and lattice is rrt.NO_LATTICE and any_params.lattice_bound:
                 # after the first plan: the steps-to-go lattice bounds everything that
-                # follows; first a depth-first branch and bound along it (greedy
-                # descent first), then Algorithm 1 with branch and bound
+                # follows; weighted A* passes (weights decreasing) look for shorter plans
                 bound_model = self.steps_to_go(goal, float(first_tree.support[0, 3]))
                 lattice = bound_model.lattice.arrays()
-                dfs_tree = (rrt.root_tree(start, self.grid.extent) if pristine is None
-                            else _copy_tree(pristine))
-
-                def found(vertex: int, dfs_tree: Tree = dfs_tree) -> None:
-                    history.append((1e3 * (clock() - t0), int(dfs_tree.depth[vertex])))
-
-                dfs_params = copy.copy(self.config.astar)
-                dfs_params.max_expansions = any_params.depth_first_expansions
-                out = astar.depth_first(self.checker, dfs_tree, goal, dfs_params, bound_model,
-                                        best_steps, np.random.default_rng([seed, 1 << 20]),
-                                        deadline=deadline, clock=clock, on_solution=found)
-                iterations += out.iterations
-                rejections += out.rejections
-                if out.goal_vertex >= 0:
-                    best_tree, best_vertex = dfs_tree, out.goal_vertex
-                    best_steps = int(dfs_tree.depth[out.goal_vertex])
-                if out.timed_out or out.iterations < any_params.depth_first_expansions:
-                    break  # out of time, or the search space is exhausted: optimal
+                proven = False
+                for weight in any_params.weights:
+                    if clock() >= deadline:
+                        break
+                    search_tree = (rrt.root_tree(start, self.grid.extent) if pristine is None
+                                   else _copy_tree(pristine))
+                    out = astar.search(self.checker, search_tree, goal, self.config.astar,
+                                       heuristic=bound_model, weight=weight, bound=best_steps,
+                                       deadline=deadline, clock=clock)
+                    iterations += out.iterations
+                    rejections += out.rejections
+                    if out.goal_vertex >= 0:
+                        best_tree, best_vertex = search_tree, out.goal_vertex
+                        best_steps = int(search_tree.depth[out.goal_vertex])
+                        history.append((1e3 * (clock() - t0), best_steps))
+                    elif not out.timed_out and out.iterations < self.config.astar.max_expansions:
+                        proven = True  # nothing shorter exists (up to the state quantum)
+                        break
+                    if weight <= 1.0 and out.goal_vertex >= 0:
+                        proven = True  # plain A*: optimal
+                        break
+                if proven or clock() >= deadline:
+                    break
                 root = bound_model(tree.support[0], bool(tree.support_left[0]),
                                    self._start_distance(start, goal))
                 optimal = max(optimal, root if root is not None else optimal)
