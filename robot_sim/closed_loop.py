@@ -28,6 +28,10 @@ from runtime.gait.plan import FootstepPlan, plan_from_steps
 from runtime.gait.plot import plot_gait
 from runtime.kinematics.ik import WholeBodyIk
 
+SOLE_LENGTH = 0.15  # [m]
+RAMP_SEGMENT = 0.002  # [s] joint-target interpolation step inside a control period
+STEP_CLEARANCE = 0.01  # [m] support toe behind the riser, landing heel beyond it
+
 
 @dataclass(frozen=True)
 class Landing:
@@ -112,7 +116,8 @@ def step_interpolated(sim: NaoSim, targets: np.ndarray, period: float) -> RobotS
     (reported to the robot_sim side); until then the wiring does it here.
     """
     start = sim.joint_targets
-    steps = max(1, round(period / sim.params.physics_dt))
+    # ramp in 2 ms segments: as accurate as 1 ms in the tests, and half the sensor reads
+    steps = max(1, round(period / max(RAMP_SEGMENT, sim.params.physics_dt)))
     state = None
     for j in range(1, steps + 1):
         state = sim.step_control(start + (j / steps) * (targets - start),
@@ -180,10 +185,6 @@ def run_closed_loop(scenario: Scenario, plan: FootstepPlan | None = None, *,
             steps_planned=len(plan.footsteps), sim_time_s=sim.t,
             qp_failures=controller.generator.mpc.stats.failures,
             log={k: np.array(v) for k, v in log.items()})
-
-
-SOLE_LENGTH = 0.15  # [m]
-STEP_CLEARANCE = 0.01  # [m] support toe behind the riser, landing heel beyond it
 
 
 def step_up_scenario(riser: float, step: float, width: float = 0.11) -> Scenario:
