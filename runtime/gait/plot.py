@@ -69,7 +69,10 @@ def plot_gait(path: str | os.PathLike[str], t: np.ndarray, com: np.ndarray, zmp:
         ax.set_ylabel(f"{'xyz'[axis]} [m]")
         ax.grid(True, alpha=0.3)
         ax.autoscale_view()
-    axes[0].legend(loc="upper left", fontsize=8)
+    handles, _ = axes[0].get_legend_handles_labels()
+    handles += [Rectangle((0, 0), 1, 1, facecolor=colours[side], edgecolor="#1b5e20",
+                          alpha=0.5, label=f"{side} sole") for side in ("left", "right")]
+    axes[0].legend(handles=handles, loc="upper left", fontsize=8)
     axes[-1].set_xlabel("t [s]")
     axes[2].set_title("z (boxes: support sole height to + d_z/2)", fontsize=8)
     if title:
