@@ -80,6 +80,18 @@ class LatticeBound:
 
     YAW_BINS = 24
     CELL = 0.02  # [m]
+    SECONDS_PER_STATE = 6e-7  # [s] build cost, measured ~4e-7 on this machine
+
+    @classmethod
+    def estimated_seconds(cls, checker: StepChecker) -> float:
+        """Rough time to build the lattice for ``checker``'s map [s]."""
+        block = max(1, round(cls.CELL / checker.res))
+        known = np.isfinite(checker.elevation)
+        rows, cols = np.flatnonzero(known.any(axis=1)), np.flatnonzero(known.any(axis=0))
+        if rows.size == 0:
+            return 0.0
+        blocks = ((rows[-1] - rows[0]) // block + 1) * ((cols[-1] - cols[0]) // block + 1)
+        return float(2 * cls.YAW_BINS * blocks * cls.SECONDS_PER_STATE)
 
     def __init__(self, checker: StepChecker, goal: Goal, yaw0: float) -> None:
         self.level: np.ndarray | None = None

@@ -57,7 +57,7 @@ class Planner:
 
     def steps_to_go(self, goal: Goal, yaw0: float) -> astar.StepsToGo:
         """The A* heuristic for ``goal`` on this map (built once, then cached)."""
-        key = (goal.x, goal.y, goal.radius, round(float(kernels.wrap_angle(yaw0)), 9))
+        key = _bound_key(goal, yaw0)
         if key not in self._steps_to_go:
             self._steps_to_go[key] = astar.StepsToGo(self.checker, goal, yaw0)
         return self._steps_to_go[key]
@@ -162,7 +162,9 @@ class Planner:
         optimal = rrt.steps_lower_bound(self._start_distance(start, goal), goal, reach)
         lattice = rrt.NO_LATTICE
         while runs <= any_params.max_runs and (attempt == 0 or clock() < deadline):
-            if best_steps is not None and lattice is rrt.NO_LATTICE and any_params.lattice_bound:
+            if (best_steps is not None and lattice is rrt.NO_LATTICE and any_params.lattice_bound
+                    and self._lattice_affordable(goal, float(first_tree.support[0, 3]),
+                                                 deadline - clock())):
                 # after the first plan: the steps-to-go lattice bounds everything that
                 # follows; weighted A* passes (weights decreasing) look for shorter plans
                 bound_model = self.steps_to_go(goal, float(first_tree.support[0, 3]))
@@ -226,6 +228,11 @@ class Planner:
         reason = (f"goal region not reached in {runs} trees within "
                   f"{any_params.budget} s (rejected: {_rejection_text(stats.rejections)})")
         return self._result(start, goal, best_tree or tree, best_vertex, stats, reason)
+
+    def _lattice_affordable(self, goal: Goal, yaw0: float, remaining: float) -> bool:
+        """Whether the steps-to-go lattice is cached or can be built in half the time left."""
+        return _bound_key(goal, yaw0) in self._steps_to_go or (
+            astar.LatticeBound.estimated_seconds(self.checker) < 0.5 * remaining)
 
     @staticmethod
     def _start_distance(start: Stance, goal: Goal) -> float:
@@ -296,6 +303,10 @@ class Planner:
                 return j
             feet[step.side] = step.pose.as_array()
         return -1
+
+
+def _bound_key(goal: Goal, yaw0: float) -> tuple[float, ...]:
+    return (goal.x, goal.y, goal.radius, round(float(kernels.wrap_angle(yaw0)), 9))
 
 
 def _retire(tree: Tree, goal: Goal, reach: float, bound: int,
