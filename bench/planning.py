@@ -6,7 +6,9 @@ maps with the thesis' 7 mm R2 tolerance: the map the simulated Xtion builds of
 stair-climbing-unknown (``stairs map``; the thesis' "Stair Climbing on the map
 from depth"), and its ground truth plus 2 mm Gaussian noise. Then the anytime
 planner's step count after 100 ms and 500 ms against the A* optimum (over the
-same catalogue and checks), where A* finishes within its expansion limit.
+same catalogue and checks), where A* finishes within its expansion limit. The
+anytime planner runs Algorithm 1 to its first plan, then weighted A* passes on
+the steps-to-go lattice bound (see runtime/planning/planner.py).
 
 Times are ``PlanResult.stats.time_ms`` on a warm planner (numba kernels
 compiled and cached first); ``prep`` is building the Planner for a map (the
@@ -132,11 +134,8 @@ def main() -> int:
     seeds = 10 if args.quick else 50
     any_seeds = 3 if args.quick else 10
     expansions = 300_000
-    # A* needs ~50k expansions (~40 s) on obstacle-avoidance: only in the full run
-    anytime_scenarios = ["multiple-staircases-up", "multiple-staircases-down", "ordinary-stairs",
-                         "stair-climbing-unknown"]
-    if not args.quick:
-        anytime_scenarios.insert(0, "obstacle-avoidance")
+    anytime_scenarios = ["obstacle-avoidance", "multiple-staircases-up",
+                         "multiple-staircases-down", "ordinary-stairs", "stair-climbing-unknown"]
 
     rows: dict[str, dict] = {}
     default = PlannerConfig()
