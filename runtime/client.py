@@ -10,11 +10,13 @@ ExecutionStatus to the end, printing progress. Exit codes: 0 goal reached,
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 import threading
 import time
 import uuid
+from collections.abc import Iterator
 from typing import Any
 
 from protocol import (
@@ -61,9 +63,16 @@ def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
                         help="wait this long for the planner's answer [s]")
 
 
-def _session(args: argparse.Namespace) -> Any:
+@contextlib.contextmanager
+def _client(args: argparse.Namespace) -> Iterator[tuple[Any, Keys, Bus]]:
+    """A session on the stack's endpoints, its keys and a bus; closed on exit."""
     endpoints = tuple(args.connect) if args.connect else DEFAULT_ENDPOINTS
-    return open_session(BusConfig(robot=args.robot, connect=endpoints))
+    keys = Keys(robot=args.robot)
+    session = open_session(BusConfig(robot=args.robot, connect=endpoints))
+    try:
+        yield session, keys, Bus(session, keys, "client")
+    finally:
+        session.close()
 
 
 def send_goal(session: Any, keys: Keys, goal: Goal, timeout_s: float) -> GoalReply | None:
@@ -100,10 +109,7 @@ def _run_goal(args: argparse.Namespace) -> int:
             raise InputError("must be finite", field=name)
     if args.radius <= 0:
         raise InputError(f"must be positive, got {args.radius}", field="radius")
-    keys = Keys(robot=args.robot)
-    session = _session(args)
-    try:
-        bus = Bus(session, keys, "client")
+    with _client(args) as (session, keys, bus):
         statuses: list[ExecutionStatus] = []
         changed = threading.Event()
 
@@ -144,15 +150,10 @@ def _run_goal(args: argparse.Namespace) -> int:
                 return 0 if last.state == ExecutionState.DONE else EXIT_EXECUTION_FAILED
         print(f"stairs goal: no end of execution within {args.timeout:.0f} s", file=sys.stderr)
         return EXIT_NO_ANSWER
-    finally:
-        session.close()
 
 
 def _run_status(args: argparse.Namespace) -> int:
-    keys = Keys(robot=args.robot)
-    session = _session(args)
-    try:
-        bus = Bus(session, keys, "client")
+    with _client(args) as (_session, keys, bus):
         heartbeats: dict[str, Heartbeat] = {}
         status = bus.latest(keys.execution_status, ExecutionStatus)
         bus.subscribe(keys.heartbeats, Heartbeat,
@@ -168,22 +169,15 @@ def _run_status(args: argparse.Namespace) -> int:
             print(f"execution: {last.state} plan {last.plan_id} step {last.step_index}/"
                   f"{last.steps_total} {last.detail}".rstrip())
         return 0
-    finally:
-        session.close()
 
 
 def _run_cancel(args: argparse.Namespace) -> int:
-    keys = Keys(robot=args.robot)
-    session = _session(args)
-    try:
-        bus = Bus(session, keys, "client")
+    with _client(args) as (_session, keys, bus):
         publisher = bus.publisher(keys.cancel, Cancel)
         time.sleep(0.5)  # let the publisher meet its subscribers
         publisher.put(Cancel(reason="stairs cancel"))
         print("cancel sent")
         return 0
-    finally:
-        session.close()
 
 
 def run(args: argparse.Namespace) -> int:
