@@ -129,8 +129,8 @@ class WalkingController:
                 Its yaw is used: integrating the 100 Hz gyro samples drifts by
                 degrees per step in simulation (the body vibrates between samples).
 
-        Without the sensors (or with ``foot_feedback`` off) the feet are
-        tracked open loop, exactly as planned.
+        Without the sensors (or with ``foot_feedback`` off, or with readings that
+        are not finite) the feet are tracked open loop, exactly as planned.
         """
         self.ticks += 1
         if self.ticks <= self._prepare_ticks:
@@ -143,8 +143,8 @@ class WalkingController:
             reference = self.generator.tick()
             com = reference.com
             measured = None
-            if (self.params.foot_feedback and measured_joints is not None
-                    and imu_quaternion is not None):
+            if self.params.foot_feedback and _valid(measured_joints, imu_quaternion,
+                                                    len(self.ik.joint_names)):
                 measured = self._measure_feet(np.asarray(measured_joints, dtype=np.float64),
                                               np.asarray(imu_quaternion, dtype=np.float64))
             left, right = self._foot_targets(reference, measured)
@@ -224,6 +224,16 @@ class WalkingController:
         done = [s.index for s in self.generator.schedule.swings
                 if s.side == side and s.t_land <= t]
         return done[-1] if done else -1
+
+
+def _valid(joints: np.ndarray | None, quaternion: np.ndarray | None, n: int) -> bool:
+    """Sensor values usable for the estimates (a bad reading is skipped, never used)."""
+    if joints is None or quaternion is None:
+        return False
+    j = np.asarray(joints, dtype=np.float64)
+    q = np.asarray(quaternion, dtype=np.float64)
+    return (j.shape == (n,) and q.shape == (4,) and bool(np.all(np.isfinite(j)))
+            and bool(np.all(np.isfinite(q))) and float(np.linalg.norm(q)) > 0.5)
 
 
 def _rz(yaw: float) -> np.ndarray:

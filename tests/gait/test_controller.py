@@ -1,0 +1,66 @@
+"""Walking controller (MPC + swing + IK) without the simulator."""
+
+import numpy as np
+
+from runtime.gait.controller import WalkingController, simulated_nao_params
+from runtime.kinematics.ik import DEFAULT_URDF, urdf_joint_order
+from tests.gait.conftest import stairs_plan
+from tests.gait.test_kinematics import stand_posture
+
+IMU_LEVEL = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def controller():
+    names, _ = urdf_joint_order(DEFAULT_URDF)
+    return WalkingController(stairs_plan(riser=0.03), simulated_nao_params(),
+                             stand_posture(names))
+
+
+def test_feedback_is_neutral_when_the_robot_follows_exactly():
+    open_loop, closed = controller(), controller()
+    measured = closed.ik.joint_positions()
+    while not open_loop.finished:
+        a = open_loop.tick()
+        b = closed.tick(measured, IMU_LEVEL)
+        measured = b.joint_targets
+        # what differs is the IK's residual at touch-down (a foot lands ~0.05 mm from
+        # its target, and that is where the estimate then holds it)
+        assert np.allclose(a.left_target[:3], b.left_target[:3], atol=2e-4)
+        assert np.allclose(a.right_target[:3], b.right_target[:3], atol=2e-4)
+        assert np.allclose(a.joint_targets, b.joint_targets, atol=2e-2)
+    # and the commanded feet end exactly on the plan
+    left, right = open_loop.plan.final_poses()
+    assert np.allclose(open_loop.ik.sole_pose("left"), left, atol=1e-4)
+    assert np.allclose(open_loop.ik.sole_pose("right"), right, atol=1e-4)
+    assert open_loop.generator.mpc.stats.failures == 0
+
+
+def test_landed_foot_is_estimated_from_the_encoders():
+    ctrl = controller()
+    measured = ctrl.ik.joint_positions()
+    swing = ctrl.generator.schedule.swings[0]
+    while ctrl.walk_time < swing.t_land - 0.015:  # stop one tick before touch-down
+        measured = ctrl.tick(measured, IMU_LEVEL).joint_targets
+    # the robot's left foot came down short (its hip pitch lags): what the encoders
+    # say is what the controller holds, and the next swing starts from there
+    short = measured.copy()
+    names = ctrl.ik.joint_names
+    short[names.index("LHipPitch")] += 0.03
+    out = ctrl.tick(short, IMU_LEVEL)
+    measured_pose = ctrl.ik.relative_sole_poses(short)
+    right = ctrl._foot_estimate["right"]
+    expected = right[:3] + measured_pose["left"][0] - measured_pose["right"][0]
+    assert np.allclose(out.left_target[:3], expected, atol=1e-9)
+    assert not np.allclose(out.left_target[:3], swing.end[:3], atol=1e-3)
+
+
+def test_bad_sensor_values_are_skipped_and_never_give_nan_commands():
+    ctrl = controller()
+    measured = ctrl.ik.joint_positions()
+    while not ctrl.finished:  # encoders dead for the whole walk, IMU garbage at times
+        imu = np.array([np.nan, 0, 0, 1.0]) if ctrl.ticks % 3 else np.zeros(4)
+        out = ctrl.tick(np.full_like(measured, np.nan), imu)
+        assert np.all(np.isfinite(out.joint_targets))
+    left, right = ctrl.plan.final_poses()
+    assert np.allclose(ctrl.ik.sole_pose("left"), left, atol=1e-4)
+    assert np.allclose(ctrl.ik.sole_pose("right"), right, atol=1e-4)
