@@ -42,6 +42,7 @@ from protocol import (
     encode,
 )
 from protocol.mapfile import GridMap, load_map
+from protocol.messages import MAX_TREE_VERTICES
 from protocol.plan_json import plan_from_document
 from runtime.config import param
 from runtime.daemons.base import BusDaemon
@@ -361,7 +362,9 @@ class PlannerDaemon(BusDaemon):
     def tree_message(result: PlanResult, plan_id: str, goal_id: str) -> PlannerTree:
         """The planner tree as a message (vertices, parents, solution path)."""
         tree = result.tree
-        n = tree.count
+        # The first N vertices form a tree on their own (parents come first): an A*
+        # search can outgrow the message's cap, and the viewer needs no more.
+        n = min(tree.count, MAX_TREE_VERTICES)
         support, swing = tree.support[:n], tree.swing[:n]
         left_is_support = tree.support_left[:n].astype(bool)[:, None]
         left = np.where(left_is_support, support, swing)
@@ -371,7 +374,8 @@ class PlannerDaemon(BusDaemon):
         mid = np.column_stack([0.5 * (left[:, :3] + right[:, :3]), heading])
         return PlannerTree(plan_id=plan_id, goal_id=goal_id, midpoints=mid, left_feet=left,
                            right_feet=right, parents=tree.parent[:n].astype(np.int32),
-                           path=np.asarray(result.vertices, dtype=np.int32))
+                           path=np.asarray([v for v in result.vertices if v < n],
+                                           dtype=np.int32))
 
 
 __all__ = ["PlannerDaemon", "PlannerDaemonConfig"]
