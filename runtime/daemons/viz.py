@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -32,7 +33,9 @@ from runtime.config import param
 from runtime.daemons.base import BusDaemon
 from runtime.service import BusConfig
 from runtime.viz.rerun_log import RerunLog
+from runtime.viz.skeleton import Skeleton
 
+ROBOT_URDF = Path(__file__).resolve().parents[2] / "config" / "robots" / "nao_v5.urdf"
 CONTROL_PERIOD_S = 0.01  # [s] one RobotState tick (100 Hz, DESIGN 3)
 
 
@@ -46,6 +49,7 @@ class VizConfig:
     grpc_url: str = param("", doc="stream to a viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
     depth_rate_hz: float = param(5.0, unit="Hz", gt=0.0, doc="depth images logged at most")
     state_rate_hz: float = param(50.0, unit="Hz", gt=0.0, doc="robot/gait states logged at most")
+    urdf: str = param(str(ROBOT_URDF), doc="robot model drawn from RobotState ('' = none)")
 
 
 def tilt_deg(quaternion_xyzw: np.ndarray) -> float:
@@ -63,6 +67,7 @@ class VizBridge(BusDaemon):
         self.rr: RerunLog | None = None
         self._lock = threading.Lock()  # RerunLog is used from several zenoh threads
         self._sim_time = 0.0  # [s] from the robot's tick counter
+        self.skeleton = Skeleton(config.urdf) if config.urdf else None
         self._last_logged: dict[str, float] = {}
 
     def setup_bus(self) -> None:
@@ -101,6 +106,10 @@ class VizBridge(BusDaemon):
                 return
             rr_log.set_time(self._sim_time)
             rr_log.log_scalar("robot/imu_tilt_deg", tilt_deg(message.imu_orientation))
+            if self.skeleton is not None:
+                rr_log.log_skeleton(self.skeleton.segments(
+                    message.base_position, message.base_orientation, message.joint_names,
+                    message.joint_positions))
             if message.fallen:
                 rr_log.log_text("robot reports a fall", level="ERROR")
             return

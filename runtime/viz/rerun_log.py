@@ -122,6 +122,11 @@ class RerunLog:
             self.stream.log(f"plots/com/{axis}", rr.Scalars([com[i]]))
             self.stream.log(f"plots/zmp/{axis}", rr.Scalars([zmp[i]]))
 
+    def log_skeleton(self, segments: np.ndarray) -> None:
+        """Log the robot's stick figure (segments [n, 2, 3], see viz.skeleton)."""
+        self.stream.log("world/robot/skeleton", rr.LineStrips3D(
+            list(np.asarray(segments, dtype=np.float64)), radii=0.006, colors=(90, 90, 90)))
+
     def log_scalar(self, name: str, value: float) -> None:
         """Log one value of the time series ``plots/<name>``."""
         self.stream.log(f"plots/{name}", rr.Scalars([float(value)]))
