@@ -42,6 +42,21 @@ class TimingParams:
             "path moves the foot horizontally in the middle half of the swing, so its peak "
             "speed is 3.75 d / t_SS: a 20 cm swing in 0.30 s needs 3.4x NAO's hip pitch speed")
 
+    max_zmp_shift_speed: float = param(
+        0.0, unit="m/s", ge=0.0,
+        doc="(ours) average speed of the box sliding from one foot to the other in double "
+            "support; a wider shift gets a longer double support (0 = always t_DS). Long "
+            "steps need it: the trailing leg is near full stretch while the CoM transfers")
+
+    def double_support_for(self, shift: float) -> float:
+        """Double-support time [s] for a ZMP box shift of ``shift`` [m] (whole periods)."""
+        duration = self.double_support
+        if self.max_zmp_shift_speed > 0.0:
+            needed = shift / self.max_zmp_shift_speed
+            if needed > duration:
+                duration = math.ceil(needed / self.control_period - 1e-9) * self.control_period
+        return duration
+
     def single_support_for(self, distance: float, rise: float) -> float:
         """Single-support time [s] for a swing of ``distance`` [m] that rises ``rise`` [m].
 
@@ -130,9 +145,10 @@ class SwingParams:
     """Swing feet; the path itself is runtime.swing.swing_path."""
 
     default_apex: float = param(
-        0.02, unit="m", gt=0.0, le=0.2,
+        0.03, unit="m", gt=0.0, le=0.2,
         doc="(ours) apex above the higher foothold for footsteps without swing_height "
-            "(hand-written scenario steps); the planner's h_min..h_max otherwise")
+            "(hand-written scenario steps; 2 cm leaves a lagging toe too close to a 4 cm "
+            "riser); the planner's own h_min..h_max otherwise")
 
 
 @dataclass(frozen=True)

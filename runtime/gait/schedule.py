@@ -103,8 +103,10 @@ class GaitSchedule:
             if j + 1 < len(steps):
                 target = feet[_other(steps[j + 1].side)]
                 mean = 0.5 * float(support_pose[2] + step.pose[2])
-                add(t, t + timing.double_support, support_pose, target, DOUBLE, (mean, mean))
-                t += timing.double_support
+                double = timing.double_support_for(
+                    float(np.linalg.norm(target[:3] - support_pose[:3])))
+                add(t, t + double, support_pose, target, DOUBLE, (mean, mean))
+                t += double
             else:
                 mean = 0.5 * float(support_pose[2] + step.pose[2])
                 add(t, t + timing.final_double_support, support_pose, midpoint(), DOUBLE,
