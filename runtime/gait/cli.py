@@ -17,7 +17,7 @@ import numpy as np
 from protocol.errors import InputError
 from runtime.config import load_config
 from runtime.gait.generator import run_offline
-from runtime.gait.params import GaitParams
+from runtime.gait.params import SIMULATED_NAO_GAIT, GaitParams
 from runtime.gait.plan import load_plan
 from runtime.gait.plot import plot_gait
 
@@ -29,6 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
     parser.add_argument("--config", default=None, help="gait TOML (GaitParams)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a gait parameter, e.g. mpc.omega=6.0")
+    parser.add_argument("--preset", choices=("thesis", "simulated-nao"), default="thesis",
+                        help="thesis defaults, or the values the simulated NAO walks with "
+                             "(runtime.gait.params.SIMULATED_NAO_GAIT); --set applies on top")
     parser.add_argument("--settle", type=float, default=1.0,
                         help="seconds simulated after the last step [s]")
     parser.add_argument("--no-plot", action="store_true", help="do not write the PNG")
@@ -36,7 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the MPC over the plan; 0 on success, 2 on bad input."""
-    params = load_config(GaitParams, args.config, args.set)
+    preset = list(SIMULATED_NAO_GAIT) if args.preset == "simulated-nao" else []
+    params = load_config(GaitParams, args.config, [*preset, *args.set])
     if not np.isfinite(args.settle) or args.settle < 0.0:
         raise InputError(f"must be >= 0, got {args.settle}", field="--settle")
     plan = load_plan(args.plan, default_apex=params.swing.default_apex)

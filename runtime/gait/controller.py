@@ -20,7 +20,7 @@ import numpy as np
 
 from runtime.config import load_config, param
 from runtime.gait.generator import GaitGenerator, GaitReference
-from runtime.gait.params import GaitParams
+from runtime.gait.params import SIMULATED_NAO_GAIT, GaitParams
 from runtime.gait.plan import FootstepPlan
 from runtime.kinematics.ik import KinematicsParams, WholeBodyIk
 
@@ -41,14 +41,8 @@ class ControllerParams:
                   "encoders) and start each swing from there; False = open loop as planned")
 
 
-SIMULATED_NAO = ("gait.mpc.omega=6.14", "gait.mpc.zmp_height_target=stance-mean")
-"""Overrides (``--set`` syntax) for the simulated NAO (robot_sim), found in closed loop.
-
-omega = 6.68 1/s (thesis) puts the CoM 0.22 m above the ZMP: the simulated NAO
-then needs its knees near 2 rad and falls within a few steps; 6.14 1/s (0.26 m)
-walks. ``stance-mean`` keeps the CoM lower while the trailing foot is still on
-the lower step, which a 4 cm riser needs (NAO's leg is 0.20 m from hip to ankle).
-"""
+SIMULATED_NAO = tuple(f"gait.{item}" for item in SIMULATED_NAO_GAIT)
+"""ControllerParams overrides (``--set`` syntax) for the simulated NAO (robot_sim)."""
 
 
 def simulated_nao_params(overrides: tuple[str, ...] = ()) -> ControllerParams:

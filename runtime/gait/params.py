@@ -151,6 +151,16 @@ class SwingParams:
             "riser); the planner's own h_min..h_max otherwise")
 
 
+SIMULATED_NAO_GAIT = ("mpc.omega=6.14", "mpc.zmp_height_target=stance-mean")
+"""GaitParams overrides (``--set`` syntax) for the simulated NAO, found in closed loop.
+
+omega = 6.68 1/s (thesis) puts the CoM 0.22 m above the ZMP: the simulated NAO
+then needs its knees near 2 rad and falls within a few steps; 6.14 1/s (0.26 m)
+walks. ``stance-mean`` keeps the CoM lower while the trailing foot is still on
+the lower step, which a 4 cm riser needs (NAO's leg is 0.20 m from hip to ankle).
+"""
+
+
 @dataclass(frozen=True)
 class GaitParams:
     """Everything the gait generator needs."""
