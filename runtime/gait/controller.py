@@ -2,9 +2,15 @@
 
 One :meth:`WalkingController.tick` per control period turns the robot's
 sensor state into joint position targets (DESIGN 3: read state, one MPC step,
-IK, command). It uses the encoders only at the start, to initialise the
-kinematic controller's configuration; afterwards it tracks the planned CoM
-and feet open loop, as the thesis does. It never reads simulator ground truth.
+IK, command). The encoders initialise the kinematic controller's configuration;
+after that the planned CoM is tracked open loop, as the thesis does. The feet
+on the ground are held where they are estimated to be: at each lift-off and
+touch-down the support foot's yaw is read from the IMU orientation and the
+encoders, and a foot that touches down is placed, by the encoders, relative
+to the support foot (so the legs never fight each other in double support and
+a foot that slipped or landed short is not dragged back). Each swing starts
+from that estimate and ends exactly on the planned pose. It never reads
+simulator ground truth.
 
 Phases: ``prepare`` (the CoM moves smoothly from the standing posture to the
 MPC's start state above the stance midpoint), ``walk`` (the plan), ``done``
