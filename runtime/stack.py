@@ -31,7 +31,7 @@ from protocol import (
     Keys,
     PlanAck,
 )
-from protocol.errors import ScenarioError
+from protocol.errors import ConfigError, ScenarioError
 from protocol.mapfile import save_map
 from protocol.messages import FootPose, Footstep, Side, Stance
 from protocol.plan_json import plan_to_document
@@ -57,7 +57,7 @@ class RunOptions:
     headless: bool = True
     timeout_s: float = 600.0  # [s] wall time for the whole run
     settle_s: float = 1.0  # [s] sim time standing before the goal is sent
-    extra: tuple[str, ...] = ()  # extra --set for the gait and planner daemons
+    extra: tuple[str, ...] = ()  # "DAEMON.KEY=VALUE": --set KEY=VALUE for that daemon
     camera: bool | None = None  # depth camera on; None: only where the map comes from depth
 
 
@@ -65,6 +65,25 @@ def stance_midpoint(scenario: Scenario) -> tuple[float, float, float, float]:
     """Where the scenario puts the robot: sole midpoint (x, y, z, yaw)."""
     x, y, yaw = scenario.start
     return (x, y, float(scenario.ground_height(x, y)), yaw)
+
+
+DAEMONS = ("sim", "gait", "planner", "viz")
+
+
+def daemon_overrides(settings: tuple[str, ...]) -> dict[str, list[str]]:
+    """Route ``DAEMON.KEY=VALUE`` settings to ``--set KEY=VALUE`` of that daemon.
+
+    Raises:
+        ConfigError: A setting that names no daemon.
+    """
+    out: dict[str, list[str]] = {name: [] for name in DAEMONS}
+    for setting in settings:
+        daemon, _, rest = setting.partition(".")
+        if daemon not in out or "=" not in rest:
+            raise ConfigError(f"expected DAEMON.KEY=VALUE with DAEMON one of {list(DAEMONS)}, "
+                              f"got {setting!r}", source="--set")
+        out[daemon] += ["--set", rest]
+    return out
 
 
 def daemon_specs(scenario: Scenario, options: RunOptions, out: Path) -> list[DaemonSpec]:
@@ -84,15 +103,16 @@ def daemon_specs(scenario: Scenario, options: RunOptions, out: Path) -> list[Dae
         sim += ["--set", "camera.enabled=false"]  # rendering is most of a lockstep tick
     if not options.headless:
         sim.append("--gui")
-    extra = [a for s in options.extra for a in ("--set", s)]
+    extra = daemon_overrides(options.extra)
     return [
-        DaemonSpec("sim", sim),
+        DaemonSpec("sim", [*sim, *extra["sim"]]),
         DaemonSpec("gait", ["daemon", "gait", "--config", str(CONFIG_DIR / "gait.toml"),
-                            "--set", f"start={start_text}", *extra]),
+                            "--set", f"start={start_text}", *extra["gait"]]),
         DaemonSpec("planner", ["daemon", "planner", "--config",
-                               str(CONFIG_DIR / "planner.toml"), *planner_sets, *extra]),
+                               str(CONFIG_DIR / "planner.toml"), *planner_sets,
+                               *extra["planner"]]),
         DaemonSpec("viz", ["daemon", "viz", "--config", str(CONFIG_DIR / "viz.toml"),
-                           "--set", f"recording={out / 'run.rrd'}"]),
+                           "--set", f"recording={out / 'run.rrd'}", *extra["viz"]]),
     ]
 
 

@@ -46,8 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
                       help="open pybullet's GUI (needs a display)")
     run.add_argument("--timeout", type=float, default=900.0,
                      help="wall-time limit for the whole run [s]")
-    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                     help="setting passed to the gait and planner daemons (repeatable)")
+    run.add_argument("--set", action="append", default=[], metavar="DAEMON.KEY=VALUE",
+                     help="a setting of one daemon (sim, gait, planner, viz), repeatable: "
+                          "e.g. --set planner.planner.algorithm=anytime")
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -71,9 +72,10 @@ def _serve(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from protocol.scenario import load_scenario
-    from runtime.stack import RunOptions, run_scenario
+    from runtime.stack import RunOptions, daemon_overrides, run_scenario
 
     load_scenario(args.scenario)  # a bad file is a one-line error before anything starts
+    daemon_overrides(tuple(args.set))
     setup_logging("INFO")
     summary = run_scenario(RunOptions(scenario=args.scenario, out=args.out,
                                       headless=args.headless, timeout_s=args.timeout,
