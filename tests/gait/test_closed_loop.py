@@ -1,12 +1,15 @@
 """Closed loop: the simulated NAO walks the thesis' experiments (Ch. 5.2-5.3) with their
 hand-written footsteps, driven by runtime's walking controller (lockstep, DIRECT)."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from protocol.scenario import load_scenario
 from robot_sim.closed_loop import run_closed_loop, write_plot
 
+SCENARIO_DIR = Path(__file__).resolve().parents[2] / "config" / "scenarios"
 SCENARIOS = ["flat-10-steps", "simple-staircase-2cm", "simple-staircase-3cm",
              "simple-staircase-4cm", "multiple-staircases-up", "multiple-staircases-down"]
 
@@ -18,7 +21,7 @@ TILT_LIMIT = 10.0  # [deg]
 @pytest.mark.slow
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_nao_executes_the_footsteps(name, tmp_path):
-    scenario = load_scenario(f"config/scenarios/{name}.toml")
+    scenario = load_scenario(SCENARIO_DIR / f"{name}.toml")
     result = run_closed_loop(scenario)
     write_plot(result, tmp_path / "closed_loop.png")
     assert not result.fell, result.fall_reason
