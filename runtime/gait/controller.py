@@ -28,6 +28,7 @@ from runtime.config import load_config, param
 from runtime.gait.generator import GaitGenerator, GaitReference
 from runtime.gait.params import SIMULATED_NAO_GAIT, GaitParams
 from runtime.gait.plan import FootstepPlan
+from runtime.gait.schedule import GaitSchedule
 from runtime.kinematics.ik import KinematicsParams, WholeBodyIk
 
 
@@ -118,6 +119,41 @@ class WalkingController:
     def finished(self) -> bool:
         """Whether the plan is executed and the settle time passed."""
         return self.ticks > self._prepare_ticks and self.generator.time >= self._done_after
+
+    def foot_estimates(self) -> tuple[np.ndarray, np.ndarray]:
+        """Where the controller believes the (left, right) soles are, (x, y, z, yaw).
+
+        After a walk this is the start stance for the next plan: it includes the
+        touch-down corrections from the encoders, not just the planned poses.
+        """
+        return self._foot_estimate["left"].copy(), self._foot_estimate["right"].copy()
+
+    def current_step(self) -> int:
+        """Index of the footstep in the air, or of the last one landed (-1 before any)."""
+        t = self.generator.time
+        swing = self.generator.schedule.active_swing(t) if self.ticks > self._prepare_ticks \
+            else None
+        if swing is not None:
+            return swing.index
+        landed = [s.index for s in self.generator.schedule.swings if s.t_land <= t]
+        return landed[-1] if landed and self.ticks > self._prepare_ticks else -1
+
+    def stop_after(self, last: int) -> int:
+        """Keep footsteps 0..``last`` and stop there (cancel; the swing under way lands).
+
+        The ZMP preview and the swing in the air are unchanged until that foot
+        lands; the ZMP then settles over the final stance. Returns the number
+        of footsteps kept.
+        """
+        keep = max(last + 1, 0)
+        if keep >= len(self.plan.footsteps):
+            return len(self.plan.footsteps)
+        self.plan = FootstepPlan(start_left=self.plan.start_left,
+                                 start_right=self.plan.start_right,
+                                 footsteps=self.plan.footsteps[:keep])
+        self.generator.schedule = GaitSchedule(self.plan, self.params.gait.timing)
+        self._done_after = self.generator.schedule.duration + self.params.settle_time
+        return keep
 
     def tick(self, measured_joints: np.ndarray | None = None,
              imu_quaternion: np.ndarray | None = None) -> TickOutput:

@@ -64,3 +64,20 @@ def test_bad_sensor_values_are_skipped_and_never_give_nan_commands():
     left, right = ctrl.plan.final_poses()
     assert np.allclose(ctrl.ik.sole_pose("left"), left, atol=1e-4)
     assert np.allclose(ctrl.ik.sole_pose("right"), right, atol=1e-4)
+
+
+def test_stop_after_lands_the_swing_under_way_and_settles():
+    ctrl = controller()
+    measured = ctrl.ik.joint_positions()
+    second = ctrl.generator.schedule.swings[1]
+    while ctrl.walk_time < 0.5 * (second.t_lift + second.t_land):
+        measured = ctrl.tick(measured, IMU_LEVEL).joint_targets
+    assert ctrl.current_step() == 1
+    assert ctrl.stop_after(ctrl.current_step()) == 2
+    while not ctrl.finished:
+        measured = ctrl.tick(measured, IMU_LEVEL).joint_targets
+    left, right = ctrl.foot_estimates()
+    assert np.allclose(left, ctrl.plan.footsteps[0].pose, atol=1e-3)
+    assert np.allclose(right, second.end, atol=1e-3)  # the swing in the air landed
+    mid = 0.5 * (left[:3] + right[:3])
+    assert np.allclose(ctrl.generator.mpc.state.com[:2], mid[:2], atol=5e-3)
