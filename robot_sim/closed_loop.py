@@ -22,14 +22,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from protocol.scenario import Scenario, load_scenario, parse_scenario
-from robot_sim.nao import NaoSim, RobotState, SimParams
+from robot_sim.nao import NaoSim, SimParams
 from runtime.gait.controller import ControllerParams, WalkingController, simulated_nao_params
 from runtime.gait.plan import FootstepPlan, plan_from_steps
 from runtime.gait.plot import plot_gait
 from runtime.kinematics.ik import WholeBodyIk
 
 SOLE_LENGTH = 0.15  # [m]
-RAMP_SEGMENT = 0.002  # [s] joint-target interpolation step inside a control period
 STEP_CLEARANCE = 0.01  # [m] support toe behind the riser, landing heel beyond it
 
 
@@ -106,28 +105,6 @@ def scenario_plan(scenario: Scenario, params: ControllerParams,
                            apex=params.gait.swing.default_apex)
 
 
-def step_interpolated(sim: NaoSim, targets: np.ndarray, period: float) -> RobotState:
-    """One control period with the targets ramped linearly over the physics steps.
-
-    This stands in for NAO's motor boards, which interpolate each 100 Hz joint
-    command (NAOqi's DCM does it on the robot): a target that jumps every 10 ms
-    instead jerks the simulated servos, the feet chatter on the ground and creep
-    by about 2 mm per step on patch boxes. It belongs in NaoSim.step_control
-    (reported to the robot_sim side); until then the wiring does it here.
-    """
-    start = sim.joint_targets
-    # ramp in 2 ms segments: as accurate as 1 ms in the tests, and half the sensor reads
-    steps = max(1, round(period / max(RAMP_SEGMENT, sim.params.physics_dt)))
-    state = None
-    for j in range(1, steps + 1):
-        state = sim.step_control(start + (j / steps) * (targets - start),
-                                 period=period / steps)
-        if state.fallen:
-            break
-    assert state is not None
-    return state
-
-
 def run_closed_loop(scenario: Scenario, plan: FootstepPlan | None = None, *,
                     params: ControllerParams | None = None,
                     sim_params: SimParams | None = None,
@@ -142,7 +119,6 @@ def run_closed_loop(scenario: Scenario, plan: FootstepPlan | None = None, *,
         if plan is None:
             plan = scenario_plan(scenario, params, state.q)
         controller = WalkingController(plan, params, state.q, stance_midpoint(scenario))
-        period = params.gait.timing.control_period
         schedule = controller.generator.schedule
         swings = schedule.landings()
         settle = params.gait.timing.double_support
@@ -156,7 +132,7 @@ def run_closed_loop(scenario: Scenario, plan: FootstepPlan | None = None, *,
             "left_measured", "right_measured", "tilt_deg")}
         while not controller.finished and sim.t < limit:
             out = controller.tick(state.q, state.imu_quaternion)
-            state = step_interpolated(sim, out.joint_targets, period)
+            state = sim.step_control(out.joint_targets)
             truth = sim.ground_truth()
             max_tilt = max(max_tilt, truth.torso_tilt_deg)
             if out.reference is not None:
