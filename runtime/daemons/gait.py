@@ -42,7 +42,6 @@ from runtime.gait.controller import ControllerParams, WalkingController
 from runtime.gait.plan import Footstep as GaitStep
 from runtime.gait.plan import FootstepPlan as GaitPlan
 from runtime.gait.plan import plan_from_steps
-from runtime.gait.schedule import GaitSchedule
 from runtime.kinematics.ik import WholeBodyIk
 from runtime.service import BusConfig
 from runtime.swing import swing_path
@@ -154,29 +153,6 @@ def gait_plan_from(plan: FootstepPlan) -> GaitPlan:
     steps = tuple(GaitStep(side=g.side, pose=g.pose, swing_height=float(f.swing_height))
                   for g, f in zip(gait.footsteps, plan.footsteps, strict=True))
     return GaitPlan(start_left=gait.start_left, start_right=gait.start_right, footsteps=steps)
-
-
-def truncate_after_current_step(controller: WalkingController, current: int) -> int:
-    """Make the controller stop after footstep ``current`` (the one in the air, if any).
-
-    The footsteps up to ``current`` are kept, so the ZMP preview and the swing
-    under way are unchanged until that foot lands; afterwards the ZMP settles
-    over the final stance instead of the next footstep. Returns the number of
-    footsteps kept.
-    """
-    plan = controller.plan
-    keep = max(current + 1, 0)
-    if keep >= len(plan.footsteps):
-        return len(plan.footsteps)
-    truncated = GaitPlan(start_left=plan.start_left, start_right=plan.start_right,
-                         footsteps=plan.footsteps[:keep])
-    timing = controller.params.gait.timing
-    controller.plan = truncated
-    controller.generator.schedule = GaitSchedule(truncated, timing)
-    # the controller reports `finished` once the (new) schedule and its settle time end
-    controller._done_after = (controller.generator.schedule.duration
-                              + controller.params.settle_time)
-    return keep
 
 
 class GaitDaemon(BusDaemon):
@@ -297,7 +273,8 @@ class GaitDaemon(BusDaemon):
             reference = out.reference
             if self.controller.finished:
                 self.hold = targets.copy()
-                self.left, self.right = self.controller.plan.final_poses()
+                # the controller's estimate includes the touch-down corrections
+                self.left, self.right = self.controller.foot_estimates()
                 if self._cancelled:
                     self._finish(ExecutionState.STOPPED, self.detail)
                 else:
@@ -318,7 +295,7 @@ class GaitDaemon(BusDaemon):
             if cancel.plan_id and cancel.plan_id != running:
                 continue  # a cancel for another plan (SPEC 6.2.5)
             if self.exec_state == ExecutionState.EXECUTING and self.controller is not None:
-                kept = truncate_after_current_step(self.controller, self.step_index())
+                kept = self.controller.stop_after(self.controller.current_step())
                 self.detail = f"cancelled ({cancel.reason}): stopping after step {kept - 1}"
                 self.log.info("cancel: %s; %d steps kept", cancel.reason, kept)
                 self._cancelled = True
@@ -366,12 +343,7 @@ class GaitDaemon(BusDaemon):
 
     def step_index(self) -> int:
         """Index of the footstep being executed (-1 before the first lift-off)."""
-        if self.controller is None:
-            return -1
-        t = self.controller.walk_time
-        lifted = [s.index for s in self.controller.generator.schedule.landings()
-                  if s.t_lift <= t]
-        return max(lifted, default=-1)
+        return -1 if self.controller is None else self.controller.current_step()
 
     def _publish_status(self) -> None:
         plan = self.plan

@@ -36,7 +36,11 @@ class CatalogueParams:
     """
 
     preset: str = param("default", choices=CATALOGUE_PRESETS)
-    long_step: float = param(0.19, unit="m", gt=0.10, le=0.40,
+    # 0.17 m: the longest step the simulated NAO takes up a 4 cm riser within the
+    # gait's landing criteria (1 cm, 3 deg, tilt < 10 deg), measured by
+    # `python -m robot_sim.closed_loop --sweep-riser 0.04`; it is also the shortest
+    # that crosses a riser at all (15 cm sole + 1 cm clearance each side).
+    long_step: float = param(0.17, unit="m", gt=0.10, le=0.40,
                              doc="longest forward step of the default preset")
     x: tuple[float, ...] = param((-0.06, 0.0, 0.06, 0.08, 0.10), unit="m",
                                  doc="forward offsets (custom preset)")

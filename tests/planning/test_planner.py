@@ -179,14 +179,18 @@ def test_astar_is_valid_and_never_longer_than_rrt(name):
 
 
 def test_astar_finds_the_known_optimum_on_flat_ground():
-    """Flat floor, goal 0.9 m ahead: the midpoint moves at most 0.19 m per step (long
-    step 0.19 m), so 5 steps is a lower bound; 5 straight long steps achieve it."""
+    """Flat floor, goal 0.9 m ahead: with steps of at most s = long_step ahead of the
+    other foot, the midpoint is at most n s - s/2 after n steps (the first step moves
+    it s/2), so ceil((0.8 + s/2) / s) steps is a lower bound; straight long steps
+    achieve it."""
     sc = load("flat-10-steps")
-    planner = Planner(sc.rasterise(), PlannerConfig())
+    config = PlannerConfig()
+    planner = Planner(sc.rasterise(), config)
     result = planner.plan(planner.start_stance(0.0, 0.0, 0.0), Goal(0.9, 0.0, 0.1),
                           algorithm="astar")
     assert result.ok
-    assert len(result.footsteps) == math.ceil((0.9 - 0.1) / 0.19)
+    s = config.catalogue.long_step
+    assert len(result.footsteps) == math.ceil((0.9 - 0.1 + s / 2) / s)
 
 
 # -- anytime -------------------------------------------------------------------------------
