@@ -23,14 +23,16 @@ import numpy as np
 from protocol.scenario import Scenario
 from robot_sim.nao import GroundTruth
 
-UP_CLEARANCE = 0.008  # [m] a sole this far above the terrain is in the air
+UP_CLEARANCE = 0.010  # [m] a sole centre this far above the terrain is in the air
 DOWN_CLEARANCE = 0.003  # [m] and this close is on it
+MIN_AIR_S = 0.15  # [s] shorter lifts are a rocking foot, not a step (t_SS >= 0.30 s)
 SETTLE_S = 0.10  # [s] after touch-down, the landing pose is read
 
 
 @dataclass
 class _FootTrack:
     up: bool = False
+    lift_t: float = 0.0
     touch_down_t: float | None = None
     recorded: bool = True
 
@@ -62,10 +64,12 @@ class RunJudge:
                 if not track.recorded:
                     self._record(side, truth)  # lifted again before settling
                 track.up = True
+                track.lift_t = truth.t
             elif track.up and clearance < DOWN_CLEARANCE:
                 track.up = False
-                track.touch_down_t = truth.t
-                track.recorded = False
+                if truth.t - track.lift_t >= MIN_AIR_S:
+                    track.touch_down_t = truth.t
+                    track.recorded = False
             if (not track.recorded and track.touch_down_t is not None
                     and truth.t - track.touch_down_t >= SETTLE_S):
                 self._record(side, truth)

@@ -46,6 +46,9 @@ from runtime.service import BusConfig, open_session
 from runtime.swing import swing_path
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
+# [m] the plan ends with the feet midpoint inside the goal circle (thesis Algorithm 1);
+# the executed stance may differ by the gait's landing tolerance (1 cm per foot).
+GOAL_TOLERANCE = 0.01
 
 
 @dataclass
@@ -271,8 +274,9 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
     judge = _read_judge(out / "judge.json")
     executed, error, yaw_error = footstep_errors(plan, judge.get("landings", []))
     final = judge.get("final_midpoint")
-    reached = bool(final is not None and math.dist(final[:2], scenario.goal_position)
-                   <= scenario.goal_radius + 1e-9)
+    goal_distance = (math.dist(final[:2], scenario.goal_position) if final is not None
+                     else math.inf)
+    reached = goal_distance <= scenario.goal_radius + GOAL_TOLERANCE
     summary.update({
         "reached_goal": reached and not judge.get("fell", False),
         "fell": bool(judge.get("fell", False)),
@@ -286,6 +290,7 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
         "wall_time_s": round(time.monotonic() - wall0, 3),
         "execution": str(final_state.state) if final_state is not None else "",
         "final_midpoint": final,
+        "goal_distance_m": round(goal_distance, 4) if final is not None else None,
     })
     if final_state is not None and final_state.state != ExecutionState.DONE:
         summary["reason"] = summary["reason"] or final_state.detail
