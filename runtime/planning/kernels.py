@@ -30,12 +30,14 @@ def wrap_angle(angle: float) -> float:
 
 
 @njit(cache=True)
-def footprint_range(elevation: np.ndarray, ox: float, oy: float, res: float, x: float,
-                    y: float, yaw: float, half_length: float,
-                    half_width: float) -> tuple[float, float]:
-    """(min, max) height [m] of the cells under a box centred at (x, y) with ``yaw``.
+def box_window(ox: float, oy: float, res: float, x: float, y: float, yaw: float,
+               half_length: float, half_width: float
+               ) -> tuple[float, float, float, float, int, int, int, int]:
+    """The cells a box at (x, y, yaw) may touch: (cos, sin, reach_u, reach_v, ix0, ix1, iy0, iy1).
 
-    Returns (nan, nan) when a cell under the box is unknown or off the map.
+    A cell belongs to the box when its centre, in the box frame, is within
+    ``reach_u`` x ``reach_v`` (the half sizes grown by half a cell, so every cell
+    the box overlaps counts); the index window bounds the search.
     """
     c = math.cos(yaw)
     s = math.sin(yaw)
@@ -43,11 +45,24 @@ def footprint_range(elevation: np.ndarray, ox: float, oy: float, res: float, x: 
     reach_v = half_width + 0.5 * res
     ext_x = abs(c) * reach_u + abs(s) * reach_v
     ext_y = abs(s) * reach_u + abs(c) * reach_v
-    ny, nx = elevation.shape
     ix0 = int(math.floor((x - ext_x - ox) / res))
     ix1 = int(math.floor((x + ext_x - ox) / res))
     iy0 = int(math.floor((y - ext_y - oy) / res))
     iy1 = int(math.floor((y + ext_y - oy) / res))
+    return c, s, reach_u, reach_v, ix0, ix1, iy0, iy1
+
+
+@njit(cache=True)
+def footprint_range(elevation: np.ndarray, ox: float, oy: float, res: float, x: float,
+                    y: float, yaw: float, half_length: float,
+                    half_width: float) -> tuple[float, float]:
+    """(min, max) height [m] of the cells under a box centred at (x, y) with ``yaw``.
+
+    Returns (nan, nan) when a cell under the box is unknown or off the map.
+    """
+    c, s, reach_u, reach_v, ix0, ix1, iy0, iy1 = box_window(ox, oy, res, x, y, yaw,
+                                                            half_length, half_width)
+    ny, nx = elevation.shape
     lo = math.inf
     hi = -math.inf
     for iy in range(iy0, iy1 + 1):
@@ -71,17 +86,9 @@ def footprint_range(elevation: np.ndarray, ox: float, oy: float, res: float, x: 
 def box_max(elevation: np.ndarray, ox: float, oy: float, res: float, x: float, y: float,
             yaw: float, half_length: float, half_width: float, unknown_blocks: bool) -> float:
     """Highest terrain [m] under a box; +inf if it covers unknown cells and they block."""
-    c = math.cos(yaw)
-    s = math.sin(yaw)
-    reach_u = half_length + 0.5 * res
-    reach_v = half_width + 0.5 * res
-    ext_x = abs(c) * reach_u + abs(s) * reach_v
-    ext_y = abs(s) * reach_u + abs(c) * reach_v
+    c, s, reach_u, reach_v, ix0, ix1, iy0, iy1 = box_window(ox, oy, res, x, y, yaw,
+                                                            half_length, half_width)
     ny, nx = elevation.shape
-    ix0 = int(math.floor((x - ext_x - ox) / res))
-    ix1 = int(math.floor((x + ext_x - ox) / res))
-    iy0 = int(math.floor((y - ext_y - oy) / res))
-    iy1 = int(math.floor((y + ext_y - oy) / res))
     hi = -math.inf
     for iy in range(iy0, iy1 + 1):
         dy = oy + (iy + 0.5) * res - y
