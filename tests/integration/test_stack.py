@@ -37,10 +37,14 @@ def test_sim_run_climbs_a_step_to_the_goal(tmp_path):
     assert summary["final_midpoint"][2] == pytest.approx(0.02, abs=0.006), "standing on top"
     assert summary["max_torso_tilt_deg"] < 10.0
     assert summary["max_footstep_error_m"] < 0.02
-    if RERUN.exists():
-        verify = subprocess.run([str(RERUN), "rrd", "verify", str(out / "run.rrd")],
-                                capture_output=True, text=True, timeout=120)
-        assert verify.returncode == 0, verify.stderr[-1000:]
+    verify = subprocess.run([str(RERUN), "rrd", "verify", str(out / "run.rrd")],
+                            capture_output=True, text=True, timeout=120)
+    assert verify.returncode == 0, verify.stderr[-1000:]
+    printed = subprocess.run([str(RERUN), "rrd", "print", str(out / "run.rrd")],
+                             capture_output=True, text=True, timeout=120).stdout
+    for entity in ("/world/map", "/world/plan/footsteps", "/world/planner/tree",
+                   "/world/robot/skeleton", "/world/robot/com", "/plots/zmp/z"):
+        assert entity in printed, f"{entity} missing from the recording"
 
 
 def test_goal_status_cancel_clients_against_a_running_stack(tmp_path):
