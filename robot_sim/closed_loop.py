@@ -17,6 +17,7 @@ import json
 import math
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -105,12 +106,18 @@ def scenario_plan(scenario: Scenario, params: ControllerParams,
                            apex=params.gait.swing.default_apex)
 
 
-def run_closed_loop(scenario: Scenario, plan: FootstepPlan | None = None, *,
+PlanBuilder = Callable[[np.ndarray, np.ndarray], FootstepPlan]
+"""Builds a plan from the robot's own start soles (left, right), (x, y, z, yaw) each."""
+
+
+def run_closed_loop(scenario: Scenario, plan: FootstepPlan | PlanBuilder | None = None, *,
                     params: ControllerParams | None = None,
                     sim_params: SimParams | None = None,
                     max_time: float | None = None) -> ClosedLoopResult:
     """Spawn NAO in ``scenario`` and execute ``plan`` (default: the scenario's footsteps).
 
+    ``plan`` may also be a function of the start soles (left, right) that the
+    controller's kinematics sees at spawn (:data:`PlanBuilder`).
     ``params`` default: :func:`runtime.gait.controller.simulated_nao_params`.
     """
     params = params or simulated_nao_params()
@@ -118,6 +125,10 @@ def run_closed_loop(scenario: Scenario, plan: FootstepPlan | None = None, *,
         state = sim.read_state()
         if plan is None:
             plan = scenario_plan(scenario, params, state.q)
+        elif callable(plan):
+            ik = WholeBodyIk(params.kinematics, state.q, stance_midpoint(scenario),
+                             params.gait.timing.control_period)
+            plan = plan(ik.sole_pose("left"), ik.sole_pose("right"))
         controller = WalkingController(plan, params, state.q, stance_midpoint(scenario))
         schedule = controller.generator.schedule
         swings = schedule.landings()
@@ -207,6 +218,116 @@ def step_up_sweep(riser: float, steps: list[float]) -> list[dict[str, object]]:
     return out
 
 
+PRIMITIVE_X = (-0.06, 0.0, 0.06, 0.08, 0.10, 0.135, 0.17)  # [m] thesis eq. 3.2 + default's
+PRIMITIVE_Y = (0.11, 0.12)  # [m]
+PRIMITIVE_YAW = (0.0, math.pi / 12.0)  # [rad]
+NEUTRAL = (0.0, 0.11, 0.0)  # feet side by side, parallel
+RISER_EDGE = SOLE_LENGTH / 2 + STEP_CLEARANCE  # [m] ahead of the start sole centres
+
+
+def _relative(support: np.ndarray, offset: tuple[float, float, float], left: bool
+              ) -> np.ndarray:
+    """The pose of a primitive (left-swing convention; mirrored for the right foot)."""
+    dx, dy, dyaw = offset
+    if not left:
+        dy, dyaw = -dy, -dyaw
+    c, s = math.cos(float(support[3])), math.sin(float(support[3]))
+    return np.array([support[0] + c * dx - s * dy, support[1] + s * dx + c * dy,
+                     support[2], support[3] + dyaw])
+
+
+def primitive_sequence(primitive: tuple[float, float, float]
+                       ) -> list[tuple[str, tuple[float, float, float]]]:
+    """Six steps exercising ``primitive`` with both feet, mixed with the neutral step."""
+    p, n = primitive, NEUTRAL
+    return [("left", p), ("right", p), ("left", n), ("right", p), ("left", p), ("right", n)]
+
+
+def primitive_plan_builder(primitive: tuple[float, float, float], riser: float = 0.0
+                           ) -> PlanBuilder:
+    """Plan builder for :func:`primitive_sequence`: a riser of ``riser`` [m] at
+    :data:`RISER_EDGE` lifts every foothold beyond it."""
+    def build(left: np.ndarray, right: np.ndarray) -> FootstepPlan:
+        feet = {"left": left.copy(), "right": right.copy()}
+        steps = []
+        for side, offset in primitive_sequence(primitive):
+            support = feet["right" if side == "left" else "left"]
+            pose = _relative(support, offset, side == "left")
+            pose[2] = riser if riser > 0.0 and pose[0] > RISER_EDGE else 0.0
+            feet[side] = pose
+            steps.append((side, pose))
+        return plan_from_steps(left, right, steps, apex=0.02)
+    return build
+
+
+def riser_possible(primitive: tuple[float, float, float]) -> bool:
+    """Whether the first step of :func:`primitive_sequence` can cross the riser.
+
+    The start toes are STEP_CLEARANCE behind the edge; the landing sole (a
+    rotated 150 x 75 mm box) must be wholly beyond it with the same clearance.
+    """
+    dx, dy, dyaw = primitive
+    half_l, half_w = SOLE_LENGTH / 2, 0.075 / 2
+    heel = dx - half_l * math.cos(dyaw) - half_w * abs(math.sin(dyaw))
+    return heel >= RISER_EDGE + STEP_CLEARANCE - 1e-9
+
+
+def flat_scenario() -> Scenario:
+    """Flat ground, robot at the origin."""
+    return parse_scenario({"name": "flat", "robot": {"start": [0.0, 0.0, 0.0]},
+                           "goal": {"position": [1.0, 0.0]}, "map": {"source": "ground-truth"}})
+
+
+def riser_scenario(riser: float) -> Scenario:
+    """One full-width riser of ``riser`` [m], :data:`RISER_EDGE` ahead of the start."""
+    return parse_scenario({
+        "name": f"riser-{riser * 100:.0f}cm", "robot": {"start": [0.0, 0.0, 0.0]},
+        "goal": {"position": [1.0, 0.0]}, "map": {"source": "ground-truth"},
+        "patch": [{"center": [RISER_EDGE + 1.0, 0.0], "size": [2.0, 2.0], "height": riser}]})
+
+
+def primitive_sweep(risers: tuple[float, ...] = (0.0, 0.02, 0.04),
+                    xs: tuple[float, ...] = PRIMITIVE_X, ys: tuple[float, ...] = PRIMITIVE_Y,
+                    yaws: tuple[float, ...] = PRIMITIVE_YAW,
+                    params: ControllerParams | None = None) -> list[dict[str, object]]:
+    """Walk :func:`primitive_sequence` of each primitive on flat ground and up each riser.
+
+    A riser is tried only where :func:`riser_possible`. Returns one row per
+    run: the primitive, the riser, fall, max tilt, max landing errors and
+    whether it passes the gait criteria (:func:`passed`).
+    """
+    rows = []
+    for riser in risers:
+        scenario = riser_scenario(riser) if riser > 0.0 else flat_scenario()
+        for x in xs:
+            for y in ys:
+                for yaw in yaws:
+                    primitive = (x, y, yaw)
+                    if riser > 0.0 and not riser_possible(primitive):
+                        continue
+                    result = run_closed_loop(scenario, primitive_plan_builder(primitive, riser),
+                                             params=params)
+                    rows.append({
+                        "x_m": x, "y_m": y, "yaw_deg": round(math.degrees(yaw), 1),
+                        "riser_m": riser, "fell": result.fell,
+                        "steps": f"{len(result.landings)}/{result.steps_planned}",
+                        "max_tilt_deg": round(result.max_torso_tilt_deg, 1),
+                        "max_landing_error_m": round(result.max_position_error, 4),
+                        "max_yaw_error_deg": round(result.max_yaw_error_deg, 1),
+                        "passes": passed(result)})
+    return rows
+
+
+def _table(rows: list[dict[str, object]]) -> str:
+    head = ("x_m", "y_m", "yaw_deg", "riser_m", "fell", "steps", "max_tilt_deg",
+            "max_landing_error_m", "max_yaw_error_deg", "passes")
+    lines = [" ".join(f"{h:>9s}" for h in ("x", "y", "yaw", "riser", "fell", "steps",
+                                            "tilt_deg", "err_m", "yaw_err", "pass"))]
+    for row in rows:
+        lines.append(" ".join(f"{row[h]!s:>9s}" for h in head))
+    return "\n".join(lines)
+
+
 def write_plot(result: ClosedLoopResult, path: str | os.PathLike[str]) -> None:
     """Fig. 5.4/5.6-style PNG of a closed-loop run (planned CoM/ZMP, measured CoM dashed)."""
     log = result.log
@@ -224,9 +345,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", help="folder for closed_loop.png and summary.json")
     parser.add_argument("--sweep-riser", type=float, metavar="H",
                         help="instead: find the longest step-to up a full-width riser of H m")
+    parser.add_argument("--sweep-primitives", action="store_true",
+                        help="instead: walk every catalogue primitive (flat and risers)")
+    parser.add_argument("--riser", type=float, action="append", metavar="H",
+                        help="risers [m] for --sweep-primitives (repeatable; default 0, "
+                             "0.02, 0.04; 0 = flat)")
+    parser.add_argument("--x", help="comma-separated forward offsets [m] for "
+                                    "--sweep-primitives (default all)")
     parser.add_argument("--steps", default="0.17,0.18,0.19,0.20,0.21,0.22,0.23",
                         help="step lengths [m] for --sweep-riser")
     args = parser.parse_args(argv)
+    if args.sweep_primitives:
+        risers = tuple(args.riser) if args.riser else (0.0, 0.02, 0.04)
+        xs = tuple(float(v) for v in args.x.split(",")) if args.x else PRIMITIVE_X
+        rows = primitive_sweep(risers, xs)
+        print(_table(rows))
+        print(json.dumps({"runs": len(rows), "passing": sum(bool(r["passes"]) for r in rows),
+                          "falls": sum(bool(r["fell"]) for r in rows)}))
+        return 0
     if args.sweep_riser is not None:
         rows = step_up_sweep(args.sweep_riser, [float(v) for v in args.steps.split(",")])
         for row in rows:

@@ -59,6 +59,14 @@ class KinematicsParams:
     velocity_scale: float = param(1.0, gt=0.0, le=1.0,
                                   doc="(ours) fraction of NAO's joint velocity limits used")
     torso_pitch: float = param(0.0, unit="rad", doc="(ours) torso pitch reference")
+    knee_min: float = param(
+        0.0, unit="rad",
+        doc="(ours) least knee angle the controller commands (NAO's range starts at "
+            "-0.09 rad, slightly past straight). Past straight the leg shortens as the knee "
+            "*over*-extends, so the damped least squares drove a stretched knee into its "
+            "lower limit and stayed there: the CoM task was then met by tilting the torso "
+            "(15 deg turning steps fell). 0.15 rad also avoids that but takes reach that "
+            "4 cm stairs need (landings 1 cm short)")
 
 
 def urdf_joint_order(path: str | os.PathLike[str]) -> tuple[list[str], dict[str, str]]:
@@ -120,6 +128,12 @@ class WholeBodyIk:
         self._iv = np.array([m.joints[m.getJointId(n)].idx_v for n in self.joint_names])
         self.lower = np.array(m.lowerPositionLimit[self._iq])
         self.upper = np.array(m.upperPositionLimit[self._iq])
+        # the limits the controller keeps (joint limits with the margin, knees kept bent)
+        self._command_lower = self.lower + params.limit_margin
+        self._command_upper = self.upper - params.limit_margin
+        for j, name in enumerate(self.joint_names):
+            if "KneePitch" in name:
+                self._command_lower[j] = max(self._command_lower[j], params.knee_min)
         self.velocity_limit = np.array(m.velocityLimit[self._iv])
         self.frame = {side: m.getFrameId(name) for side, name in SOLE_FRAMES.items()}
         self.torso_frame = m.getFrameId(TORSO_FRAME)
@@ -246,8 +260,8 @@ class WholeBodyIk:
             free = np.ones(jac.shape[1], dtype=bool)
             joints = self.joint_positions()
             sel = self._reduced_joint
-            lo = (self.lower + p.limit_margin)[sel]
-            hi = (self.upper - p.limit_margin)[sel]
+            lo = self._command_lower[sel]
+            hi = self._command_upper[sel]
             for _attempt in range(4):
                 jf = jac[:, free]
                 h = jf.T @ (weights[:, None] * jf) + p.damping * np.eye(jf.shape[1])
