@@ -13,6 +13,7 @@ passed to the controller.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -236,21 +237,33 @@ def _relative(support: np.ndarray, offset: tuple[float, float, float], left: boo
                      support[2], support[3] + dyaw])
 
 
-def primitive_sequence(primitive: tuple[float, float, float]
+PATTERNS = ("walk", "step-to")
+
+
+def primitive_sequence(primitive: tuple[float, float, float], pattern: str = "walk"
                        ) -> list[tuple[str, tuple[float, float, float]]]:
-    """Six steps exercising ``primitive`` with both feet, mixed with the neutral step."""
+    """Six footsteps exercising ``primitive`` with both feet.
+
+    ``walk``: every step is the primitive (each swing covers it twice, as when
+    the planner repeats it). ``step-to``: the primitive alternates with the
+    neutral step and a step in place (each swing covers it once).
+    """
     p, n = primitive, NEUTRAL
-    return [("left", p), ("right", p), ("left", n), ("right", p), ("left", p), ("right", n)]
+    if pattern == "walk":
+        return [("left", p), ("right", p)] * 3
+    return [("left", p), ("right", n), ("left", n), ("right", p), ("left", n), ("right", n)]
 
 
-def primitive_plan_builder(primitive: tuple[float, float, float], riser: float = 0.0
-                           ) -> PlanBuilder:
-    """Plan builder for :func:`primitive_sequence`: a riser of ``riser`` [m] at
-    :data:`RISER_EDGE` lifts every foothold beyond it."""
+def primitive_plan_builder(primitive: tuple[float, float, float], riser: float = 0.0,
+                           pattern: str = "walk") -> PlanBuilder:
+    """Plan builder for :func:`primitive_sequence`.
+
+    A riser of ``riser`` [m] at :data:`RISER_EDGE` lifts every foothold beyond it.
+    """
     def build(left: np.ndarray, right: np.ndarray) -> FootstepPlan:
         feet = {"left": left.copy(), "right": right.copy()}
         steps = []
-        for side, offset in primitive_sequence(primitive):
+        for side, offset in primitive_sequence(primitive, pattern):
             support = feet["right" if side == "left" else "left"]
             pose = _relative(support, offset, side == "left")
             pose[2] = riser if riser > 0.0 and pose[0] > RISER_EDGE else 0.0
@@ -266,7 +279,7 @@ def riser_possible(primitive: tuple[float, float, float]) -> bool:
     The start toes are STEP_CLEARANCE behind the edge; the landing sole (a
     rotated 150 x 75 mm box) must be wholly beyond it with the same clearance.
     """
-    dx, dy, dyaw = primitive
+    dx, _, dyaw = primitive
     half_l, half_w = SOLE_LENGTH / 2, 0.075 / 2
     heel = dx - half_l * math.cos(dyaw) - half_w * abs(math.sin(dyaw))
     return heel >= RISER_EDGE + STEP_CLEARANCE - 1e-9
@@ -289,8 +302,9 @@ def riser_scenario(riser: float) -> Scenario:
 def primitive_sweep(risers: tuple[float, ...] = (0.0, 0.02, 0.04),
                     xs: tuple[float, ...] = PRIMITIVE_X, ys: tuple[float, ...] = PRIMITIVE_Y,
                     yaws: tuple[float, ...] = PRIMITIVE_YAW,
+                    patterns: tuple[str, ...] = PATTERNS,
                     params: ControllerParams | None = None) -> list[dict[str, object]]:
-    """Walk :func:`primitive_sequence` of each primitive on flat ground and up each riser.
+    """Walk :func:`primitive_sequence` of each primitive and pattern, flat and up each riser.
 
     A riser is tried only where :func:`riser_possible`. Returns one row per
     run: the primitive, the riser, fall, max tilt, max landing errors and
@@ -299,29 +313,28 @@ def primitive_sweep(risers: tuple[float, ...] = (0.0, 0.02, 0.04),
     rows = []
     for riser in risers:
         scenario = riser_scenario(riser) if riser > 0.0 else flat_scenario()
-        for x in xs:
-            for y in ys:
-                for yaw in yaws:
-                    primitive = (x, y, yaw)
-                    if riser > 0.0 and not riser_possible(primitive):
-                        continue
-                    result = run_closed_loop(scenario, primitive_plan_builder(primitive, riser),
-                                             params=params)
-                    rows.append({
-                        "x_m": x, "y_m": y, "yaw_deg": round(math.degrees(yaw), 1),
-                        "riser_m": riser, "fell": result.fell,
-                        "steps": f"{len(result.landings)}/{result.steps_planned}",
-                        "max_tilt_deg": round(result.max_torso_tilt_deg, 1),
-                        "max_landing_error_m": round(result.max_position_error, 4),
-                        "max_yaw_error_deg": round(result.max_yaw_error_deg, 1),
-                        "passes": passed(result)})
+        for x, y, yaw, pattern in itertools.product(xs, ys, yaws, patterns):
+            primitive = (x, y, yaw)
+            if riser > 0.0 and not riser_possible(primitive):
+                continue
+            result = run_closed_loop(scenario, primitive_plan_builder(primitive, riser, pattern),
+                                     params=params)
+            rows.append({
+                "x_m": x, "y_m": y, "yaw_deg": round(math.degrees(yaw), 1),
+                "pattern": pattern,
+                "riser_m": riser, "fell": result.fell,
+                "steps": f"{len(result.landings)}/{result.steps_planned}",
+                "max_tilt_deg": round(result.max_torso_tilt_deg, 1),
+                "max_landing_error_m": round(result.max_position_error, 4),
+                "max_yaw_error_deg": round(result.max_yaw_error_deg, 1),
+                "passes": passed(result)})
     return rows
 
 
 def _table(rows: list[dict[str, object]]) -> str:
-    head = ("x_m", "y_m", "yaw_deg", "riser_m", "fell", "steps", "max_tilt_deg",
+    head = ("x_m", "y_m", "yaw_deg", "pattern", "riser_m", "fell", "steps", "max_tilt_deg",
             "max_landing_error_m", "max_yaw_error_deg", "passes")
-    lines = [" ".join(f"{h:>9s}" for h in ("x", "y", "yaw", "riser", "fell", "steps",
+    lines = [" ".join(f"{h:>9s}" for h in ("x", "y", "yaw", "pattern", "riser", "fell", "steps",
                                             "tilt_deg", "err_m", "yaw_err", "pass"))]
     for row in rows:
         lines.append(" ".join(f"{row[h]!s:>9s}" for h in head))
