@@ -223,6 +223,8 @@ PRIMITIVE_X = (-0.06, 0.0, 0.06, 0.08, 0.10, 0.135, 0.17)  # [m] thesis eq. 3.2 
 PRIMITIVE_Y = (0.11, 0.12)  # [m]
 PRIMITIVE_YAW = (0.0, math.pi / 12.0)  # [rad]
 NEUTRAL = (0.0, 0.11, 0.0)  # feet side by side, parallel
+FLAT_APEX = 0.02  # [m] the planner's h_min
+RISER_APEX = 0.03  # [m] SwingParams.default_apex
 RISER_EDGE = SOLE_LENGTH / 2 + STEP_CLEARANCE  # [m] ahead of the start sole centres
 
 
@@ -259,7 +261,10 @@ def primitive_plan_builder(primitive: tuple[float, float, float], riser: float =
     """Plan builder for :func:`primitive_sequence`.
 
     A riser of ``riser`` [m] at :data:`RISER_EDGE` lifts every foothold beyond it.
+    Swing apex: the planner's lowest (h_min, 2 cm) on flat ground, the gait's
+    default for hand-written steps (3 cm) up a riser.
     """
+    apex = RISER_APEX if riser > 0.0 else FLAT_APEX
     def build(left: np.ndarray, right: np.ndarray) -> FootstepPlan:
         feet = {"left": left.copy(), "right": right.copy()}
         steps = []
@@ -269,7 +274,7 @@ def primitive_plan_builder(primitive: tuple[float, float, float], riser: float =
             pose[2] = riser if riser > 0.0 and pose[0] > RISER_EDGE else 0.0
             feet[side] = pose
             steps.append((side, pose))
-        return plan_from_steps(left, right, steps, apex=0.02)
+        return plan_from_steps(left, right, steps, apex=apex)
     return build
 
 

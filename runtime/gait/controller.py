@@ -46,6 +46,12 @@ class ControllerParams:
         True, doc="(ours) hold each foot on the ground where it is estimated to be (yaw from "
                   "IMU + encoders; pose at touch-down relative to the support foot from the "
                   "encoders) and start each swing from there; False = open loop as planned")
+    support_yaw_gain: float = param(
+        0.1, ge=0.0, le=1.0,
+        doc="(ours) with foot_feedback, share of the support foot's measured yaw error "
+            "(IMU + encoders) taken into its estimate each period of a single support: a "
+            "support foot that spins while the other swings (NAO's sole has little torsional "
+            "grip) no longer turns the landing with it. 0 = only at lift-off and touch-down")
 
 
 SIMULATED_NAO = tuple(f"gait.{item}" for item in SIMULATED_NAO_GAIT)
@@ -250,6 +256,12 @@ class WalkingController:
                     offset = estimate[side] - swing.start
                     offset[3] = math.remainder(float(offset[3]), 2 * math.pi)
                     self._lift_offset[side] = offset
+                elif measured is not None and self.params.support_yaw_gain > 0.0:
+                    # the support foot's yaw is observable (IMU), its position is not
+                    support = "right" if side == "left" else "left"
+                    error = math.remainder(float(measured[support][3] - estimate[support][3]),
+                                           2 * math.pi)
+                    estimate[support][3] += self.params.support_yaw_gain * error
                 s = (reference.t - swing.t_lift) / (swing.t_land - swing.t_lift)
                 out[side] = planned[side] + (1.0 - s) * self._lift_offset[side]
             else:

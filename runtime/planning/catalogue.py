@@ -62,10 +62,26 @@ def default_forward_steps(long_step: float) -> tuple[float, ...]:
     return (*THESIS_X, round(0.5 * (longest + long_step), 6), float(long_step))
 
 
+LONG_STEP_Y = (min(THESIS_Y),)  # [m] lateral offset of the default's long steps
+LONG_STEP_YAW = (0.0,)  # [rad] the default's long steps go straight
+
+
 def build_catalogue(params: CatalogueParams) -> Catalogue:
-    """The catalogue named by ``params.preset``."""
+    """The catalogue named by ``params.preset``.
+
+    ``default``: eq. 3.2 plus the long forward steps of :func:`default_forward_steps`,
+    these only straight (yaw 0) and at the narrower lateral offset (0.11 m). The
+    catalogue is the robot's capability (Ch. 3.3.1): in the simulated NAO's
+    primitive sweep (``python -m robot_sim.closed_loop --sweep-primitives``) the
+    long steps with 0.12 m lateral offset or a 15 deg turn fell or tilted beyond
+    10 deg; straight at 0.11 m they are the ones that cross a riser at all.
+    """
     if params.preset == "thesis":
         return _grid("thesis", THESIS_X, THESIS_Y, THESIS_YAW)
     if params.preset == "default":
-        return _grid("default", default_forward_steps(params.long_step), THESIS_Y, THESIS_YAW)
+        thesis = _grid("default", THESIS_X, THESIS_Y, THESIS_YAW)
+        longer = [x for x in default_forward_steps(params.long_step) if x > max(THESIS_X)]
+        long_steps = _grid("default", tuple(longer), LONG_STEP_Y, LONG_STEP_YAW)
+        return Catalogue(name="default",
+                         offsets=np.vstack([thesis.offsets, long_steps.offsets]))
     return _grid("custom", params.x, params.y, params.yaw)
