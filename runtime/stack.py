@@ -98,7 +98,8 @@ def daemon_specs(scenario: Scenario, options: RunOptions, out: Path) -> list[Dae
         map_path = out / "ground_truth_map.npz"
         save_map(map_path, scenario.rasterise())
         planner_sets = ["--set", "map_source=file", "--set", f"map_file={map_path}",
-                        "--set", "planner.feasibility.flatness_tolerance=0.0"]
+                        "--set", "planner.feasibility.flatness_tolerance=0.0",
+                        "--set", "planner.feasibility.footprint_margin=0.0"]
     sim = ["sim", "serve", "--scenario", options.scenario, "--clock", "lockstep",
            "--judge-out", str(out / "judge.json")]
     camera = options.camera if options.camera is not None else scenario.map_source == "depth"

@@ -67,6 +67,11 @@ class FeasibilityParams:
     flatness_tolerance: float = param(0.0, unit="m", ge=0.0,
                                       doc="R2: cells under the sole within this of the footstep "
                                           "height (0 for ground truth, 0.007 for depth maps)")
+    footprint_margin: float = param(
+        0.0, unit="m", ge=0.0, le=0.05,
+        doc="R2: the sole checked grown by this on every side. 0 on exact maps; on maps "
+            "from depth the step edges are within one cell, so half a cell keeps the real "
+            "heel or toe off a lower level (config/planner.toml)")
     h_min: float = param(0.02, unit="m", gt=0.0, doc="R3: lowest swing apex")
     h_max: float = param(0.07, unit="m", gt=0.0, doc="R3: highest swing apex")
     dh: float = param(0.01, unit="m", gt=0.0, doc="R3: apex increment")

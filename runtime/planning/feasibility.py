@@ -89,8 +89,10 @@ class StepChecker:
         # terrain envelope: min / max / unknown per block, for the kernels' shortcuts
         self.blocks = kernels.block_summary(self.elevation, BLOCK_CELLS)
         self.basis = SwingBasis.from_swing_path(feas.swing_samples)
-        self.half_length = 0.5 * config.foot.length
-        self.half_width = 0.5 * config.foot.width
+        # the footprint checked (R2, and R3's swept box around it): the sole grown by
+        # the margin that covers the map's edge error
+        self.half_length = 0.5 * config.foot.length + feas.footprint_margin
+        self.half_width = 0.5 * config.foot.width + feas.footprint_margin
         self._offsets = (self.catalogue.for_support(False), self.catalogue.for_support(True))
         self.kernel_args: tuple[Any, ...] = (
             feas.flatness_tolerance, feas.dz_max, feas.swing_clearance, feas.swing_margin,
