@@ -370,13 +370,16 @@ def main(argv: list[str] | None = None) -> int:
                              "0.02, 0.04; 0 = flat)")
     parser.add_argument("--x", help="comma-separated forward offsets [m] for "
                                     "--sweep-primitives (default all)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        dest="overrides", help="controller setting for --sweep-primitives "
+                                               "(e.g. kinematics.knee_min=-0.1; repeatable)")
     parser.add_argument("--steps", default="0.17,0.18,0.19,0.20,0.21,0.22,0.23",
                         help="step lengths [m] for --sweep-riser")
     args = parser.parse_args(argv)
     if args.sweep_primitives:
         risers = tuple(args.riser) if args.riser else (0.0, 0.02, 0.04)
         xs = tuple(float(v) for v in args.x.split(",")) if args.x else PRIMITIVE_X
-        rows = primitive_sweep(risers, xs)
+        rows = primitive_sweep(risers, xs, params=simulated_nao_params(tuple(args.overrides)))
         print(_table(rows))
         print(json.dumps({"runs": len(rows), "passing": sum(bool(r["passes"]) for r in rows),
                           "falls": sum(bool(r["fell"]) for r in rows)}))

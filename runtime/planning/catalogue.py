@@ -69,19 +69,21 @@ LONG_STEP_YAW = (0.0,)  # [rad] the default's long steps go straight
 def build_catalogue(params: CatalogueParams) -> Catalogue:
     """The catalogue named by ``params.preset``.
 
-    ``default``: eq. 3.2 plus the long forward steps of :func:`default_forward_steps`,
-    these only straight (yaw 0) and at the narrower lateral offset (0.11 m). The
-    catalogue is the robot's capability (Ch. 3.3.1): in the simulated NAO's
-    primitive sweep (``python -m robot_sim.closed_loop --sweep-primitives``) the
-    long steps with 0.12 m lateral offset or a 15 deg turn fell or tilted beyond
-    10 deg; straight at 0.11 m they are the ones that cross a riser at all.
+    ``default``: eq. 3.2 plus one long forward step, ``long_step``, only straight
+    (yaw 0) and at the narrower lateral offset (0.11 m). The catalogue is the
+    robot's capability (Ch. 3.3.1): in the simulated NAO's primitive sweep
+    (``python -m robot_sim.closed_loop --sweep-primitives``) every eq. 3.2
+    primitive walked within the gait criteria, while the longer ones with 0.12 m
+    lateral offset or a 15 deg turn fell or tilted beyond 10 deg, and the
+    intermediate 0.135 m step (which crosses no riser) landed 1.3 cm off in a
+    step-to. The straight 0.17 m step is kept because nothing shorter crosses a
+    full-width riser (ordinary stairs), though even it is marginal in that sweep.
     """
     if params.preset == "thesis":
         return _grid("thesis", THESIS_X, THESIS_Y, THESIS_YAW)
     if params.preset == "default":
         thesis = _grid("default", THESIS_X, THESIS_Y, THESIS_YAW)
-        longer = [x for x in default_forward_steps(params.long_step) if x > max(THESIS_X)]
-        long_steps = _grid("default", tuple(longer), LONG_STEP_Y, LONG_STEP_YAW)
+        long_steps = _grid("default", (float(params.long_step),), LONG_STEP_Y, LONG_STEP_YAW)
         return Catalogue(name="default",
                          offsets=np.vstack([thesis.offsets, long_steps.offsets]))
     return _grid("custom", params.x, params.y, params.yaw)

@@ -1,0 +1,56 @@
+"""Closed loop on the planner's own plans: the RRT (thesis catalogue, eq. 3.2) plans the
+stair-climbing-unknown stairway on its ground-truth map and the simulated NAO walks the
+plan, turning and backward steps included, within the gait criteria."""
+
+from pathlib import Path
+
+import pytest
+
+from protocol.scenario import load_scenario
+from robot_sim.closed_loop import run_closed_loop
+from runtime.gait.plan import plan_from_dict
+from runtime.planning.cli import document
+from runtime.planning.config import CatalogueParams, PlannerConfig
+from runtime.planning.model import Goal
+from runtime.planning.planner import Planner
+
+SCENARIO = Path(__file__).resolve().parents[2] / "config" / "scenarios" / \
+    "stair-climbing-unknown.toml"
+SEEDS = (0, 2, 4)
+
+POSITION_TOLERANCE = 0.01  # [m]
+YAW_TOLERANCE = 3.0  # [deg]
+TILT_LIMIT = 10.0  # [deg]
+
+
+@pytest.fixture(scope="module")
+def planned():
+    scenario = load_scenario(SCENARIO)
+    config = PlannerConfig(catalogue=CatalogueParams(preset="thesis"))
+    planner = Planner(scenario.rasterise(), config)
+    goal = Goal(scenario.goal_position[0], scenario.goal_position[1], scenario.goal_radius)
+    stance = planner.start_stance(*scenario.start)
+    return scenario, {seed: (planner.plan(stance, goal, seed=seed), config) for seed in SEEDS}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS)
+def test_nao_walks_an_rrt_plan_up_the_stairs(planned, seed):
+    scenario, results = planned
+    result, config = results[seed]
+    assert result.ok, result.reason
+    plan = plan_from_dict(document(result, config), default_apex=0.02)
+    top = float(scenario.ground_height(*scenario.goal_position))
+    assert max(step.pose[2] for step in plan.footsteps) == pytest.approx(top)
+    run = run_closed_loop(scenario, plan)
+    assert not run.fell, run.fall_reason
+    assert run.finished
+    assert run.max_torso_tilt_deg < TILT_LIMIT
+    assert len(run.landings) == len(plan.footsteps)
+    for landing in run.landings:
+        assert landing.position_error < POSITION_TOLERANCE, landing
+        assert landing.yaw_error_deg < YAW_TOLERANCE, landing
+    # the robot really climbed: both feet end on the top, where the plan put them
+    for side in ("left", "right"):
+        last = [lnd for lnd in run.landings if lnd.side == side][-1]
+        assert last.measured[2] == pytest.approx(top, abs=0.005)
