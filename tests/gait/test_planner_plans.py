@@ -2,12 +2,13 @@
 stair-climbing-unknown stairway on its ground-truth map and the simulated NAO walks the
 plan, turning and backward steps included, within the gait criteria."""
 
+import math
 from pathlib import Path
 
 import pytest
 
 from protocol.scenario import load_scenario
-from robot_sim.closed_loop import run_closed_loop
+from robot_sim.closed_loop import flat_scenario, primitive_plan_builder, run_closed_loop
 from runtime.gait.plan import plan_from_dict
 from runtime.planning.cli import document
 from runtime.planning.config import CatalogueParams, PlannerConfig
@@ -54,3 +55,22 @@ def test_nao_walks_an_rrt_plan_up_the_stairs(planned, seed):
     for side in ("left", "right"):
         last = [lnd for lnd in run.landings if lnd.side == side][-1]
         assert last.measured[2] == pytest.approx(top, abs=0.005)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lateral", [0.11, 0.12])
+def test_nao_walks_the_longest_turning_primitive(lateral):
+    """Eq. 3.2's (0.10 m, lateral, 15 deg) repeated by both feet (the planner chains it):
+    each swing covers 20 cm while the feet turn 15 deg against each other."""
+    primitive = (0.10, lateral, math.pi / 12)
+    run = run_closed_loop(flat_scenario(), primitive_plan_builder(primitive, pattern="walk"))
+    assert not run.fell, run.fall_reason
+    assert run.finished
+    assert run.max_torso_tilt_deg < TILT_LIMIT
+    assert len(run.landings) == run.steps_planned == 6
+    for landing in run.landings:
+        assert landing.position_error < POSITION_TOLERANCE, landing
+        assert landing.yaw_error_deg < YAW_TOLERANCE, landing
+    # it turned: the feet alternate between the two headings
+    yaws = sorted({round(math.degrees(lnd.measured[3])) for lnd in run.landings})
+    assert yaws[-1] - yaws[0] >= 14
