@@ -36,10 +36,13 @@ class CatalogueParams:
     """
 
     preset: str = param("default", choices=CATALOGUE_PRESETS)
-    # 0.17 m: the longest step the simulated NAO takes up a 4 cm riser within the
-    # gait's landing criteria (1 cm, 3 deg, tilt < 10 deg), measured by
-    # `python -m robot_sim.closed_loop --sweep-riser 0.04`; it is also the shortest
-    # that crosses a riser at all (15 cm sole + 1 cm clearance each side).
+    # 0.17 m: the shortest step that crosses a full-width riser at all (15 cm sole +
+    # 1 cm clearance each side). The default preset offers it only straight at 0.11 m
+    # lateral (catalogue.build_catalogue). It is marginal on the simulated NAO:
+    # `python -m robot_sim.closed_loop --sweep-riser 0.04 --steps 0.17` and
+    # `--sweep-primitives` show tilts of 9-13 deg and landings 1-2 cm off up 2-4 cm
+    # risers, and when the planner chains it with another forward step the swing
+    # (27-34 cm) is beyond NAO's leg at the gait's CoM height.
     long_step: float = param(0.17, unit="m", gt=0.10, le=0.40,
                              doc="longest forward step of the default preset")
     x: tuple[float, ...] = param((-0.06, 0.0, 0.06, 0.08, 0.10), unit="m",
