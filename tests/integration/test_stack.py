@@ -84,8 +84,9 @@ def test_goal_status_cancel_clients_against_a_running_stack(tmp_path):
 
 def test_bad_scenario_is_a_one_line_error(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text((HERE / "one-step-up.toml").read_text().replace("size = [1.0, 1.2]",
-                                                                    "size = [-1.0, 1.2]"))
+    text = (HERE / "one-step-up.toml").read_text()
+    assert "size = [0.7, 0.25]" in text
+    bad.write_text(text.replace("size = [0.7, 0.25]", "size = [-0.7, 0.25]"))
     result = subprocess.run([*STAIRS, "sim", "run", "--scenario", str(bad), "--out",
                              str(tmp_path / "o")], capture_output=True, text=True, timeout=60,
                             cwd=ROOT, env=dict(os.environ))
