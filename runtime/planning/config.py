@@ -103,7 +103,9 @@ class RrtParams:
     """Algorithm 1."""
 
     alpha: float = param(1.0, unit="m/rad", gt=0.0, doc="weight of |theta_p| in gamma")
-    i_max: int = param(10000, ge=1, doc="iteration limit")
+    # 20000: the thesis gives no value; with 10000 one seed in 50 missed on the map from
+    # depth (bench/planning.py), with 20000 none (the median is unchanged)
+    i_max: int = param(20000, ge=1, doc="iteration limit")
     exploitation_probability: float = param(0.1, ge=0.0, le=1.0,
                                             doc="share of samples drawn from the goal region "
                                                 "(the thesis gives no value; 0.1 measured best "
