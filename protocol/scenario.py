@@ -94,6 +94,11 @@ class Scenario:
             height = np.where(inside, np.maximum(height, patch.height), height)
         return height
 
+    def start_midpoint(self) -> tuple[float, float, float, float]:
+        """Where the robot starts: sole midpoint (x, y, z, yaw), z the ground below it."""
+        x, y, yaw = self.start
+        return (x, y, float(self.ground_height(x, y)), yaw)
+
     def bounds(self, margin: float = 0.5) -> tuple[float, float, float, float]:
         """World box (x_min, x_max, y_min, y_max) [m] around start, goal and patches."""
         points = [np.array(self.start[:2]), np.array(self.goal_position)]

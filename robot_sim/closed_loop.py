@@ -93,8 +93,7 @@ class ClosedLoopResult:
 
 def stance_midpoint(scenario: Scenario) -> np.ndarray:
     """(x, y, z, yaw) of the start sole midpoint as the scenario states it."""
-    x, y, yaw = scenario.start
-    return np.array([x, y, float(scenario.ground_height(x, y)), yaw])
+    return np.array(scenario.start_midpoint())
 
 
 def scenario_plan(scenario: Scenario, params: ControllerParams,

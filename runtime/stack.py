@@ -64,12 +64,6 @@ class RunOptions:
     camera: bool | None = None  # depth camera on; None: only where the map comes from depth
 
 
-def stance_midpoint(scenario: Scenario) -> tuple[float, float, float, float]:
-    """Where the scenario puts the robot: sole midpoint (x, y, z, yaw)."""
-    x, y, yaw = scenario.start
-    return (x, y, float(scenario.ground_height(x, y)), yaw)
-
-
 DAEMONS = ("sim", "gait", "planner", "viz")
 
 
@@ -91,7 +85,7 @@ def daemon_overrides(settings: tuple[str, ...]) -> dict[str, list[str]]:
 
 def daemon_specs(scenario: Scenario, options: RunOptions, out: Path) -> list[DaemonSpec]:
     """The four processes of a run and their settings."""
-    start = stance_midpoint(scenario)
+    start = scenario.start_midpoint()
     start_text = "[" + ", ".join(f"{v:.6f}" for v in start) + "]"
     planner_sets = ["--set", "min_frames=10"]
     if scenario.map_source == "ground-truth":
