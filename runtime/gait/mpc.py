@@ -188,7 +188,9 @@ class VariableHeightMpc:
         ok = True
         status_text = "solved"
         for axis, (cost, b, h_l, h_u) in enumerate(vectors):
-            if not self._ready:
+            if axis == len(self._solvers):
+                # set up once per axis: a failed solve stops the loop before the later
+                # axes, which are set up at the next tick, never twice
                 solver = self._new_solver()
                 solver.setup(self._p, cost, self._a[axis], b, self._g, h_l, h_u)
                 self._solvers.append(solver)
