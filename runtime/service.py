@@ -3,10 +3,15 @@
 - sd_notify without libsystemd: ``READY=1``, ``STATUS=...``, ``WATCHDOG=1`` at
   half of ``WATCHDOG_USEC`` and ``STOPPING=1`` as datagrams to ``$NOTIFY_SOCKET``
   (a leading ``@`` names an abstract socket).
-- The watchdog is fed only while the daemon's own loop reports progress
-  (:meth:`Service.alive`): a hung loop stops the pings and systemd restarts it.
+- The watchdog is fed only while every loop of the daemon reports progress
+  (:class:`WorkerProgress`: the main loop and each worker thread the daemon
+  watches, :meth:`Service.alive`); one hung loop stops the pings and systemd
+  restarts the daemon. A loop about to run one long bounded operation (a plan)
+  says so with :meth:`Service.busy` and its budget; past the budget it counts
+  as hung.
 - SIGTERM and SIGINT set a stop event; :meth:`Service.run` then tears down and
-  returns within :data:`STOP_TIMEOUT_S`.
+  returns within :data:`STOP_TIMEOUT_S` (teardown steps share one deadline,
+  :meth:`Service.stop_time_left`).
 - Logs go to stderr, one line per event; under journald (``JOURNAL_STREAM``)
   each line carries its syslog priority prefix instead of a timestamp.
 - The Zenoh session is opened from the daemon's ``[bus]`` configuration.
@@ -15,13 +20,15 @@
 from __future__ import annotations
 
 import logging
+import math
 import os
 import signal
 import socket
 import sys
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from types import FrameType
 from typing import Any
@@ -30,6 +37,10 @@ from protocol.errors import ConfigError
 from runtime.config import param
 
 STOP_TIMEOUT_S = 2.0  # [s] SIGTERM to exit, systemd's TimeoutStopSec is larger
+# [s] what teardown and the session's close may take of it: the main loop's last step
+# (<= 0.1 s) comes before, the interpreter's exit after
+TEARDOWN_BUDGET_S = 1.4
+MAIN_LOOP = "main"  # the worker name of the main loop in WorkerProgress
 
 _SYSLOG_PRIORITY = {logging.DEBUG: 7, logging.INFO: 6, logging.WARNING: 4,
                     logging.ERROR: 3, logging.CRITICAL: 2}
@@ -99,6 +110,65 @@ class SdNotifier:
             if self._socket is not None:
                 self._socket.close()
                 self._socket = None
+
+
+class WorkerProgress:
+    """When each loop of a daemon last made progress, to tell a hung one from a busy one.
+
+    Every watched loop calls :meth:`beat` once per iteration. A loop that is
+    about to run one long operation with a known bound (a plan) declares it
+    with :meth:`busy`: until that budget runs out it is not stalled, past it
+    it is. Thread-safe: loops beat from their own threads, the watchdog reads.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._last: dict[str, float] = {}  # [s] monotonic time of the last beat
+        self._busy_until: dict[str, float] = {}  # [s] monotonic end of a declared operation
+
+    def watch(self, name: str, now: float | None = None) -> None:
+        """Start watching loop ``name`` (counts as having just made progress)."""
+        self.beat(name, now)
+
+    def unwatch(self, name: str) -> None:
+        """Stop watching loop ``name`` (it ended on purpose)."""
+        with self._lock:
+            self._last.pop(name, None)
+            self._busy_until.pop(name, None)
+
+    def beat(self, name: str, now: float | None = None) -> None:
+        """Loop ``name`` made progress."""
+        with self._lock:
+            self._last[name] = time.monotonic() if now is None else now
+
+    @contextmanager
+    def busy(self, name: str, budget_s: float) -> Iterator[None]:
+        """Loop ``name`` runs one operation that may take up to ``budget_s`` [s] without beats."""
+        with self._lock:
+            self._busy_until[name] = time.monotonic() + budget_s
+        try:
+            yield
+        finally:
+            with self._lock:
+                self._busy_until.pop(name, None)
+                if name in self._last:
+                    self._last[name] = time.monotonic()
+
+    def stalled(self, limit_s: float, now: float | None = None) -> dict[str, float]:
+        """Loops silent for more than ``limit_s`` [s] outside a declared operation: name -> [s]."""
+        now = time.monotonic() if now is None else now
+        with self._lock:
+            out = {}
+            for name, last in self._last.items():
+                if now - last > limit_s and now > self._busy_until.get(name, -math.inf):
+                    out[name] = now - last
+            return out
+
+    @property
+    def names(self) -> list[str]:
+        """The loops watched."""
+        with self._lock:
+            return sorted(self._last)
 
 
 class _LineFormatter(logging.Formatter):
@@ -187,8 +257,10 @@ class Service:
 
     Subclasses override :meth:`setup` (declare publishers/subscribers, using
     ``self.session``), :meth:`step` (one iteration of the main loop, called
-    until stop; it must return within a watchdog period and should call
-    :meth:`alive`) and :meth:`teardown`.
+    until stop; it must return within a watchdog period) and :meth:`teardown`
+    (which must return by :meth:`stop_time_left`). A worker thread of the
+    daemon is watched with :meth:`watch` and reports each iteration with
+    ``alive(name)``.
     """
 
     def __init__(self, name: str, bus: BusConfig | None = None, *, base_dir: str = "",
@@ -202,9 +274,13 @@ class Service:
         self.stop_event = threading.Event()
         self.session: Any = None
         self._session_factory = session_factory
-        self._last_alive = time.monotonic()
+        self.progress = WorkerProgress()
+        self.progress.watch(MAIN_LOOP)
         self._watchdog_thread: threading.Thread | None = None
         self.started_at = time.monotonic()
+        self._stop_deadline: float | None = None  # [s] monotonic; set when teardown starts
+        self.watchdog_pings = 0  # WATCHDOG=1 sent
+        self.watchdog_withheld = 0  # watchdog periods with a stalled loop (no ping)
 
     # --- for subclasses -------------------------------------------------
     def setup(self) -> None:
@@ -218,9 +294,27 @@ class Service:
         """Release what :meth:`setup` declared (the session is closed afterwards)."""
 
     # --- lifecycle ------------------------------------------------------
-    def alive(self) -> None:
-        """Report progress of the main loop (feeds the watchdog)."""
-        self._last_alive = time.monotonic()
+    def alive(self, worker: str = MAIN_LOOP) -> None:
+        """Report progress of the main loop or of a watched worker thread."""
+        self.progress.beat(worker)
+
+    def watch(self, worker: str) -> None:
+        """Feed the watchdog only while ``worker`` too reports progress (``alive(worker)``)."""
+        self.progress.watch(worker)
+
+    def unwatch(self, worker: str) -> None:
+        """``worker`` ended on purpose: no longer a condition of the watchdog."""
+        self.progress.unwatch(worker)
+
+    def busy(self, worker: str, budget_s: float) -> Any:
+        """Context: ``worker`` runs one operation bounded by ``budget_s`` [s] (no beats needed)."""
+        return self.progress.busy(worker, budget_s)
+
+    def stop_time_left(self) -> float:
+        """[s] left of the shutdown budget (teardown steps join and wait at most this long)."""
+        if self._stop_deadline is None:
+            return TEARDOWN_BUDGET_S
+        return max(0.0, self._stop_deadline - time.monotonic())
 
     def request_stop(self, reason: str = "") -> None:
         """Ask the main loop to end (thread- and signal-safe)."""
@@ -232,13 +326,21 @@ class Service:
         self.request_stop(signal.Signals(signum).name)
 
     def _watchdog_loop(self, interval_s: float) -> None:
+        reported: set[str] = set()
         while not self.stop_event.wait(interval_s):
-            # Feed only while the loop makes progress within the full period.
-            if time.monotonic() - self._last_alive < 2.0 * interval_s:
+            # Feed only while every loop made progress within the full watchdog period.
+            stalled = self.progress.stalled(2.0 * interval_s)
+            if not stalled:
                 self.notifier.watchdog()
-            else:
-                self.log.warning("main loop stalled for %.1f s: watchdog not fed",
-                                 time.monotonic() - self._last_alive)
+                self.watchdog_pings += 1
+                reported.clear()
+                continue
+            self.watchdog_withheld += 1
+            if set(stalled) != reported:  # once per stall, not every period
+                reported = set(stalled)
+                self.log.warning("watchdog not fed: %s", ", ".join(
+                    f"{name} loop stalled for {age:.1f} s"
+                    for name, age in sorted(stalled.items())))
 
     def install_signal_handlers(self) -> None:
         """Route SIGTERM and SIGINT to :meth:`request_stop` (main thread only)."""
@@ -274,7 +376,8 @@ class Service:
         return exit_code
 
     def _shutdown(self) -> None:
-        deadline = time.monotonic() + STOP_TIMEOUT_S
+        deadline = time.monotonic() + TEARDOWN_BUDGET_S
+        self._stop_deadline = deadline
         try:
             self.teardown()
         except Exception:

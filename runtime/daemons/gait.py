@@ -11,17 +11,29 @@ period is counted as an overrun and reported in the heartbeat.
 A plan is executed only after it passed :func:`validate_plan` (the robot's
 own check: start stance, step reach, timing, and that the swing samples are
 those of the shared swing function the gait will execute), answered by a
-PlanAck either way. Without a plan the daemon holds the standing posture.
+PlanAck either way, with the reason of a refusal; a plan that does not even
+decode (NaN, more footsteps than the protocol allows) is refused by its
+``plan_id`` when one can be read. Validation runs on its own thread (a
+1024-step plan takes ~80 ms, eight control periods), never inside a tick.
+Without a plan the daemon holds the standing posture.
+
+Faults: when the planner's liveliness token goes away mid-walk (the planner
+died, or the link to it is cut) the robot finishes the step in progress and
+stops in double support, as on a cancel. A robot state that is not this
+robot's (other joints) is refused and counted, never a fatal error; the
+watchdog is fed only while the control loop and the validation thread make
+progress.
 """
 
 from __future__ import annotations
 
 import math
-import queue
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any
 
+import msgpack
 import numpy as np
 
 from protocol import (
@@ -33,24 +45,30 @@ from protocol import (
     GaitState,
     JointCommand,
     PlanAck,
+    ProtocolError,
     RobotState,
     Support,
+    decode_envelope,
 )
 from runtime.capability import Capability, check_plan, load_capability, resolve
 from runtime.config import param
 from runtime.daemons.base import BusDaemon
+from runtime.daemons.counters import SharedCounters
+from runtime.daemons.queues import DropOldestQueue
 from runtime.gait.balance import HeadingDrift
 from runtime.gait.controller import ControllerParams, WalkingController
 from runtime.gait.plan import Footstep as GaitStep
 from runtime.gait.plan import FootstepPlan as GaitPlan
 from runtime.gait.plan import plan_from_steps
-from runtime.kinematics.ik import WholeBodyIk
+from runtime.kinematics.ik import WholeBodyIk, urdf_joint_order
 from runtime.kinematics.ik import preload as ik_preload
 from runtime.service import BusConfig
 from runtime.swing import swing_path
 
 SUPPORT_NAMES = {0: Support.DOUBLE, 1: Support.LEFT, 2: Support.RIGHT}
-
+IDLE_BEAT_S = 0.1  # [s] longest the validation thread goes without reporting progress
+VALIDATION_STALL_S = 2.0  # [s] validating one plan (<= 0.1 s at 1024 steps) past this: hung
+LOG_EVERY = 100  # log the 1st, then every 100th refusal of the same kind
 
 
 @dataclass
@@ -98,6 +116,9 @@ class GaitDaemonConfig:
                                    doc="no RobotState this long while walking: stop, failed")
     status_rate_hz: float = param(5.0, unit="Hz", gt=0.0)
     gait_state_rate_hz: float = param(50.0, unit="Hz", gt=0.0)
+    stop_when_planner_lost: bool = param(
+        True, doc="the planner's liveliness token gone mid-walk (planner dead, link cut): "
+                  "finish the step in progress and stop in double support")
 
 
 class PlanRefused(Exception):
@@ -160,6 +181,31 @@ def gait_plan_from(plan: FootstepPlan) -> GaitPlan:
     return GaitPlan(start_left=gait.start_left, start_right=gait.start_right, footsteps=steps)
 
 
+def plan_id_of(payload: bytes) -> str:
+    """The ``body.plan_id`` of an undecodable plan, if it can still be read ('' if not)."""
+    try:
+        envelope = msgpack.unpackb(payload, raw=False, strict_map_key=False,
+                                   max_bin_len=len(payload), max_str_len=1 << 16)
+        plan_id = envelope["body"]["plan_id"]
+    except Exception:  # anything at all: then no ack can name the plan
+        return ""
+    if isinstance(plan_id, str) and 0 < len(plan_id) <= 64 and plan_id.isprintable():
+        return plan_id
+    return ""
+
+
+def check_robot_state(state: RobotState, joint_names: list[str]) -> str:
+    """Why ``state`` cannot drive this robot's control tick ('' when it can)."""
+    if list(state.joint_names) != joint_names:
+        return "joint names differ from this robot's"
+    n = len(state.joint_names)
+    for name in ("joint_positions", "joint_velocities"):
+        values = np.asarray(getattr(state, name))
+        if values.shape != (n,):
+            return f"{name}: {values.shape[0] if values.ndim else 0} values for {n} joints"
+    return ""
+
+
 class GaitDaemon(BusDaemon):
     """RobotState in, JointCommand out, one tick per sensor cycle."""
 
@@ -172,7 +218,8 @@ class GaitDaemon(BusDaemon):
         self.stance_midpoint = start
         self.left: np.ndarray | None = None  # (4,) the robot's own estimate of its feet
         self.right: np.ndarray | None = None
-        self.joint_names: list[str] = []
+        # the URDF's joints: a robot state naming others is refused (check_robot_state)
+        self.joint_names: list[str] = urdf_joint_order(config.controller.kinematics.urdf)[0]
         self.hold: np.ndarray | None = None  # standing targets without a plan
         self.controller: WalkingController | None = None
         ik_preload(config.controller.kinematics.urdf)  # no URDF parse inside the loop
@@ -180,11 +227,20 @@ class GaitDaemon(BusDaemon):
         self.plan: FootstepPlan | None = None
         self.exec_state = ExecutionState.IDLE
         self.detail = ""
-        self.plans: queue.Queue[FootstepPlan] = queue.Queue(maxsize=4)
-        self.cancels: queue.Queue[Cancel] = queue.Queue(maxsize=4)
-        self.stats: dict[str, int] = {"ticks": 0, "overruns": 0, "skipped_states": 0,
-                                      "plans_accepted": 0, "plans_refused": 0,
-                                      "tick_us_max": 0, "state_timeouts": 0}
+        # received plans wait for the validation thread; validated ones for the loop
+        self.plans: DropOldestQueue[FootstepPlan] = DropOldestQueue(4)
+        self.validated: DropOldestQueue[tuple[FootstepPlan, GaitPlan, np.ndarray]] = (
+            DropOldestQueue(1))
+        self.cancels: DropOldestQueue[Cancel] = DropOldestQueue(4)
+        self._feet_lock = threading.Lock()  # the loop's feet and state, read by validation
+        # updated from the control loop, the validation thread and the Zenoh callbacks
+        self.stats = SharedCounters(("ticks", "overruns", "skipped_states", "plans_accepted",
+                                     "plans_refused", "plans_superseded", "tick_us_max",
+                                     "state_timeouts", "states_refused", "cancels_dropped",
+                                     "planner_lost_stops"))
+        self._validation_thread: threading.Thread | None = None
+        self._planner_alive = False
+        self._liveliness_sub: Any = None
         self._tick_us: list[int] = []
         self._last_status = 0.0
         self._last_gait_state = -1e9
@@ -201,26 +257,111 @@ class GaitDaemon(BusDaemon):
         self.gait_pub = b.publisher(self.keys.gait_state, GaitState)
         self.ack_pub = b.publisher(self.keys.plan_ack, PlanAck)
         self.robot_state = b.latest(self.keys.robot_state, RobotState)
-        b.subscribe(self.keys.plan, FootstepPlan, self._on_plan)
+        # plans are decoded here, not by the bus: an undecodable one is still answered
+        self._plan_sub = self.session.declare_subscriber(self.keys.plan, self._on_plan_sample)
         b.subscribe(self.keys.cancel, Cancel, self._on_cancel)
+        if self.config.stop_when_planner_lost:
+            self._liveliness_sub = self.session.liveliness().declare_subscriber(
+                self.keys.liveliness("planner"), self._on_planner_liveliness, history=True)
+        self.watch("validation")
+        self._validation_thread = threading.Thread(target=self._validation_loop,
+                                                   name="validation", daemon=True)
+        self._validation_thread.start()
 
-    def _on_plan(self, _envelope: Envelope, plan: FootstepPlan) -> None:
+    def teardown_bus(self) -> None:
+        """Stop the validation thread and release the raw subscribers."""
+        if self._validation_thread is not None:
+            self._validation_thread.join(min(0.5, self.stop_time_left()))
+        for entity in (self._liveliness_sub, getattr(self, "_plan_sub", None)):
+            if entity is not None:
+                try:
+                    entity.undeclare()
+                except Exception:  # the session already dropped it
+                    self.log.debug("subscriber already gone")
+
+    def _refuse(self, plan_id: str, reason: str, kind: str) -> None:
+        """Answer a plan with a refusal and count it (any thread)."""
+        count = self.stats.add("plans_refused")
+        if kind != "busy":
+            self.reject(f"plan_{kind}")
+        if count == 1 or count % LOG_EVERY == 0:
+            self.log.warning("plan %s refused (%d so far): %s", plan_id or "?", count, reason)
+        if plan_id:
+            self.ack_pub.put(PlanAck(plan_id=plan_id, accepted=False, reason=reason[:1024]))
+
+    def _on_plan_sample(self, sample: Any) -> None:
         try:
-            self.plans.put_nowait(plan)
-        except queue.Full:
-            self.ack_pub.put(PlanAck(plan_id=plan.plan_id, accepted=False,
-                                     reason="busy: too many plans queued"))
+            payload = sample.payload.to_bytes()
+            try:
+                _envelope, plan = decode_envelope(payload)
+            except ProtocolError as exc:
+                self._refuse(plan_id_of(payload), f"invalid plan: {exc}", "invalid")
+                return
+            if not isinstance(plan, FootstepPlan):
+                self._refuse("", f"not a plan: {type(plan).__name__}", "wrong_type")
+                return
+            self.b.counters[f"received.{plan.TYPE}"] += 1
+            evicted = self.plans.put(plan)
+            if evicted is not None:
+                self.stats.add("plans_superseded")
+                self._refuse(evicted.plan_id, "superseded: newer plans queued", "busy")
+        except Exception:  # a daemon never dies of a message
+            self.b.counters["callback_errors"] += 1
+            self.log.exception("error handling a plan sample")
 
     def _on_cancel(self, _envelope: Envelope, cancel: Cancel) -> None:
+        if self.cancels.put(cancel) is not None:
+            self.stats.add("cancels_dropped")
+
+    def _on_planner_liveliness(self, sample: Any) -> None:
+        import zenoh
+
         try:
-            self.cancels.put_nowait(cancel)
-        except queue.Full:
-            pass
+            alive = sample.kind == zenoh.SampleKind.PUT
+        except Exception:
+            return
+        was_alive, self._planner_alive = self._planner_alive, alive
+        if was_alive and not alive:
+            self.log.warning("the planner's liveliness token is gone")
+            self.cancels.put(Cancel(reason="planner lost"))
+
+    def _validation_loop(self) -> None:
+        """Validate queued plans against a snapshot of the robot's feet, off the control loop."""
+        while not self.stop_event.is_set():
+            self.alive("validation")
+            plan = self.plans.get(IDLE_BEAT_S)
+            if plan is None:
+                continue
+            with self._feet_lock:
+                left, right, state = self.left, self.right, self.exec_state
+            try:
+                if state == ExecutionState.EXECUTING:
+                    raise PlanRefused("busy: executing another plan")
+                if state == ExecutionState.FALLEN:
+                    raise PlanRefused("the robot has fallen")
+                if left is None or right is None:
+                    raise PlanRefused("no robot state yet: where the feet are is unknown")
+                with self.busy("validation", VALIDATION_STALL_S):
+                    gait_plan = validate_plan(plan, left, right, self.config.limits,
+                                              self.config.controller.gait.timing)
+            except PlanRefused as exc:
+                busy = str(exc).startswith("busy")
+                self._refuse(plan.plan_id, str(exc), "busy" if busy else "infeasible")
+                continue
+            except Exception as exc:  # a check that failed on input it did not foresee
+                self.log.exception("plan %s: validation failed", plan.plan_id)
+                self._refuse(plan.plan_id, f"invalid plan: {exc}"[:300], "infeasible")
+                continue
+            feet = np.concatenate([left, right])
+            evicted = self.validated.put((plan, gait_plan, feet))
+            if evicted is not None:
+                self.stats.add("plans_superseded")
+                self._refuse(evicted[0].plan_id, "superseded: newer plans queued", "busy")
 
     def counters(self) -> dict[str, int]:
         """Bus counters plus the control loop's."""
         out = super().counters()
-        out.update(self.stats)
+        out.update(self.stats.snapshot())
         if self._tick_us:
             out["tick_us_p99"] = int(np.percentile(self._tick_us[-1000:], 99))
         return out
@@ -231,34 +372,38 @@ class GaitDaemon(BusDaemon):
         if not self.robot_state.wait(0.1):
             if self.exec_state == ExecutionState.EXECUTING and (
                     time.monotonic() - self.robot_state.received_at > self.config.state_timeout_s):
-                self.stats["state_timeouts"] += 1
+                self.stats.add("state_timeouts")
                 self._finish(ExecutionState.FAILED, "robot state stopped arriving")
             return
         received = self.robot_state.received
         state = self.robot_state.take()
         if state is None:
             return
-        self.stats["skipped_states"] += max(0, received - self._state_seen - 1)
+        self.stats.add("skipped_states", max(0, received - self._state_seen - 1))
         self._state_seen = received
+        problem = check_robot_state(state, self.joint_names)
+        if problem:
+            count = self.stats.add("states_refused")
+            self.reject("robot_state")
+            if count == 1 or count % LOG_EVERY == 0:
+                self.log.warning("robot state refused (%d so far): %s", count, problem)
+            return
         started = time.perf_counter()
         self.tick(state)
         elapsed_us = int((time.perf_counter() - started) * 1e6)
         self._tick_us.append(elapsed_us)
         if len(self._tick_us) > 5000:
             del self._tick_us[:1000]
-        self.stats["tick_us_max"] = max(self.stats["tick_us_max"], elapsed_us)
+        self.stats.raise_to("tick_us_max", elapsed_us)
         if elapsed_us > self.dt * 1e6:
-            self.stats["overruns"] += 1
+            self.stats.add("overruns")
 
     def _init_from_state(self, state: RobotState) -> None:
         params = self.config.controller
-        self.joint_names = list(state.joint_names)
         ik = WholeBodyIk(params.kinematics, state.joint_positions, self.stance_midpoint,
                          self.dt)
-        if list(ik.joint_names) != self.joint_names:
-            raise RuntimeError("robot joint names differ from the URDF's: "
-                               f"{self.joint_names[:3]}... vs {ik.joint_names[:3]}...")
-        self.left, self.right = ik.sole_pose("left"), ik.sole_pose("right")
+        with self._feet_lock:
+            self.left, self.right = ik.sole_pose("left"), ik.sole_pose("right")
         self.hold = np.asarray(state.joint_positions, dtype=np.float64).copy()
         self.log.info("standing at left %s right %s", np.round(self.left, 3),
                       np.round(self.right, 3))
@@ -268,7 +413,7 @@ class GaitDaemon(BusDaemon):
         if self.hold is None:
             self._init_from_state(state)
         assert self.hold is not None and self.left is not None and self.right is not None
-        self.stats["ticks"] += 1
+        self.stats.add("ticks")
         if state.fallen and self.exec_state != ExecutionState.FALLEN:
             self._finish(ExecutionState.FALLEN, "the robot reports a fall")
         self._handle_requests(state)
@@ -287,7 +432,8 @@ class GaitDaemon(BusDaemon):
             if self.controller.finished:
                 self.hold = targets.copy()
                 # the controller's estimate includes the touch-down corrections
-                self.left, self.right = self.controller.foot_estimates()
+                with self._feet_lock:
+                    self.left, self.right = self.controller.foot_estimates()
                 if self._cancelled:
                     self._finish(ExecutionState.STOPPED, self.detail)
                 else:
@@ -299,11 +445,7 @@ class GaitDaemon(BusDaemon):
         self._publish_status()
 
     def _handle_requests(self, state: RobotState) -> None:
-        while True:
-            try:
-                cancel = self.cancels.get_nowait()
-            except queue.Empty:
-                break
+        for cancel in self.cancels.drain():
             running = self.plan.plan_id if self.plan is not None else ""
             if cancel.plan_id and cancel.plan_id != running:
                 continue  # a cancel for another plan (SPEC 6.2.5)
@@ -312,26 +454,24 @@ class GaitDaemon(BusDaemon):
                 self.detail = f"cancelled ({cancel.reason}): stopping after step {kept - 1}"
                 self.log.info("cancel: %s; %d steps kept", cancel.reason, kept)
                 self._cancelled = True
-        while True:
-            try:
-                plan = self.plans.get_nowait()
-            except queue.Empty:
-                break
-            self._consider(plan, state)
+                if cancel.reason == "planner lost":
+                    self.stats.add("planner_lost_stops")
+        for plan, gait_plan, feet in self.validated.drain():
+            self._consider(plan, gait_plan, feet, state)
 
-    def _consider(self, plan: FootstepPlan, state: RobotState) -> None:
+    def _consider(self, plan: FootstepPlan, gait_plan: GaitPlan, feet: np.ndarray,
+                  state: RobotState) -> None:
+        """Start a validated plan if the robot is still where it was validated against."""
         assert self.left is not None and self.right is not None
-        try:
-            if self.exec_state == ExecutionState.EXECUTING:
-                raise PlanRefused("busy: executing another plan")
-            if self.exec_state == ExecutionState.FALLEN:
-                raise PlanRefused("the robot has fallen")
-            gait_plan = validate_plan(plan, self.left, self.right, self.config.limits,
-                                      self.config.controller.gait.timing)
-        except PlanRefused as exc:
-            self.stats["plans_refused"] += 1
-            self.log.warning("plan %s refused: %s", plan.plan_id, exc)
-            self.ack_pub.put(PlanAck(plan_id=plan.plan_id, accepted=False, reason=str(exc)))
+        if self.exec_state == ExecutionState.EXECUTING:
+            self._refuse(plan.plan_id, "busy: executing another plan", "busy")
+            return
+        if self.exec_state == ExecutionState.FALLEN:
+            self._refuse(plan.plan_id, "the robot has fallen", "busy")
+            return
+        if not np.array_equal(feet, np.concatenate([self.left, self.right])):
+            self._refuse(plan.plan_id, "busy: the feet moved while the plan was validated",
+                         "busy")
             return
         mid = 0.5 * (self.left + self.right)
         mid[3] = self.left[3] + 0.5 * _wrap(float(self.right[3] - self.left[3]))
@@ -340,15 +480,17 @@ class GaitDaemon(BusDaemon):
                                             heading_rate=self.heading_drift.rate())
         self.plan = plan
         self._cancelled = False
-        self.exec_state = ExecutionState.EXECUTING
+        with self._feet_lock:
+            self.exec_state = ExecutionState.EXECUTING
         self.detail = ""
-        self.stats["plans_accepted"] += 1
+        self.stats.add("plans_accepted")
         self.ack_pub.put(PlanAck(plan_id=plan.plan_id, accepted=True))
         self.log.info("plan %s accepted: %d steps", plan.plan_id, len(plan.footsteps))
         self._last_status = 0.0
 
     def _finish(self, new_state: ExecutionState, detail: str) -> None:
-        self.exec_state = new_state
+        with self._feet_lock:
+            self.exec_state = new_state
         self.detail = detail
         if new_state != ExecutionState.DONE:
             self.controller = None

@@ -12,11 +12,18 @@ Three threads, so that mapping never blocks planning and neither stalls the bus:
   configured map file), fills the safe zone under the robot's feet (from the
   gait daemon's GaitState), plans, publishes the FootstepPlan and the tree,
   waits for the robot's PlanAck and replies with a GoalReply.
+
+The watchdog is fed only while all three threads and the main loop make
+progress: each reports every iteration (at most 0.1 s apart while idle) and a
+plan runs within its declared budget (``plan_stall_s``); a hung thread stops
+the pings and systemd restarts the daemon. SIGTERM stops the daemon within
+2 s, a plan in progress included (it is abandoned, its goal answered). Goals
+wait in a bounded queue that drops the oldest (answered "superseded",
+counted); every refused message is counted in ``rejected_messages``.
 """
 
 from __future__ import annotations
 
-import queue
 import threading
 import time
 import uuid
@@ -48,6 +55,8 @@ from protocol.plan_json import plan_from_document
 from runtime.capability import load_capability, resolve
 from runtime.config import param
 from runtime.daemons.base import BusDaemon
+from runtime.daemons.counters import SharedCounters
+from runtime.daemons.queues import DropOldestQueue
 from runtime.mapping.config import MappingConfig
 from runtime.mapping.mapper import ElevationMapper, grid_map_of
 from runtime.mapping.projection import CameraIntrinsics, CameraPose
@@ -60,6 +69,9 @@ from runtime.planning.model import Goal as PlanGoal
 from runtime.planning.planner import Planner
 from runtime.planning.warmup import JitWatch, compiled_signatures, warm_up_planner
 from runtime.service import BusConfig
+
+IDLE_BEAT_S = 0.1  # [s] longest a waiting worker goes without reporting progress
+CLEANUP_STALL_S = 5.0  # [s] one visibility clean-up (tens of ms on a 4 m map) past this: hung
 
 
 @dataclass
@@ -78,6 +90,12 @@ class PlannerDaemonConfig:
                                     doc="give up waiting for min_frames after this long")
     seed: int = param(0, ge=0, doc="planner seed (deterministic plans per goal)")
     ack_timeout_s: float = param(5.0, unit="s", gt=0.0, doc="wait for the robot's PlanAck")
+    plan_stall_s: float = param(15.0, unit="s", gt=0.0,
+                                doc="a plan running longer than this counts as hung: the "
+                                    "watchdog is no longer fed (anytime plans stop at "
+                                    "planner.anytime.time_cap)")
+    goal_queue: int = param(8, ge=1, le=1024, doc="goals waiting to be planned; a newer one "
+                                                  "pushes the oldest out (refused, counted)")
 
     def validate(self) -> None:
         """A file map needs a file."""
@@ -106,13 +124,15 @@ class PlannerDaemon(BusDaemon):
             if base_dir and not os.path.isabs(path):
                 path = os.path.join(base_dir, path)
             self.file_map = load_map(path)
-        self.goals: queue.Queue[tuple[Any, Goal]] = queue.Queue(maxsize=8)
-        self.acks: dict[str, PlanAck] = {}
+        self.goals: DropOldestQueue[tuple[Any, Goal]] = DropOldestQueue(config.goal_queue)
+        self._awaited_plan = ""  # the plan whose PlanAck the planning thread waits for
+        self._ack: PlanAck | None = None
         self.ack_event = threading.Condition()
-        self.stats: dict[str, int] = {"frames_fused": 0, "frames_dropped": 0,
-                                      "frames_skipped": 0, "cells_cleared": 0, "plans": 0,
-                                      "plans_failed": 0, "goals_refused": 0,
-                                      "plans_capped": 0, "jit_after_ready": 0}
+        # updated from the mapping, clean-up and planning threads and the Zenoh callbacks
+        self.stats = SharedCounters(("frames_fused", "frames_dropped", "frames_skipped",
+                                     "cells_cleared", "plans", "plans_failed", "goals_refused",
+                                     "goals_superseded", "plans_capped", "jit_after_ready",
+                                     "acks_unexpected"))
         self._threads: list[threading.Thread] = []
         self._frames_seen = 0
         self.jit_watch: JitWatch | None = None  # set by warm_up
@@ -183,16 +203,30 @@ class PlannerDaemon(BusDaemon):
         self.queryable = self.session.declare_queryable(self.keys.goal, self._on_goal_query)
         for name, target in (("mapping", self._mapping_loop), ("cleanup", self._cleanup_loop),
                              ("planning", self._planning_loop)):
-            thread = threading.Thread(target=self._guard(target), name=name, daemon=True)
+            self.watch(name)  # the watchdog is fed only while this thread makes progress
+            thread = threading.Thread(target=self._guard(name, target), name=name, daemon=True)
             thread.start()
             self._threads.append(thread)
 
     def teardown_bus(self) -> None:
-        """Stop the worker threads and the queryable."""
-        self.goals.put_nowait((None, Goal(x=0.0, y=0.0)))  # wake the planning thread
+        """Stop taking goals, answer the queued ones, join the workers within the stop budget.
+
+        A plan still running when the budget is spent is abandoned (the threads are
+        daemon threads: the process exits without them).
+        """
+        try:
+            self.queryable.undeclare()
+        except Exception:
+            self.log.debug("goal queryable already gone")
+        for query, goal in self.goals.drain():
+            self._reply(query, GoalReply(goal_id=goal.goal_id, accepted=False,
+                                         reason="the planner is stopping"))
+        with self.ack_event:
+            self.ack_event.notify_all()  # an ack wait ends at once
         for thread in self._threads:
-            thread.join(2.0)
-        self.queryable.undeclare()
+            thread.join(self.stop_time_left())
+            if thread.is_alive():
+                self.log.warning("%s thread still busy at shutdown: abandoned", thread.name)
 
     def check_jit(self, where: str) -> None:
         """Count and log kernel specialisations that appeared since the last check.
@@ -205,29 +239,34 @@ class PlannerDaemon(BusDaemon):
         new = self.jit_watch.new()
         if new:
             self.jit_watch.mark()
-            self.stats["jit_after_ready"] += len(new)
+            self.stats.add("jit_after_ready", len(new))
             self.log.warning("%s: %d kernel specialisations after READY (the warm-up missed "
                              "them): %s", where, len(new), "; ".join(new)[:500])
 
-    def _guard(self, loop: Any) -> Any:
+    def _guard(self, name: str, loop: Any) -> Any:
         def run() -> None:
             try:
                 loop()
+                self.unwatch(name)  # ended on purpose (stop, or nothing to do)
             except Exception:
-                self.log.exception("%s thread failed: stopping the daemon",
-                                   threading.current_thread().name)
+                self.log.exception("%s thread failed: stopping the daemon", name)
                 self.request_stop("worker thread failed")
         return run
 
     def counters(self) -> dict[str, int]:
         """Bus counters plus mapping and planning figures."""
         out = super().counters()
-        out.update(self.stats)
+        out.update(self.stats.snapshot())
         return out
 
     def _on_ack(self, _envelope: Envelope, ack: PlanAck) -> None:
         with self.ack_event:
-            self.acks[ack.plan_id] = ack
+            if not self._awaited_plan or ack.plan_id != self._awaited_plan:
+                # an ack for no plan of ours (or one given up on): kept, it would pile up
+                self.stats.add("acks_unexpected")
+                self.reject("unexpected_ack")
+                return
+            self._ack = ack
             self.ack_event.notify_all()
 
     def _on_goal_query(self, query: Any) -> None:
@@ -237,14 +276,25 @@ class PlannerDaemon(BusDaemon):
             if not isinstance(goal, Goal):
                 raise ProtocolError(f"expected a Goal, got {type(goal).__name__}", field="type")
         except ProtocolError as exc:
-            self.stats["goals_refused"] += 1
+            self.stats.add("goals_refused")
+            self.reject("bad_goal")
             self._reply(query, GoalReply(accepted=False, reason=f"bad goal: {exc}"))
             return
-        try:
-            self.goals.put_nowait((query, goal))
-        except queue.Full:
+        except Exception as exc:  # a query without a usable payload: answered, never raised
+            self.stats.add("goals_refused")
+            self.reject("bad_goal")
+            self._reply(query, GoalReply(accepted=False, reason=f"bad goal query: {exc}"[:300]))
+            return
+        if self.stop_event.is_set():
             self._reply(query, GoalReply(goal_id=goal.goal_id, accepted=False,
-                                         reason="busy: too many goals queued"))
+                                         reason="the planner is stopping"))
+            return
+        evicted = self.goals.put((query, goal))
+        if evicted is not None:  # the newest goal is what the user wants now
+            self.stats.add("goals_superseded")
+            old_query, old_goal = evicted
+            self._reply(old_query, GoalReply(goal_id=old_goal.goal_id, accepted=False,
+                                             reason="superseded: newer goals queued"))
 
     def _reply(self, query: Any, reply: GoalReply) -> None:
         try:
@@ -259,11 +309,11 @@ class PlannerDaemon(BusDaemon):
         next_publish = 0.0
         period = 1.0 / self.config.mapping.fused_map_rate
         while not self.stop_event.is_set():
-            self.alive()
+            self.alive("mapping")
             if self.config.map_source == "depth" and self.depth.wait(0.1):
                 received = self.depth.received
                 frame = self.depth.take()
-                self.stats["frames_skipped"] += max(0, received - self._frames_seen - 1)
+                self.stats.add("frames_skipped", max(0, received - self._frames_seen - 1))
                 self._frames_seen = received
                 if frame is not None:
                     self._fuse(frame)
@@ -286,13 +336,15 @@ class PlannerDaemon(BusDaemon):
             try:
                 report = self.mapper.add_depth_message(frame)
             except InputError as exc:
-                self.stats["frames_dropped"] += 1
+                self.stats.add("frames_dropped")
+                self.reject("depth_frame")
                 self.log.warning("depth frame dropped: %s", exc)
                 return
         if report.accepted:
-            self.stats["frames_fused"] += 1
+            self.stats.add("frames_fused")
         else:
-            self.stats["frames_dropped"] += 1
+            self.stats.add("frames_dropped")
+            self.reject("depth_frame")
             self.log.warning("depth frame dropped: %s", report.reason)
 
     def _cleanup_loop(self) -> None:
@@ -300,15 +352,21 @@ class PlannerDaemon(BusDaemon):
         if not config.enable_visibility_cleanup or self.config.map_source != "depth":
             return
         period = 1.0 / config.visibility_cleanup_rate
-        while not self.stop_event.wait(period):
+        due = time.monotonic() + period
+        while not self.stop_event.wait(min(IDLE_BEAT_S, max(0.0, due - time.monotonic()))):
+            self.alive("cleanup")
+            if time.monotonic() < due:
+                continue
+            due += period
             frame_stamp = self._newest_stamp()
             if frame_stamp is None:
                 continue
-            with self.map_lock:
-                snapshot = self.mapper.visibility_snapshot(frame_stamp)
-            result = visibility_cleanup(snapshot)  # the long part, without the lock
-            with self.map_lock:
-                self.stats["cells_cleared"] += self.mapper.apply_visibility_cleanup(result)
+            with self.busy("cleanup", CLEANUP_STALL_S):
+                with self.map_lock:
+                    snapshot = self.mapper.visibility_snapshot(frame_stamp)
+                result = visibility_cleanup(snapshot)  # the long part, without the lock
+                with self.map_lock:
+                    self.stats.add("cells_cleared", self.mapper.apply_visibility_cleanup(result))
 
     def _newest_stamp(self) -> float | None:
         frame = self.depth.get()
@@ -329,12 +387,11 @@ class PlannerDaemon(BusDaemon):
     # --- planning --------------------------------------------------------
     def _planning_loop(self) -> None:
         while not self.stop_event.is_set():
-            try:
-                query, goal = self.goals.get(timeout=0.2)
-            except queue.Empty:
+            self.alive("planning")
+            item = self.goals.get(timeout=IDLE_BEAT_S)
+            if item is None:
                 continue
-            if query is None:
-                return
+            query, goal = item
             try:
                 reply = self.handle_goal(goal)
             except Exception as exc:
@@ -351,7 +408,8 @@ class PlannerDaemon(BusDaemon):
             if time.monotonic() > deadline or self.stop_event.is_set():
                 return (f"only {self.stats['frames_fused']} depth frames fused "
                         f"(need {self.config.min_frames})")
-            time.sleep(0.05)
+            self.alive("planning")
+            self.stop_event.wait(0.05)
         return ""
 
     def handle_goal(self, goal: Goal) -> GoalReply:
@@ -379,28 +437,32 @@ class PlannerDaemon(BusDaemon):
         planner = Planner(grid, self.config.planner, self.capability)
         start = Stance(left=FootPose(*map(float, left)), right=FootPose(*map(float, right)),
                        support=self.config.planner.rrt.first_support)
-        result = planner.plan(start, PlanGoal(goal.x, goal.y, goal.radius), seed=self.config.seed)
+        with self.busy("planning", self.config.plan_stall_s):
+            result = planner.plan(start, PlanGoal(goal.x, goal.y, goal.radius),
+                                  seed=self.config.seed)
         self.check_jit(f"goal {goal_id}")
         if result.stats.capped:
-            self.stats["plans_capped"] += 1
+            self.stats.add("plans_capped")
             self.log.warning("goal %s: the %.1f s wall-clock cap cut the search after %d "
                              "iterations (the plan depends on this machine's speed)", goal_id,
                              self.config.planner.anytime.time_cap, result.stats.iterations)
         plan_id = uuid.uuid4().hex[:12] if result.ok else ""
         self.tree_pub.put(self.tree_message(result, plan_id, goal_id))
         if not result.ok:
-            self.stats["plans_failed"] += 1
+            self.stats.add("plans_failed")
             return GoalReply(goal_id=goal_id, accepted=False, reason=result.reason or "failed",
                              tree_size=result.stats.tree_size,
                              iterations=result.stats.iterations,
                              planning_time_ms=result.stats.time_ms)
-        self.stats["plans"] += 1
+        self.stats.add("plans")
         timing = (0.48, 0.30, 0.18)  # [s] T_s, t_ss, t_ds (thesis Ch. 4.6), as the gait runs
         plan = plan_from_document(document(result, self.config.planner), plan_id=plan_id,
                                   goal_id=goal_id, t_s=timing[0], t_ss=timing[1],
                                   t_ds=timing[2])
         self.log.info("plan %s: %d steps, tree %d, %.0f ms", plan_id, len(plan.footsteps),
                       result.stats.tree_size, result.stats.time_ms)
+        with self.ack_event:  # armed before the plan goes out: its ack may come at once
+            self._awaited_plan, self._ack = plan_id, None
         self.plan_pub.put(plan)
         ack = self._await_ack(plan_id)
         accepted = ack is not None and ack.accepted
@@ -412,14 +474,19 @@ class PlannerDaemon(BusDaemon):
                          planning_time_ms=result.stats.time_ms)
 
     def _await_ack(self, plan_id: str) -> PlanAck | None:
+        """The robot's PlanAck for ``plan_id``; None after ``ack_timeout_s`` or on stop."""
         deadline = time.monotonic() + self.config.ack_timeout_s
         with self.ack_event:
-            while plan_id not in self.acks:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0 or self.stop_event.is_set():
-                    return None
-                self.ack_event.wait(remaining)
-            return self.acks.pop(plan_id)
+            try:
+                while self._ack is None or self._ack.plan_id != plan_id:
+                    remaining = deadline - time.monotonic()
+                    if remaining <= 0 or self.stop_event.is_set():
+                        return None
+                    self.ack_event.wait(min(remaining, IDLE_BEAT_S))
+                    self.alive("planning")
+                return self._ack
+            finally:
+                self._awaited_plan, self._ack = "", None
 
     @staticmethod
     def tree_message(result: PlanResult, plan_id: str, goal_id: str) -> PlannerTree:
