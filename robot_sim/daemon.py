@@ -66,6 +66,7 @@ from runtime.service import BusConfig
 CONTACT_FORCE = 5.0  # [N] a foot whose FSRs carry this much is on the ground
 MAX_QUEUED_COMMANDS = 10_000  # lockstep backlog bound (a runaway sender is dropped, counted)
 RENDER_TIMEOUT_S = 60.0  # [s] lockstep: longest wait for one frame
+DEPTH_SHM_FRAMES = 8  # depth frames in shared memory at once (subscribers hold 1-2 each)
 
 
 @dataclass
@@ -175,7 +176,10 @@ class SimDaemon(BusDaemon):
             self.worker = RenderWorker(self.scenario, self.camera)
         b = self.b
         self.state_pub = b.publisher(self.keys.robot_state, RobotState, express=True)
-        self.depth_pub = b.publisher(self.keys.depth, DepthFrame)
+        self.depth_pub = b.publisher(  # shared memory to local subscribers, bytes to remote ones
+            self.keys.depth, DepthFrame, express=True,
+            shm_bytes=DEPTH_SHM_FRAMES * (2 * self.camera.intrinsics.width
+                                          * self.camera.intrinsics.height + 4096))
         b.subscribe(self.keys.joint_command, JointCommand, self._on_command)
         self.state = self.sim.read_state()
         self.odometry.update(self.state.q, self.state.imu_quaternion, self.state.foot_force)

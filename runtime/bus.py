@@ -5,6 +5,11 @@ the Zenoh callback thread, drops (counts and logs, rate-limited) anything the
 codec refuses or of the wrong type, and shields the daemon from exceptions in
 its own callback. :class:`Latest` keeps only the newest message of a key,
 which is what a control loop wants ("read the newest robot state").
+
+Large messages can go through Zenoh shared memory (:class:`ShmPool`): to a
+subscriber on the same host the payload is the publisher's shared buffer, not
+a copy through the socket; to one on another host (or with shared memory off)
+Zenoh sends the same bytes over TCP, so the wire format does not change.
 """
 
 from __future__ import annotations
@@ -23,10 +28,36 @@ M = TypeVar("M", bound=Message)
 LOG_EVERY = 100  # log the 1st, then every 100th drop of the same kind
 
 
+class ShmPool:
+    """A Zenoh shared-memory pool for one publisher's encoded messages.
+
+    :meth:`wrap` copies an encoded message into a buffer of the pool; put on
+    the bus, that buffer reaches subscribers on this host as shared memory.
+    Buffers return to the pool when every subscriber has dropped its sample.
+    """
+
+    def __init__(self, size_bytes: int) -> None:
+        from zenoh import shm  # absent from a zenoh built without shared memory
+
+        self.size_bytes = size_bytes
+        self._shm = shm
+        self._provider = shm.ShmProvider.default_backend(size_bytes)
+
+    def wrap(self, data: bytes) -> Any | None:
+        """A shared buffer holding ``data``, or None when the pool has no room for it."""
+        try:
+            buffer = self._provider.alloc(len(data), self._shm.GarbageCollect())
+        except Exception:  # zenoh.ZError "out of memory": subscribers still hold every buffer
+            return None
+        buffer[0:len(data)] = data
+        return buffer
+
+
 class TypedPublisher(Generic[M]):
     """A Zenoh publisher of one message type with its own sequence numbers."""
 
-    def __init__(self, bus: Bus, key: str, message_type: type[M], express: bool) -> None:
+    def __init__(self, bus: Bus, key: str, message_type: type[M], express: bool,
+                 shm: ShmPool | None = None) -> None:
         import zenoh
 
         self.key = key
@@ -34,6 +65,7 @@ class TypedPublisher(Generic[M]):
         self._bus = bus
         self._seq = 0
         self._lock = threading.Lock()
+        self._shm = shm
         self._publisher = bus.session.declare_publisher(
             key, express=express, congestion_control=zenoh.CongestionControl.DROP)
 
@@ -45,7 +77,14 @@ class TypedPublisher(Generic[M]):
         with self._lock:
             seq = self._seq
             self._seq += 1
-        self._publisher.put(encode(message, seq=seq, sender=self._bus.sender))
+        data = encode(message, seq=seq, sender=self._bus.sender)
+        payload: Any = data
+        if self._shm is not None:
+            payload = self._shm.wrap(data)
+            if payload is None:  # pool exhausted: the same bytes, copied by zenoh
+                payload = data
+                self._bus.counters[f"shm_full.{self.message_type.TYPE}"] += 1
+        self._publisher.put(payload)
         self._bus.counters[f"sent.{self.message_type.TYPE}"] += 1
         return seq
 
@@ -102,10 +141,21 @@ class Bus:
         self.counters: Counter[str] = Counter()
         self._declared: list[Any] = []
 
-    def publisher(self, key: str, message_type: type[M], *,
-                  express: bool = False) -> TypedPublisher[M]:
-        """Declare a publisher of ``message_type`` on ``key``."""
-        publisher = TypedPublisher(self, key, message_type, express)
+    def publisher(self, key: str, message_type: type[M], *, express: bool = False,
+                  shm_bytes: int = 0) -> TypedPublisher[M]:
+        """Declare a publisher of ``message_type`` on ``key``.
+
+        ``shm_bytes`` > 0 puts its messages through a shared-memory pool of that
+        size [bytes] (see :class:`ShmPool`); without shared memory in this zenoh
+        they go as bytes, logged once.
+        """
+        shm = None
+        if shm_bytes > 0:
+            try:
+                shm = ShmPool(shm_bytes)
+            except Exception as exc:  # ModuleNotFoundError (zenoh without SHM), ZError
+                self.log.warning("no shared memory for %s (%s): sent as bytes", key, exc)
+        publisher = TypedPublisher(self, key, message_type, express, shm)
         self._declared.append(publisher)
         return publisher
 
@@ -117,12 +167,21 @@ class Bus:
                              detail)
 
     def subscribe(self, key: str, message_type: type[M] | tuple[type[M], ...],
-                  callback: Callable[[Envelope, M], None]) -> Any:
-        """Call ``callback(envelope, message)`` for each valid message of the type(s)."""
+                  callback: Callable[[Envelope, M], None], *,
+                  wanted: Callable[[], bool] | None = None) -> Any:
+        """Call ``callback(envelope, message)`` for each valid message of the type(s).
+
+        With ``wanted``, a sample arriving while ``wanted()`` is False is not
+        decoded at all (counted as ``skipped.<last key segment>``): a rate-limited
+        consumer of large messages pays nothing for those it would throw away.
+        """
         types = message_type if isinstance(message_type, tuple) else (message_type,)
 
         def on_sample(sample: Any) -> None:
             key_str = str(sample.key_expr)
+            if wanted is not None and not wanted():
+                self.counters[f"skipped.{key_str.rsplit('/', 1)[-1]}"] += 1
+                return
             try:
                 envelope, message = decode_envelope(sample.payload.to_bytes())
             except ProtocolError as exc:
