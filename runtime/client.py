@@ -2,9 +2,11 @@
 
 ``stairs goal X Y`` sends a Goal to the planner (a Zenoh query, answered by a
 GoalReply once a plan is found or not), then follows the gait daemon's
-ExecutionStatus to the end, printing progress. Exit codes: 0 goal reached,
-3 no plan, 4 execution failed/stopped/fallen, 5 no answer (stack not running),
-2 bad input.
+ExecutionStatus to the end: a progress bar on a terminal, one line per change
+otherwise (:class:`GoalProgress`). ``stairs status`` prints each daemon's
+heartbeat with every counter it carries. Exit codes: 0 goal reached, 3 no
+plan, 4 execution failed/stopped/fallen, 5 no answer (stack not running), 2
+bad input.
 """
 
 from __future__ import annotations
@@ -12,12 +14,13 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import shutil
 import sys
 import threading
 import time
 import uuid
-from collections.abc import Iterator
-from typing import Any
+from collections.abc import Callable, Iterator
+from typing import Any, TextIO
 
 from protocol import (
     Cancel,
@@ -43,6 +46,26 @@ EXIT_EXECUTION_FAILED = 4
 EXIT_NO_ANSWER = 5
 TERMINAL_STATES = {ExecutionState.DONE, ExecutionState.FAILED, ExecutionState.STOPPED,
                    ExecutionState.FALLEN}
+HEARTBEAT_WAIT_S = 1.5  # [s] heartbeats come at 1 Hz
+# Counters an operator looks at first (by name or prefix); the others follow, sorted.
+KEY_COUNTERS = ("frames_fused", "plans", "overruns", "rejected", "dropped", "errors",
+                "callback_errors", "state_timeouts", "ticks")
+
+COMMAND_HELP = {
+    "goal": ("send a goal to the running stack and follow the walk to its end",
+             "Ask the planner for a footstep plan to (X, Y) in the world frame, then follow\n"
+             "the gait's execution: a progress bar (step k of n, state) on a terminal, one\n"
+             "line per change otherwise.\n"
+             "Exit codes: 0 goal reached, 3 no plan, 4 execution failed, stopped or fell,\n"
+             "5 no answer (is the stack up? `stairs up`), 2 bad input."),
+    "status": ("show each daemon's state, uptime and counters (from its heartbeat)",
+               "Listen to the daemons' heartbeats for 1.5 s and print, per daemon, its state,\n"
+               "uptime and every counter it reports (frames fused, plans, overruns, rejected\n"
+               "messages, ...), then the gait's execution state. Exit 5 when no daemon\n"
+               "answers."),
+    "cancel": ("stop the walk in progress after the step being made",
+               "Publish a Cancel: the gait finishes the step in progress and stands."),
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
@@ -103,6 +126,81 @@ def send_goal(session: Any, keys: Keys, goal: Goal, timeout_s: float) -> GoalRep
         time.sleep(0.2)
 
 
+class GoalProgress:
+    """Execution progress of one plan: a bar redrawn in place on a terminal, lines otherwise.
+
+    ``tty`` false (a pipe, a log file): one line per change of state or step,
+    as before. ``tty`` true: one line rewritten with a carriage return,
+    ``[#####-----] step 3/8 executing 4.2 s``, ended with a newline by
+    :meth:`close`.
+    """
+
+    def __init__(self, stream: TextIO, tty: bool, width: int = 80,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.stream = stream
+        self.tty = tty
+        self.width = max(30, width)
+        self.clock = clock
+        self.started = clock()
+        self._shown = ""  # the last plain line printed
+        self._drawn = 0  # characters of the bar on screen
+
+    @staticmethod
+    def completed_steps(status: ExecutionStatus) -> int:
+        """Footsteps finished: all once done, the ones before the step in progress otherwise."""
+        if status.state == ExecutionState.DONE:
+            return status.steps_total
+        return max(0, min(status.step_index, status.steps_total))
+
+    @staticmethod
+    def step_label(status: ExecutionStatus) -> str:
+        """``step k/n``: the step being made (1-based), n once done, 0 before the first."""
+        if status.state == ExecutionState.DONE:
+            k = status.steps_total
+        elif status.step_index < 0:
+            k = 0
+        elif status.state in TERMINAL_STATES:
+            k = min(status.step_index, status.steps_total)  # the last one completed
+        else:
+            k = min(status.step_index + 1, status.steps_total)
+        return f"step {k}/{status.steps_total}"
+
+    def line(self, status: ExecutionStatus) -> str:
+        """The plain line of ``status`` (no terminal)."""
+        return (f"  {status.state.value}: {self.step_label(status)}"
+                + (f" ({status.detail})" if status.detail else ""))
+
+    def bar(self, status: ExecutionStatus, elapsed_s: float) -> str:
+        """The one-line progress view of ``status`` after ``elapsed_s`` [s]."""
+        total = max(status.steps_total, 1)
+        label = (f" {self.step_label(status)} {status.state.value} {elapsed_s:.1f} s"
+                 + (f" ({status.detail})" if status.detail else ""))
+        cells = max(10, min(40, self.width - len(label) - 3))
+        filled = round(cells * self.completed_steps(status) / total)
+        return ("[" + "#" * filled + "-" * (cells - filled) + "]" + label)[:self.width - 1]
+
+    def update(self, status: ExecutionStatus) -> None:
+        """Show ``status``: redraw the bar, or print a line when it says something new."""
+        if self.tty:
+            text = self.bar(status, self.clock() - self.started)
+            self.stream.write("\r" + text + " " * max(0, self._drawn - len(text)))
+            self._drawn = len(text)
+        else:
+            text = self.line(status)
+            if text == self._shown:
+                return
+            self.stream.write(text + "\n")
+        self._shown = text
+        self.stream.flush()
+
+    def close(self) -> None:
+        """End the bar's line (nothing to do for plain lines)."""
+        if self.tty and self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+            self._drawn = 0
+
+
 def _run_goal(args: argparse.Namespace) -> int:
     for name in ("x", "y", "radius"):
         if not math.isfinite(getattr(args, name)):
@@ -120,36 +218,71 @@ def _run_goal(args: argparse.Namespace) -> int:
         bus.subscribe(keys.execution_status, ExecutionStatus, on_status)
         goal = Goal(goal_id=uuid.uuid4().hex[:12], x=args.x, y=args.y, yaw=args.yaw,
                     radius=args.radius)
-        print(f"goal {goal.goal_id}: ({goal.x:.3f}, {goal.y:.3f}) radius {goal.radius:.2f} m")
+        print(f"goal {goal.goal_id}: ({goal.x:.3f}, {goal.y:.3f}) radius {goal.radius:.2f} m",
+              flush=True)
         reply = send_goal(session, keys, goal, args.plan_timeout)
         if reply is None:
-            print("stairs goal: no answer from a planner (is the stack running?)",
+            print("stairs goal: no answer from a planner (is the stack running? `stairs up`)",
                   file=sys.stderr)
             return EXIT_NO_ANSWER
         if not reply.accepted:
             print(f"no plan: {reply.reason}")
             return EXIT_NO_PLAN
         print(f"plan {reply.plan_id}: {reply.steps} steps, tree {reply.tree_size}, "
-              f"{reply.planning_time_ms:.0f} ms")
+              f"{reply.planning_time_ms:.0f} ms", flush=True)
         if args.no_follow:
             return 0
+        progress = GoalProgress(sys.stdout, tty=sys.stdout.isatty(),
+                                width=shutil.get_terminal_size().columns)
         deadline = time.monotonic() + args.timeout
-        shown: tuple[ExecutionState | None, int | None] = (None, None)
-        while time.monotonic() < deadline:
-            changed.wait(0.5)
-            changed.clear()
-            mine = [s for s in statuses if s.plan_id == reply.plan_id]
-            if not mine:
-                continue
-            last = mine[-1]
-            if (last.state, last.step_index) != shown:
-                shown = (last.state, last.step_index)
-                print(f"  {last.state}: step {max(last.step_index, 0)}/{last.steps_total}"
-                      + (f" ({last.detail})" if last.detail else ""), flush=True)
-            if last.state in TERMINAL_STATES:
-                return 0 if last.state == ExecutionState.DONE else EXIT_EXECUTION_FAILED
+        try:
+            while time.monotonic() < deadline:
+                changed.wait(0.5 if not progress.tty else 0.2)
+                changed.clear()
+                mine = [s for s in statuses if s.plan_id == reply.plan_id]
+                if not mine:
+                    continue
+                last = mine[-1]
+                progress.update(last)
+                if last.state in TERMINAL_STATES:
+                    progress.close()
+                    if last.state == ExecutionState.DONE:
+                        print(f"goal reached: {last.steps_total} steps in "
+                              f"{time.monotonic() - progress.started:.1f} s")
+                        return 0
+                    print(f"{last.state.value} at {progress.step_label(last)}"
+                          + (f": {last.detail}" if last.detail else ""))
+                    return EXIT_EXECUTION_FAILED
+        finally:
+            progress.close()
         print(f"stairs goal: no end of execution within {args.timeout:.0f} s", file=sys.stderr)
         return EXIT_NO_ANSWER
+
+
+def ordered_counters(counters: dict[str, int]) -> list[tuple[str, int]]:
+    """Counters with the ones an operator looks at first (:data:`KEY_COUNTERS`) in front."""
+    def rank(name: str) -> tuple[int, str]:
+        for i, key in enumerate(KEY_COUNTERS):
+            if name == key or name.startswith(key):
+                return i, name
+        return len(KEY_COUNTERS), name
+
+    return sorted(counters.items(), key=lambda item: rank(item[0]))
+
+
+def format_heartbeat(hb: Heartbeat, width: int = 100) -> list[str]:
+    """A daemon's line (name, state, uptime) and its counters, wrapped at ``width``."""
+    lines = [f"{hb.sender:8s} {hb.state:10s} up {hb.uptime_s:8.1f} s"]
+    line = "   "
+    for name, value in ordered_counters(hb.counters):
+        cell = f" {name}={value}"
+        if len(line) + len(cell) > width and line.strip():
+            lines.append(line)
+            line = "   "
+        line += cell
+    if line.strip():
+        lines.append(line)
+    return lines
 
 
 def _run_status(args: argparse.Namespace) -> int:
@@ -158,15 +291,17 @@ def _run_status(args: argparse.Namespace) -> int:
         status = bus.latest(keys.execution_status, ExecutionStatus)
         bus.subscribe(keys.heartbeats, Heartbeat,
                       lambda _e, hb: heartbeats.__setitem__(hb.sender, hb))
-        time.sleep(1.5)  # heartbeats come at 1 Hz
+        time.sleep(HEARTBEAT_WAIT_S)
         if not heartbeats:
-            print("no daemon answered (is the stack running?)")
+            print("no daemon answered (is the stack running? `stairs up`)")
             return EXIT_NO_ANSWER
-        for name, hb in sorted(heartbeats.items()):
-            print(f"{name:8s} {hb.state:10s} up {hb.uptime_s:7.1f} s")
+        width = shutil.get_terminal_size().columns if sys.stdout.isatty() else 100
+        for _name, hb in sorted(heartbeats.items()):
+            for line in format_heartbeat(hb, width):
+                print(line)
         last = status.get()
         if last is not None:
-            print(f"execution: {last.state} plan {last.plan_id} step {last.step_index}/"
+            print(f"execution: {last.state} plan {last.plan_id or '-'} step {last.step_index}/"
                   f"{last.steps_total} {last.detail}".rstrip())
         return 0
 

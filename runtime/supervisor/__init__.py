@@ -1,0 +1,9 @@
+"""``stairs up``: the daemons started from their systemd unit files, supervised as systemd would.
+
+On a robot or PC with systemd the units in ``config/systemd/`` install as they
+are (README, "As systemd services"). Everywhere else ``stairs up`` reads the
+very same files and plays systemd's part: :mod:`~runtime.supervisor.units`
+reads them, :mod:`~runtime.supervisor.supervisor` runs and watches the
+services (READY, watchdog, restart), :mod:`~runtime.supervisor.commands` is
+``stairs up``, ``ps``, ``down`` and ``logs``.
+"""
