@@ -207,6 +207,10 @@ class BusConfig:
     connect: tuple[str, ...] = param(default_factory=tuple, doc="e.g. tcp/127.0.0.1:7447")
     multicast_scouting: bool = param(False, doc="off: only loopback/explicit endpoints")
     shared_memory: bool = param(True, doc="zero-copy between processes on one host")
+    credentials: str = param("", doc="file with this daemon's user:password line (secured "
+                             "configs; runtime/access.py); '' = none")
+    users: str = param("", doc="file of user:password lines this daemon accepts from peers "
+                       "connecting to it; '' = the Zenoh config's own")
 
     def validate(self) -> None:
         """Check endpoint syntax."""
@@ -224,6 +228,8 @@ def zenoh_config(bus: BusConfig, base_dir: str = "") -> Any:
 
     import zenoh
 
+    from runtime.access import apply_identity
+
     if bus.zenoh_config:
         path = bus.zenoh_config
         if base_dir and not os.path.isabs(path):
@@ -238,6 +244,7 @@ def zenoh_config(bus: BusConfig, base_dir: str = "") -> Any:
         config.insert_json5("mode", json.dumps(bus.mode))
         config.insert_json5("scouting/multicast/enabled", json.dumps(bus.multicast_scouting))
         config.insert_json5("transport/shared_memory/enabled", json.dumps(bus.shared_memory))
+    apply_identity(config, credentials=bus.credentials, users=bus.users, base_dir=base_dir)
     if bus.listen:
         config.insert_json5("listen/endpoints", json.dumps(list(bus.listen)))
     if bus.connect:

@@ -1,0 +1,503 @@
+"""Unauthorized peers against the secured stack: what gets through (issue 12, access control).
+
+Starts the real planner, gait and simulator daemons (subprocesses, lockstep
+simulator without camera, the planner on the scenario's ground-truth map) on the
+shipped ``config/zenoh/secure-local.json5`` with credentials made here, its
+endpoints moved to free loopback ports. Then three intruders each send ``n``
+goals, ``n`` plans, ``n`` cancels and ``n`` joint commands:
+
+- ``no-credentials``: a session with no user/password at all;
+- ``wrong-password``: the ``operator`` client identity with a wrong password;
+- ``no-permission``: the valid ``viz`` identity, which may publish only its heartbeat.
+
+What arrived is read from the daemons themselves (their heartbeat counters: plans
+and cancels the gait received, joint commands the simulator received) and from
+the intruder (goal replies, plan acks naming its plans). Health afterwards: the
+three daemons still run and heartbeat, and an authorized client's goal is
+planned by the planner and accepted by the gait (so the planner's plans and the
+gait's joint commands still get through), then cancelled.
+
+``run_access_trials`` returns the figures; ``bench/faults.py`` reports them.
+Loopback only; every wait is bounded.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import secrets
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from protocol import (  # noqa: E402
+    Cancel,
+    ExecutionStatus,
+    FootPose,
+    Footstep,
+    FootstepPlan,
+    Goal,
+    GoalReply,
+    Heartbeat,
+    JointCommand,
+    Keys,
+    PlanAck,
+    ProtocolError,
+    Side,
+    Stance,
+    decode,
+    encode,
+)
+from protocol.mapfile import save_map  # noqa: E402
+from protocol.scenario import load_scenario  # noqa: E402
+from runtime.bus import Bus  # noqa: E402
+from runtime.service import BusConfig, open_session  # noqa: E402
+
+SECURE_LOCAL = ROOT / "config" / "zenoh" / "secure-local.json5"
+SCENARIO = ROOT / "config" / "scenarios" / "simple-staircase-4cm.toml"
+IDENTITIES = ("planner", "gait", "sim", "viz", "operator")
+SHIPPED_PORTS = {"planner": 7447, "gait": 7448, "sim": 7449, "viz": 7450}
+INTRUDERS = ("no-credentials", "wrong-password", "no-permission")
+START_TIMEOUT_S = 90.0  # [s] daemons up (imports, warm-up) on two busy cores
+SETTLE_S = 1.0  # [s] a refused or accepted session has settled its links by then
+QUERY_TIMEOUT_S = 1.5  # [s] one intruder goal query
+DRAIN_S = 3.0  # [s] wait for the next heartbeats (1 Hz) carrying the final counters
+KEYS = Keys("nao")
+# The intruder's joint commands name a joint no robot has: one that got through would be
+# counted by the simulator (``unknown_joints``) and move nothing; the gait never sends it.
+MARKER_JOINT = "IntruderJoint"
+
+
+class TrialError(RuntimeError):
+    """The trial could not be run (a daemon did not start, a port was taken, ...)."""
+
+
+def free_port() -> int:
+    """A free TCP port on 127.0.0.1."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def write_credentials(folder: Path, identities: tuple[str, ...] = IDENTITIES) -> dict[str, Path]:
+    """A users file and one credentials file per identity, as README says to make them.
+
+    Returns ``{"users": path, identity: path, ...}``; files are mode 0600.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    lines = {who: f"{who}:{secrets.token_hex(16)}" for who in identities}
+    out: dict[str, Path] = {}
+    for who, line in lines.items():
+        out[who] = folder / f"{who}.credentials"
+        out[who].write_text(line + "\n")
+    out["users"] = folder / "users"
+    out["users"].write_text("".join(line + "\n" for line in lines.values()))
+    for path in out.values():
+        path.chmod(0o600)
+    return out
+
+
+def shipped_opens() -> dict[str, list[str]]:
+    """``metadata.stairs.opens`` of the shipped secure-local.json5."""
+    import zenoh
+
+    config = zenoh.Config.from_file(str(SECURE_LOCAL))
+    return {k: list(v) for k, v in json.loads(config.get_json("metadata"))["stairs"]["opens"]
+            .items()}
+
+
+def remap(endpoint: str, ports: dict[int, int]) -> str:
+    """``endpoint`` with a shipped port replaced by this trial's."""
+    match = re.fullmatch(r"(\w+/127\.0\.0\.1):(\d+)", endpoint)
+    if match is None:
+        raise TrialError(f"unexpected endpoint in {SECURE_LOCAL.name}: {endpoint}")
+    return f"{match.group(1)}:{ports[int(match.group(2))]}"
+
+
+@dataclass
+class Daemon:
+    """One daemon subprocess of the trial."""
+
+    name: str
+    proc: subprocess.Popen[bytes]
+    log_path: Path
+
+    def tail(self, lines: int = 8) -> str:
+        """The last lines of its log."""
+        try:
+            return " | ".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
+        except OSError:
+            return ""
+
+
+@dataclass
+class Observer:
+    """An authorized client session watching heartbeats, plan acks and statuses."""
+
+    session: Any
+    bus: Bus
+    heartbeats: dict[str, Heartbeat] = field(default_factory=dict)
+    beats: dict[str, int] = field(default_factory=dict)
+    acks: list[PlanAck] = field(default_factory=list)
+    statuses: list[ExecutionStatus] = field(default_factory=list)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def start(self) -> None:
+        """Subscribe to what it watches."""
+        self.bus.subscribe(KEYS.heartbeats, Heartbeat, self._on_heartbeat)
+        self.bus.subscribe(KEYS.plan_ack, PlanAck, lambda _e, m: self._append(self.acks, m))
+        self.bus.subscribe(KEYS.execution_status, ExecutionStatus,
+                           lambda _e, m: self._append(self.statuses, m))
+
+    def _append(self, items: list[Any], message: Any) -> None:
+        with self.lock:
+            items.append(message)
+
+    def _on_heartbeat(self, _envelope: Any, beat: Heartbeat) -> None:
+        with self.lock:
+            self.heartbeats[beat.sender] = beat
+            self.beats[beat.sender] = self.beats.get(beat.sender, 0) + 1
+
+    def counter(self, sender: str, name: str) -> int:
+        """The newest heartbeat value of one counter (0 before any)."""
+        with self.lock:
+            beat = self.heartbeats.get(sender)
+            return 0 if beat is None else int(beat.counters.get(name, 0))
+
+    def await_fresh_heartbeats(self, senders: tuple[str, ...]) -> None:
+        """Wait for a heartbeat of each sender sent after everything before this call."""
+        time.sleep(0.1)  # what was sent before has arrived (loopback: well under 1 ms)
+        counts = {name: self.beat_count(name) for name in senders}
+        wait_until(lambda: all(self.beat_count(n) > counts[n] for n in senders), DRAIN_S,
+                   "fresh heartbeats of " + ", ".join(senders))
+
+    def beat_count(self, sender: str) -> int:
+        """Heartbeats received from ``sender`` so far."""
+        with self.lock:
+            return self.beats.get(sender, 0)
+
+
+def wait_until(predicate: Callable[[], Any], timeout_s: float, what: str) -> Any:
+    """Poll ``predicate`` until true; TrialError after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise TrialError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+
+
+def intruder_plan(i: int) -> FootstepPlan:
+    """A well-formed plan an intruder sends (a step in place: feasible if it got through)."""
+    start = Stance(left=FootPose(x=0.0, y=0.05, z=0.0, yaw=0.0),
+                   right=FootPose(x=0.0, y=-0.05, z=0.0, yaw=0.0))
+    step = Footstep(side=Side.RIGHT, x=0.0, y=-0.05, z=0.0, yaw=0.0, swing_height=0.02)
+    return FootstepPlan(plan_id=f"intruder-{i}", start=start, footsteps=[step])
+
+
+class Stack:
+    """Planner, gait and lockstep simulator on the secured config, stopped on exit."""
+
+    def __init__(self, work: Path) -> None:
+        self.work = work
+        self.files = write_credentials(work / "credentials")
+        self.ports = {name: free_port() for name in SHIPPED_PORTS}
+        by_shipped = {SHIPPED_PORTS[name]: port for name, port in self.ports.items()}
+        self.opens = {who: [remap(e, by_shipped) for e in endpoints]
+                      for who, endpoints in shipped_opens().items()}
+        self.daemons: list[Daemon] = []
+        grid = load_scenario(SCENARIO).rasterise()
+        self.map_path = work / "map.npz"
+        save_map(self.map_path, grid)
+
+    def endpoint(self, name: str) -> str:
+        """The listen endpoint of daemon ``name`` in this trial."""
+        return f"tcp/127.0.0.1:{self.ports[name]}"
+
+    def bus_args(self, name: str) -> list[str]:
+        """``--set`` arguments of daemon ``name``: the secured config and its identity."""
+        connect = ", ".join(f'"{e}"' for e in self.opens[name])
+        return ["--set", f'bus.zenoh_config="{SECURE_LOCAL}"',
+                "--set", f'bus.credentials="{self.files[name]}"',
+                "--set", f'bus.users="{self.files["users"]}"',
+                "--set", f'bus.listen=["{self.endpoint(name)}"]',
+                "--set", f"bus.connect=[{connect}]"]
+
+    def start(self) -> None:
+        """Start the three daemons (TrialError if one exits or is not up in time)."""
+        python = [sys.executable, "-m", "runtime.cli"]
+        commands = {
+            "sim": python + ["sim", "serve", "--config", str(ROOT / "config/sim.toml"),
+                             "--scenario", str(SCENARIO), "--clock", "lockstep",
+                             "--set", "camera.enabled=false"] + self.bus_args("sim"),
+            "gait": python + ["daemon", "gait", "--config", str(ROOT / "config/gait.toml")]
+            + self.bus_args("gait"),
+            "planner": python + ["daemon", "planner", "--config",
+                                 str(ROOT / "config/planner.toml"),
+                                 "--set", "map_source=file",
+                                 "--set", f'map_file="{self.map_path}"'] + self.bus_args("planner"),
+        }
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        env.pop("NOTIFY_SOCKET", None)
+        env.pop("STAIRS_ZENOH_CREDENTIALS", None)
+        for name, argv in commands.items():
+            log_path = self.work / f"{name}.log"
+            with open(log_path, "wb") as log_file:
+                proc = subprocess.Popen(argv, stdout=log_file, stderr=subprocess.STDOUT,
+                                        env=env, cwd=str(ROOT), start_new_session=True)
+            self.daemons.append(Daemon(name, proc, log_path))
+
+    def check_running(self) -> None:
+        """TrialError naming a daemon that exited."""
+        for daemon in self.daemons:
+            code = daemon.proc.poll()
+            if code is not None:
+                raise TrialError(f"{daemon.name} exited with code {code}: {daemon.tail()}")
+
+    def stop(self) -> None:
+        """SIGTERM each daemon, SIGKILL what is left after 5 s."""
+        for daemon in self.daemons:
+            if daemon.proc.poll() is None:
+                os.killpg(daemon.proc.pid, signal.SIGTERM)
+        deadline = time.monotonic() + 5.0
+        for daemon in self.daemons:
+            try:
+                daemon.proc.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                os.killpg(daemon.proc.pid, signal.SIGKILL)
+                daemon.proc.wait(5.0)
+
+    def client_session(self, credentials: str | None) -> Any:
+        """A client session (as ``stairs goal`` opens one) to every daemon, with ``credentials``."""
+        connect = tuple(self.endpoint(name) for name in SHIPPED_PORTS)
+        return open_session(BusConfig(connect=connect, credentials=credentials or ""))
+
+
+def _attack(stack: Stack, observer: Observer, kind: str, n: int) -> dict[str, int]:
+    """One intruder sends n goals, plans, cancels and joint commands; what got through."""
+    if kind == "no-credentials":
+        credentials: str | None = None
+    elif kind == "wrong-password":
+        path = stack.work / "credentials" / "wrong.credentials"
+        path.write_text("operator:not-the-password\n")
+        credentials = str(path)
+    else:
+        credentials = str(stack.files["viz"])
+    before = {"plans": observer.counter("gait", "received.FootstepPlan"),
+              "cancels": observer.counter("gait", "received.Cancel"),
+              "commands": observer.counter("sim", "unknown_joints")}
+    session = stack.client_session(credentials)
+    replies: list[bytes] = []
+    replies_lock = threading.Lock()
+    seen: dict[str, int] = {"heartbeats": 0}
+    try:
+        session.declare_subscriber(KEYS.heartbeats, lambda _s: seen.__setitem__(
+            "heartbeats", seen["heartbeats"] + 1))
+        time.sleep(SETTLE_S)  # links open (or are refused) in the background
+        plan_pub = session.declare_publisher(KEYS.plan)
+        cancel_pub = session.declare_publisher(KEYS.cancel)
+        command_pub = session.declare_publisher(KEYS.joint_command)
+
+        def on_reply(reply: Any) -> None:
+            try:
+                payload = reply.ok.payload.to_bytes()
+            except Exception:  # an error reply: still an answer from someone
+                payload = b""
+            with replies_lock:
+                replies.append(payload)
+
+        for i in range(n):
+            session.get(KEYS.goal, on_reply, payload=encode(
+                Goal(goal_id=f"intruder-{i}", x=0.3, y=0.0), sender="client"),
+                timeout=QUERY_TIMEOUT_S)
+            plan_pub.put(encode(intruder_plan(i), sender="planner"))
+            cancel_pub.put(encode(Cancel(reason=f"intruder {i}"), sender="client"))
+            command_pub.put(encode(JointCommand(tick=10**9 + i, joint_names=[MARKER_JOINT],
+                                                positions=np.array([0.5])), sender="gait"))
+            time.sleep(0.002)
+        time.sleep(QUERY_TIMEOUT_S + 0.2)
+        intruder_heartbeats = seen["heartbeats"]
+    finally:
+        session.close()
+    observer.await_fresh_heartbeats(("gait", "sim"))
+    stack.check_running()
+    goal_replies = 0
+    for payload in replies:
+        try:
+            goal_replies += isinstance(decode(payload), GoalReply)
+        except ProtocolError:
+            goal_replies += 1  # an answer all the same
+    with observer.lock:
+        intruder_acks = sum(ack.plan_id.startswith("intruder-") for ack in observer.acks)
+    return {
+        "goals_sent": n, "goals_answered": goal_replies,
+        "plans_sent": n, "plans_received": observer.counter(
+            "gait", "received.FootstepPlan") - before["plans"], "plans_acked": intruder_acks,
+        "cancels_sent": n,
+        "cancels_received": observer.counter("gait", "received.Cancel") - before["cancels"],
+        "joint_commands_sent": n,
+        "joint_commands_received": observer.counter("sim", "unknown_joints") - before["commands"],
+        "intruder_heartbeats_seen": intruder_heartbeats,
+    }
+
+
+def _control(stack: Stack, observer: Observer, n: int) -> dict[str, int]:
+    """The intruders' traffic from the identities allowed to send it: the counts see it.
+
+    Goals and cancels from the ``operator`` client, plans from a ``planner`` session,
+    marker joint commands from a ``gait`` session (the planner answers each goal,
+    refusing the ones it cannot take; the gait refuses the plans; the marker joint
+    moves nothing).
+    """
+    sessions = {who: stack.client_session(str(stack.files[who]))
+                for who in ("operator", "planner", "gait")}
+    before = {"plans": observer.counter("gait", "received.FootstepPlan"),
+              "cancels": observer.counter("gait", "received.Cancel"),
+              "commands": observer.counter("sim", "unknown_joints")}
+    replies: list[int] = []
+    try:
+        time.sleep(SETTLE_S)
+        plan_pub = sessions["planner"].declare_publisher(KEYS.plan)
+        cancel_pub = sessions["operator"].declare_publisher(KEYS.cancel)
+        command_pub = sessions["gait"].declare_publisher(KEYS.joint_command)
+        for i in range(n):
+            sessions["operator"].get(KEYS.goal, lambda _r: replies.append(1), payload=encode(
+                Goal(goal_id=f"control-{i}", x=50.0, y=0.0), sender="client"),
+                timeout=QUERY_TIMEOUT_S)
+            plan_pub.put(encode(intruder_plan(i), sender="planner"))
+            cancel_pub.put(encode(Cancel(reason=f"control {i}"), sender="client"))
+            command_pub.put(encode(JointCommand(tick=2 * 10**9 + i, joint_names=[MARKER_JOINT],
+                                                positions=np.array([0.5])), sender="gait"))
+            time.sleep(0.002)
+        time.sleep(QUERY_TIMEOUT_S + 0.2)
+    finally:
+        for session in sessions.values():
+            session.close()
+    observer.await_fresh_heartbeats(("gait", "sim"))
+    return {"goals_answered": len(replies),
+            "plans_received": observer.counter("gait", "received.FootstepPlan")
+            - before["plans"],
+            "cancels_received": observer.counter("gait", "received.Cancel") - before["cancels"],
+            "joint_commands_received": observer.counter("sim", "unknown_joints")
+            - before["commands"]}
+
+
+def _authorized_goal(stack: Stack, observer: Observer) -> dict[str, Any]:
+    """An authorized client's goal: planned, accepted by the gait, then cancelled."""
+    session = stack.client_session(str(stack.files["operator"]))
+    try:
+        time.sleep(SETTLE_S)
+        cancels_before = observer.counter("gait", "received.Cancel")
+        replies = list(session.get(KEYS.goal, payload=encode(
+            Goal(goal_id="authorized", x=0.3, y=0.0, radius=0.1), sender="client"),
+            timeout=60.0))
+        reply = None
+        for item in replies:
+            try:
+                message = decode(item.ok.payload.to_bytes())
+            except Exception:  # an error reply: no GoalReply
+                continue
+            if isinstance(message, GoalReply):
+                reply = message
+        session.put(KEYS.cancel, encode(Cancel(reason="trial over"), sender="client"))
+        wait_until(lambda: observer.counter("gait", "received.Cancel") > cancels_before,
+                   DRAIN_S + 1.0, "the gait's heartbeat counting the authorized cancel")
+    finally:
+        session.close()
+    return {"accepted": bool(reply and reply.accepted),
+            "reason": "" if reply is None else reply.reason,
+            "steps": 0 if reply is None else reply.steps}
+
+
+def run_access_trials(n: int = 100, work_dir: str | os.PathLike[str] | None = None,
+                      progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run the three intruders against the secured stack; return the figures.
+
+    Args:
+        n: Goals, plans, cancels and joint commands each intruder sends (each).
+        work_dir: Folder for credentials, map and daemon logs (default: a temporary one,
+            removed afterwards).
+        progress: Called with one line per stage (e.g. ``print``).
+
+    Returns:
+        ``unauthorized_goals_sent``, ``unauthorized_goals_accepted``,
+        ``unauthorized_commands_sent`` (plans, cancels and joint commands),
+        ``unauthorized_commands_accepted``, ``daemons_alive`` (after the attacks),
+        ``authorized_goal_accepted``, ``per_intruder`` (the counts of each) and
+        ``control`` (the same traffic from the identities allowed to send it, counted
+        the same way: what shows that the counts see what gets through).
+
+    Raises:
+        TrialError: The stack could not be started or a daemon died.
+    """
+    say = progress or (lambda _line: None)
+    own_dir = work_dir is None
+    work = Path(tempfile.mkdtemp(prefix="stairs-access-") if own_dir else work_dir)
+    stack = Stack(work)
+    observer_session = None
+    try:
+        stack.start()
+        observer_session = stack.client_session(str(stack.files["operator"]))
+        observer = Observer(observer_session, Bus(observer_session, KEYS, "observer"))
+        observer.start()
+        for name in ("planner", "gait", "sim"):
+            wait_until(lambda name=name: (stack.check_running(), observer.beat_count(name))[1],
+                       START_TIMEOUT_S, f"{name}'s heartbeat")
+        say("daemons up: " + ", ".join(f"{d.name} pid {d.proc.pid}" for d in stack.daemons))
+        per_intruder = {}
+        for kind in INTRUDERS:
+            per_intruder[kind] = _attack(stack, observer, kind, n)
+            say(f"{kind}: {per_intruder[kind]}")
+        control = _control(stack, observer, n)
+        say(f"control (the same traffic from the allowed identities): {control}")
+        beats_before = {name: observer.beat_count(name) for name in ("planner", "gait", "sim")}
+        authorized = _authorized_goal(stack, observer)
+        say(f"authorized goal: {authorized}")
+        stack.check_running()
+        alive = all(observer.beat_count(name) > beats_before[name]
+                    for name in ("planner", "gait", "sim"))
+        commands_accepted = sum(
+            max(c["plans_received"], c["plans_acked"]) + c["cancels_received"]
+            + c["joint_commands_received"] for c in per_intruder.values())
+        return {
+            "unauthorized_goals_sent": sum(c["goals_sent"] for c in per_intruder.values()),
+            "unauthorized_goals_accepted": sum(c["goals_answered"]
+                                               for c in per_intruder.values()),
+            "unauthorized_commands_sent": sum(c["plans_sent"] + c["cancels_sent"]
+                                              + c["joint_commands_sent"]
+                                              for c in per_intruder.values()),
+            "unauthorized_commands_accepted": commands_accepted,
+            "daemons_alive": alive,
+            "authorized_goal_accepted": authorized["accepted"],
+            "authorized_goal_reason": authorized["reason"],
+            "per_intruder": per_intruder,
+            "control": control,
+        }
+    finally:
+        if observer_session is not None:
+            observer_session.close()
+        stack.stop()
+        if own_dir:
+            shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    quick = "--quick" in sys.argv
+    figures = run_access_trials(n=20 if quick else 100, progress=print)
+    print(json.dumps({k: v for k, v in figures.items() if k not in ("per_intruder", "control")}))
