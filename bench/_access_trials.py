@@ -243,15 +243,14 @@ class Stack:
         """Start the three daemons (TrialError if one exits or is not up in time)."""
         python = [sys.executable, "-m", "runtime.cli"]
         commands = {
-            "sim": python + ["sim", "serve", "--config", str(ROOT / "config/sim.toml"),
-                             "--scenario", str(SCENARIO), "--clock", "lockstep",
-                             "--set", "camera.enabled=false"] + self.bus_args("sim"),
-            "gait": python + ["daemon", "gait", "--config", str(ROOT / "config/gait.toml")]
-            + self.bus_args("gait"),
-            "planner": python + ["daemon", "planner", "--config",
-                                 str(ROOT / "config/planner.toml"),
-                                 "--set", "map_source=file",
-                                 "--set", f'map_file="{self.map_path}"'] + self.bus_args("planner"),
+            "sim": [*python, "sim", "serve", "--config", str(ROOT / "config/sim.toml"),
+                    "--scenario", str(SCENARIO), "--clock", "lockstep",
+                    "--set", "camera.enabled=false", *self.bus_args("sim")],
+            "gait": [*python, "daemon", "gait", "--config", str(ROOT / "config/gait.toml"),
+                     *self.bus_args("gait")],
+            "planner": [*python, "daemon", "planner", "--config",
+                        str(ROOT / "config/planner.toml"), "--set", "map_source=file",
+                        "--set", f'map_file="{self.map_path}"', *self.bus_args("planner")],
         }
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         env.pop("NOTIFY_SOCKET", None)

@@ -1,0 +1,285 @@
+"""The secured Zenoh configs, credentials files, and TLS between the two hosts (loopback).
+
+Fast, in-process sessions opened through ``runtime.service.open_session`` from
+the shipped ``config/zenoh/secure-*.json5`` with credentials made here; the TLS
+certificates are made by the test with the ``openssl`` command line tool.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from bench._access_trials import free_port, intruder_plan, write_credentials
+from protocol import FootstepPlan, Keys, encode
+from protocol.errors import ConfigError
+from runtime.access import CredentialsError, opens_of, read_credentials, read_users
+from runtime.bus import Bus
+from runtime.service import BusConfig, open_session, zenoh_config
+
+ROOT = Path(__file__).resolve().parents[2]
+ZENOH = ROOT / "config" / "zenoh"
+SECURE = ["secure-local", "secure-pc", "secure-robot"]
+KEYS = Keys("nao")
+ARRIVAL_S = 3.0  # [s] a link opens and a message crosses it well within this
+
+
+def load(name: str) -> zenoh.Config:
+    return zenoh.Config.from_file(str(ZENOH / f"{name}.json5"))
+
+
+def test_secured_configs_share_one_set_of_access_rules():
+    rules = [json.loads(load(name).get_json("access_control")) for name in SECURE]
+    assert rules[0]["enabled"] and rules[0]["default_permission"] == "deny"
+    assert rules[1] == rules[0] and rules[2] == rules[0]
+    subjects = {s["id"]: s.get("usernames") for s in rules[0]["subjects"]}
+    assert subjects["planner"] == ["planner"] and subjects["gait"] == ["gait"]
+    by_rule = {r["id"]: r for r in rules[0]["rules"]}
+    granted = {rule: p["subjects"] for p in rules[0]["policies"] for rule in p["rules"]}
+    # the three commands, each from one identity only; nothing else may send them
+    assert by_rule["plans"]["key_exprs"] == ["stairs/*/v1/plan"]
+    assert granted["plans"] == ["planner"]
+    assert granted["joint-commands"] == ["gait"]
+    assert granted["goals"] == granted["cancels"] == ["clients"]
+    open_keys = {k for rule in ("state", "goal-replies") for k in by_rule[rule]["key_exprs"]}
+    assert not open_keys & {"stairs/*/v1/plan", "stairs/*/v1/joint_command",
+                            "stairs/*/v1/cancel"}
+
+
+@pytest.mark.parametrize("name", SECURE)
+def test_secured_configs_name_no_gossip_and_who_opens_what(name):
+    config = load(name)
+    assert json.loads(config.get_json("scouting/multicast/enabled")) is False
+    assert json.loads(config.get_json("scouting/gossip/enabled")) is False
+    # a listener learns the opener's name: the gait never opens to the planner, the
+    # simulator never to the gait, and the planner opens to both
+    opens = json.loads(config.get_json("metadata"))["stairs"]["opens"]
+    if "planner" in opens:
+        assert any(e.endswith(":7448") for e in opens["planner"])
+    if "gait" in opens:
+        assert any(e.endswith(":7449") for e in opens["gait"])
+        assert not any(e.endswith(":7447") for e in opens["gait"])
+    if "sim" in opens:
+        assert not any(e.endswith((":7447", ":7448")) for e in opens["sim"])
+
+
+def test_two_host_secured_configs_point_at_each_other():
+    pc = json.loads(load("secure-pc").get_json("metadata"))["stairs"]["opens"]
+    robot = json.loads(load("secure-robot").get_json("metadata"))["stairs"]["opens"]
+    assert "tcp/192.0.2.20:7448" in pc["planner"]  # planner -> gait across the cable
+    assert "tcp/192.0.2.10:7450" in robot["gait"]  # gait -> viz across the cable
+
+
+def test_credentials_files_are_checked_with_a_one_line_error(tmp_path):
+    good = tmp_path / "gait.credentials"
+    good.write_text("# the gait\ngait:s3cret\n")
+    assert read_credentials(str(good)).user == "gait"
+    assert "s3cret" not in repr(read_credentials(str(good)))
+    cases = {"two.credentials": ("a:1\nb:2\n", "expected one user:password line"),
+             "nocolon.credentials": ("gait\n", "line 1: expected user:password"),
+             "empty-password.credentials": ("gait:\n", "expected user:password")}
+    for file_name, (text, message) in cases.items():
+        (tmp_path / file_name).write_text(text)
+        with pytest.raises(CredentialsError, match=message) as info:
+            read_credentials(str(tmp_path / file_name))
+        assert str(tmp_path / file_name) in str(info.value) and "\n" not in str(info.value)
+    (tmp_path / "users").write_text("a:1\nb:2\na:3\n")
+    with pytest.raises(CredentialsError, match="line 3: user 'a' listed twice"):
+        read_users(str(tmp_path / "users"))
+    with pytest.raises(CredentialsError, match="no such file"):
+        read_credentials(str(tmp_path / "missing"))
+
+
+def test_a_daemon_config_names_its_credentials_and_gets_its_links(tmp_path):
+    files = write_credentials(tmp_path)
+    bus = BusConfig(zenoh_config="zenoh/secure-local.json5", credentials=str(files["gait"]),
+                    users=str(files["users"]))
+    config = zenoh_config(bus, base_dir=str(ROOT / "config"))
+    auth = json.loads(config.get_json("transport/auth/usrpwd"))
+    assert auth["user"] == "gait" and auth["dictionary_file"] == str(files["users"])
+    assert json.loads(config.get_json("connect/endpoints")) == opens_of(config, "gait")
+    # a daemon's own [bus] connect wins over the config's links
+    bus.connect = ("tcp/127.0.0.1:1",)
+    config = zenoh_config(bus, base_dir=str(ROOT / "config"))
+    assert json.loads(config.get_json("connect/endpoints")) == ["tcp/127.0.0.1:1"]
+    with pytest.raises(ConfigError, match="no such file"):
+        zenoh_config(BusConfig(credentials=str(tmp_path / "nope")))
+
+
+def test_a_tool_without_a_bus_table_takes_its_credentials_from_the_environment(
+        tmp_path, monkeypatch):
+    files = write_credentials(tmp_path)
+    monkeypatch.setenv("STAIRS_ZENOH_CREDENTIALS", str(files["operator"]))
+    auth = json.loads(zenoh_config(BusConfig()).get_json("transport/auth/usrpwd"))
+    assert auth["user"] == "operator"
+
+
+# --- sessions -------------------------------------------------------------------------
+
+
+class Received:
+    def __init__(self) -> None:
+        self.plans: list[str] = []
+        self.event = threading.Event()
+
+    def __call__(self, _envelope, plan: FootstepPlan) -> None:
+        self.plans.append(plan.plan_id)
+        self.event.set()
+
+
+def send_until(bus: Bus, received: Received, seconds: float) -> None:
+    publisher = bus.publisher(KEYS.plan, FootstepPlan)
+    deadline = time.monotonic() + seconds
+    i = 0
+    while time.monotonic() < deadline and not received.event.is_set():
+        publisher.put(intruder_plan(i))
+        i += 1
+        received.event.wait(0.05)
+
+
+def gait_and_planner(tmp_path, gait_config, planner_config, endpoint, *, planner_user="planner",
+                     tls_overrides=None):
+    files = write_credentials(tmp_path / "credentials")
+    if planner_user != "planner":
+        files["planner"] = files[planner_user]
+
+    def bus(name, zenoh_file, **kw):
+        return BusConfig(zenoh_config=str(ZENOH / f"{zenoh_file}.json5"),
+                         credentials=str(files[name]), users=str(files["users"]),
+                         shared_memory=False, **kw)
+
+    sessions = []
+
+    def opened(b):
+        config = zenoh_config(b)
+        for key, value in (tls_overrides or {}).items():
+            config.insert_json5(key, json.dumps(value))
+        session = zenoh.open(config)
+        sessions.append(session)
+        return session
+
+    gait = opened(bus("gait", gait_config, listen=(endpoint,)))
+    planner = opened(bus("planner", planner_config, connect=(endpoint,)))
+    return gait, planner, sessions
+
+
+def test_only_the_planner_identity_gets_a_plan_to_the_gait(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    for user, expected in (("planner", True), ("operator", False)):
+        gait, planner, sessions = gait_and_planner(tmp_path / user, "secure-local",
+                                                   "secure-local", endpoint, planner_user=user)
+        try:
+            received = Received()
+            Bus(gait, KEYS, "gait").subscribe(KEYS.plan, FootstepPlan, received)
+            time.sleep(0.5)
+            send_until(Bus(planner, KEYS, user), received, ARRIVAL_S)
+            assert bool(received.plans) is expected, user
+        finally:
+            for session in sessions:
+                session.close()
+
+
+def _openssl(*args: str, cwd: Path) -> None:
+    subprocess.run(["openssl", *args], cwd=cwd, check=True, capture_output=True, timeout=30)
+
+
+def make_ca_and_host(folder: Path, name: str) -> dict[str, str]:
+    """A CA and a host certificate for 127.0.0.1 signed by it (openssl CLI)."""
+    folder.mkdir(parents=True)
+    _openssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2",
+             "-keyout", "ca.key", "-out", "ca.pem", "-subj", f"/CN=stairs test CA {name}",
+             cwd=folder)
+    _openssl("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "host.key", "-out", "host.csr",
+             "-subj", "/CN=robot", cwd=folder)
+    (folder / "san.ext").write_text("subjectAltName=IP:127.0.0.1\n")
+    _openssl("x509", "-req", "-in", "host.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
+             "-CAcreateserial", "-days", "2", "-out", "host.pem", "-extfile", "san.ext",
+             cwd=folder)
+    return {"ca": str(folder / "ca.pem"), "cert": str(folder / "host.pem"),
+            "key": str(folder / "host.key")}
+
+
+@pytest.fixture(scope="module")
+def certificates(tmp_path_factory):
+    if shutil.which("openssl") is None:
+        pytest.skip("the openssl command line tool is not installed (apt-get install openssl)")
+    root = tmp_path_factory.mktemp("tls")
+    return make_ca_and_host(root / "robot", "A"), make_ca_and_host(root / "other", "B")
+
+
+def tls_keys(robot_certs, trusted_ca):
+    return {"transport/link/tls/root_ca_certificate": trusted_ca,
+            "transport/link/tls/listen_certificate": robot_certs["cert"],
+            "transport/link/tls/listen_private_key": robot_certs["key"]}
+
+
+def test_tls_between_the_hosts_carries_the_planners_plans(tmp_path, certificates):
+    robot_certs, _other = certificates
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    gait, planner, sessions = gait_and_planner(
+        tmp_path, "secure-robot", "secure-pc", endpoint,
+        tls_overrides=tls_keys(robot_certs, robot_certs["ca"]))
+    try:
+        received = Received()
+        Bus(gait, KEYS, "gait").subscribe(KEYS.plan, FootstepPlan, received)
+        time.sleep(0.5)
+        send_until(Bus(planner, KEYS, "planner"), received, ARRIVAL_S)
+        assert received.plans, "no plan crossed the TLS link"
+    finally:
+        for session in sessions:
+            session.close()
+
+
+def test_tls_refuses_a_robot_whose_certificate_the_planner_does_not_trust(tmp_path,
+                                                                         certificates):
+    robot_certs, other = certificates
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    gait, planner, sessions = gait_and_planner(
+        tmp_path, "secure-robot", "secure-pc", endpoint,
+        tls_overrides=tls_keys(robot_certs, other["ca"]))  # the planner trusts another CA
+    try:
+        received = Received()
+        Bus(gait, KEYS, "gait").subscribe(KEYS.plan, FootstepPlan, received)
+        time.sleep(0.5)
+        send_until(Bus(planner, KEYS, "planner"), received, 1.5)
+        assert not received.plans
+        assert not list(planner.info.peers_zid())
+    finally:
+        for session in sessions:
+            session.close()
+
+
+def test_a_plain_tcp_peer_cannot_talk_to_a_tls_listener(tmp_path, certificates):
+    robot_certs, _other = certificates
+    port = free_port()
+    files = write_credentials(tmp_path)
+    config = zenoh_config(BusConfig(zenoh_config=str(ZENOH / "secure-robot.json5"),
+                                    credentials=str(files["gait"]), users=str(files["users"]),
+                                    listen=(f"tls/127.0.0.1:{port}",)))
+    for key, value in tls_keys(robot_certs, robot_certs["ca"]).items():
+        config.insert_json5(key, json.dumps(value))
+    gait = zenoh.open(config)
+    try:
+        received = Received()
+        Bus(gait, KEYS, "gait").subscribe(KEYS.plan, FootstepPlan, received)
+        planner = open_session(BusConfig(connect=(f"tcp/127.0.0.1:{port}",),
+                                         credentials=str(files["planner"])))
+        try:
+            time.sleep(0.5)
+            publisher = planner.declare_publisher(KEYS.plan)
+            for i in range(20):
+                publisher.put(encode(intruder_plan(i), sender="planner"))
+                time.sleep(0.02)
+            time.sleep(0.3)
+            assert not received.plans
+        finally:
+            planner.close()
+    finally:
+        gait.close()
