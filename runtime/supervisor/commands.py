@@ -240,8 +240,12 @@ def _run_ps(args: argparse.Namespace) -> int:
         print(f"stack is down (no supervisor for {state.path})")
         return EXIT_DOWN
     data = read_state(state)
-    if data is None:
-        print(f"supervisor pid {read_pid(state)} is starting (no state yet)")
+    if data is None:  # started a moment ago: no state written yet
+        if args.json:
+            print(json.dumps({"supervisor": {"pid": read_pid(state), "running": True},
+                              "units": []}))
+        else:
+            print(f"supervisor pid {read_pid(state)} is starting (no state yet)")
         return 0
     if args.json:
         print(json.dumps(data, indent=1, sort_keys=True))
