@@ -175,7 +175,7 @@ class GoalProgress:
         total = max(status.steps_total, 1)
         label = (f" {self.step_label(status)} {status.state.value} {elapsed_s:.1f} s"
                  + (f" ({status.detail})" if status.detail else ""))
-        cells = max(10, min(40, self.width - len(label) - 3))
+        cells = max(10, min(30, self.width - 45))  # fixed for the run: the bar never jumps
         filled = round(cells * self.completed_steps(status) / total)
         return ("[" + "#" * filled + "-" * (cells - filled) + "]" + label)[:self.width - 1]
 
