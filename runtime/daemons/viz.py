@@ -2,8 +2,14 @@
 
 It only listens, so it can join or leave a running stack at any time. Messages
 are logged on the ``sim_time`` timeline taken from the robot's own clock
-(``RobotState.stamp``-driven ticks) so a lockstep run replays at sim speed.
-Heavy items are decimated by rate (depth images, maps), never queued.
+(``RobotState`` ticks) so a lockstep run replays at sim speed. Heavy items are
+decimated by rate, never queued: a depth frame that is not due is dropped
+before it is decoded. The robot is drawn from its URDF (``runtime.viz.robot_model``)
+at its own state estimate and encoder angles.
+
+It writes ``recording`` and, with ``viewer``, streams live to a Rerun viewer
+it starts (``spawn``: a window; ``serve``: a web page) or one already running
+(``connect``), see ``runtime.viz.viewer``.
 """
 
 from __future__ import annotations
@@ -33,7 +39,9 @@ from runtime.config import param
 from runtime.daemons.base import BusDaemon
 from runtime.service import BusConfig
 from runtime.viz.rerun_log import RerunLog
+from runtime.viz.robot_model import RobotModel
 from runtime.viz.skeleton import Skeleton
+from runtime.viz.viewer import VIEWER_MODES, Viewer, ViewerError, grpc_url
 
 ROBOT_URDF = Path(__file__).resolve().parents[2] / "config" / "robots" / "nao_v5.urdf"
 CONTROL_PERIOD_S = 0.01  # [s] one RobotState tick (100 Hz, DESIGN 3)
@@ -46,7 +54,11 @@ class VizConfig:
     bus: BusConfig = param(default_factory=BusConfig)
     log_level: str = param("INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     recording: str = param("out/live.rrd", doc="where to write the .rrd ('' = none)")
-    grpc_url: str = param("", doc="stream to a viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
+    viewer: str = param("none", choices=VIEWER_MODES,
+                        doc="live viewer: spawn a window, connect to viewer_url, serve a web page")
+    viewer_url: str = param(grpc_url(9876), doc="the running viewer of viewer = connect")
+    viewer_port: int = param(9876, ge=1, le=65535, doc="gRPC port of a spawned/served viewer")
+    web_port: int = param(9090, ge=1, le=65535, doc="HTTP port of the served web viewer")
     depth_rate_hz: float = param(5.0, unit="Hz", gt=0.0, doc="depth images logged at most")
     state_rate_hz: float = param(50.0, unit="Hz", gt=0.0, doc="robot/gait states logged at most")
     urdf: str = param(str(ROBOT_URDF), doc="robot model drawn from RobotState ('' = none)")
@@ -65,28 +77,44 @@ class VizBridge(BusDaemon):
         super().__init__("viz", config.bus, **kwargs)
         self.config = config
         self.rr: RerunLog | None = None
+        self.viewer: Viewer | None = None
         self._lock = threading.Lock()  # RerunLog is used from several zenoh threads
         self._sim_time = 0.0  # [s] from the robot's tick counter
+        self.robot = RobotModel(config.urdf) if config.urdf else None
         self.skeleton = Skeleton(config.urdf) if config.urdf else None
         self._last_logged: dict[str, float] = {}
 
     def setup_bus(self) -> None:
-        """Open the recording and subscribe to everything."""
-        path = self.config.recording or None
-        self.rr = RerunLog("stairs", path=path, grpc_url=self.config.grpc_url or None)
+        """Start or reach the viewer, open the recording and subscribe to everything."""
+        config = self.config
+        path = config.recording or None
+        try:
+            self.viewer = Viewer.start(config.viewer, url=config.viewer_url,
+                                       grpc_port=config.viewer_port, web_port=config.web_port)
+        except ViewerError as exc:  # bad set-up, not a crash: one line, exit 2
+            self.log.error("%s", exc)
+            raise SystemExit(2) from None
+        self.rr = RerunLog("stairs", path=path, grpc_url=self.viewer.url, robot=self.robot)
         handlers: list[tuple[str, Any]] = [
             (self.keys.robot_state, RobotState), (self.keys.gait_state, GaitState),
-            (self.keys.depth, DepthFrame), (self.keys.map, ElevationMap),
-            (self.keys.plan, FootstepPlan), (self.keys.planner_tree, PlannerTree),
-            (self.keys.plan_ack, PlanAck), (self.keys.execution_status, ExecutionStatus),
+            (self.keys.map, ElevationMap), (self.keys.plan, FootstepPlan),
+            (self.keys.planner_tree, PlannerTree), (self.keys.plan_ack, PlanAck),
+            (self.keys.execution_status, ExecutionStatus),
         ]
         for key, message_type in handlers:
             self.b.subscribe(key, message_type, self._on_message)
-        self.log.info("recording to %s", path or self.config.grpc_url or "nowhere")
+        self.b.subscribe(self.keys.depth, DepthFrame, self._on_message,
+                         wanted=lambda: self._is_due("depth", config.depth_rate_hz))
+        self.log.info("recording to %s%s", path or "no file",
+                      f", live to {self.viewer.url}" if self.viewer.url else "")
+        if self.viewer.page:
+            self.log.info("web viewer: open %s", self.viewer.page)
+
+    def _is_due(self, kind: str, rate_hz: float) -> bool:
+        return self._sim_time - self._last_logged.get(kind, -1e9) >= 1.0 / rate_hz
 
     def _due(self, kind: str, rate_hz: float) -> bool:
-        last = self._last_logged.get(kind, -1e9)
-        if self._sim_time - last < 1.0 / rate_hz:
+        if not self._is_due(kind, rate_hz):
             return False
         self._last_logged[kind] = self._sim_time
         return True
@@ -106,6 +134,8 @@ class VizBridge(BusDaemon):
                 return
             rr_log.set_time(self._sim_time)
             rr_log.log_scalar("robot/imu_tilt_deg", tilt_deg(message.imu_orientation))
+            rr_log.log_robot(message.base_position, message.base_orientation,
+                             message.joint_names, message.joint_positions)
             if self.skeleton is not None:
                 rr_log.log_skeleton(self.skeleton.segments(
                     message.base_position, message.base_orientation, message.joint_names,
@@ -144,8 +174,10 @@ class VizBridge(BusDaemon):
             rr_log.log_text(str(message))
 
     def teardown_bus(self) -> None:
-        """Flush the recording."""
+        """Flush the recording; stop a served viewer."""
         with self._lock:
             if self.rr is not None:
                 self.rr.close()
                 self.rr = None
+        if self.viewer is not None:
+            self.viewer.stop()

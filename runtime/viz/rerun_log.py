@@ -1,14 +1,18 @@
-"""Log the stack's data to a Rerun recording (file or live viewer).
+"""Log the stack's data to a Rerun recording (file, live viewer, or both).
 
 One :class:`RerunLog` owns one ``rr.RecordingStream`` (no global recording,
 so tests and several bridges can coexist). Every method takes plain numpy
 arrays or :class:`~protocol.mapfile.GridMap` so it serves the bus bridge and
-offline tools alike. Entity paths:
+offline tools alike. Everything is on the robot's ``sim_time`` timeline.
+Entity paths:
 
 - ``world/map``: elevation map as coloured points (unknown cells omitted)
 - ``world/plan/footsteps``, ``world/plan/swing``: planned soles and swing paths
 - ``world/planner/tree``: RRT tree edges between stance midpoints
+- ``world/<robot name>``: the robot's URDF model (Rerun's loader, static);
+  ``world/robot/joints``: its torso pose and joint transforms each state
 - ``world/robot/com``, ``world/robot/zmp``, ``world/robot/feet``: gait state
+- ``world/robot/skeleton``: joint-to-joint lines (hidden in the default layout)
 - ``world/camera``: depth camera pose, pinhole and depth image
 - ``plots/...``: time series (CoM/ZMP per axis, torso tilt, tick time)
 - ``log``: text events (goal, plan, ack, status, falls)
@@ -24,6 +28,8 @@ import numpy as np
 import rerun as rr
 
 from protocol.mapfile import GridMap
+from runtime.viz.blueprint import SIM_TIMELINE, default_blueprint
+from runtime.viz.robot_model import RobotModel
 
 SOLE_SIZE = (0.15, 0.075)  # [m] NAO sole length, width (reference A5)
 SOLE_THICKNESS = 0.005  # [m] drawn thickness of a footprint box
@@ -49,26 +55,35 @@ def _yaw_quaternions(yaw: np.ndarray) -> np.ndarray:
 
 
 class RerunLog:
-    """A Rerun recording stream with the project's entity layout."""
+    """A Rerun recording stream with the project's entity layout and default blueprint."""
 
     def __init__(self, application_id: str = "stairs", *, path: str | Path | None = None,
-                 grpc_url: str | None = None) -> None:
+                 grpc_url: str | None = None, robot: RobotModel | None = None) -> None:
         self.stream = rr.RecordingStream(application_id)
+        self.robot = robot
+        self._sim_time = 0.0  # [s]
+        sinks: list[rr.FileSink | rr.GrpcSink] = []
         if path is not None:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
-            self.stream.save(str(path))
-        elif grpc_url is not None:
-            self.stream.connect_grpc(grpc_url)
+            sinks.append(rr.FileSink(str(path)))
+        if grpc_url is not None:
+            sinks.append(rr.GrpcSink(grpc_url))
+        if sinks:
+            self.stream.set_sinks(*sinks)
+        self.stream.send_blueprint(default_blueprint(robot.entity_path if robot else None))
         self.stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         for name, color in (("plots/com/x", (230, 60, 60)), ("plots/zmp/x", (250, 160, 160)),
                             ("plots/com/y", (60, 180, 60)), ("plots/zmp/y", (160, 230, 160)),
                             ("plots/com/z", (60, 60, 230)), ("plots/zmp/z", (160, 160, 250))):
             self.stream.log(name, rr.SeriesLines(colors=[color], names=[name.split("/", 1)[1]]),
                             static=True)
+        if robot is not None:
+            robot.tree.log_urdf_to_recording(self.stream)
 
     def set_time(self, sim_time_s: float) -> None:
         """Set the ``sim_time`` timeline for what is logged next."""
-        self.stream.set_time("sim_time", duration=float(sim_time_s))
+        self._sim_time = float(sim_time_s)
+        self.stream.set_time(SIM_TIMELINE, duration=self._sim_time)
 
     def log_map(self, grid: GridMap, max_points: int = 200_000) -> None:
         """Log known cells of an elevation map as coloured points."""
@@ -121,6 +136,30 @@ class RerunLog:
         for axis, i in (("x", 0), ("y", 1), ("z", 2)):
             self.stream.log(f"plots/com/{axis}", rr.Scalars([com[i]]))
             self.stream.log(f"plots/zmp/{axis}", rr.Scalars([zmp[i]]))
+
+    def log_robot(self, base_position: np.ndarray, base_quaternion_xyzw: np.ndarray,
+                  joint_names: list[str], joint_positions: np.ndarray) -> None:
+        """Pose the URDF model: torso in the world [m], joint angles [rad] by name.
+
+        One row per frame (the torso in the world, then each movable joint's
+        child link in its parent), all on one entity at the present time, the
+        way a ROS ``/tf`` topic carries them: one call instead of 25 logs.
+        """
+        robot = self.robot
+        if robot is None:
+            return
+        joints = robot.joints
+        translation, quaternion = joints.transforms(joints.values(joint_names, joint_positions))
+        translation = np.vstack([np.asarray(base_position, dtype=np.float64)[None], translation])
+        quaternion = np.vstack([np.asarray(base_quaternion_xyzw, dtype=np.float64)[None],
+                                quaternion])
+        parents = ["tf#/world", *joints.parent_frames]
+        children = [robot.root_frame, *joints.child_frames]
+        self.stream.send_columns(
+            "world/robot/joints",
+            indexes=[rr.TimeColumn(SIM_TIMELINE, duration=np.full(len(parents), self._sim_time))],
+            columns=rr.Transform3D.columns(translation=translation, quaternion=quaternion,
+                                           parent_frame=parents, child_frame=children))
 
     def log_skeleton(self, segments: np.ndarray) -> None:
         """Log the robot's stick figure (segments [n, 2, 3], see viz.skeleton)."""
