@@ -29,7 +29,7 @@ from typing import Any
 import msgpack
 
 from protocol.errors import ProtocolError, VersionError
-from protocol.fields import UINT64_MAX, Int, Str, struct_from_wire, struct_to_wire
+from protocol.fields import UINT32_MAX, UINT64_MAX, Int, Str, struct_from_wire, struct_to_wire
 from protocol.messages import MAX_ID_LEN, MESSAGE_TYPES, Message
 
 if getattr(msgpack.Packer, "__module__", "") != "msgpack._cmsgpack":  # pragma: no cover
@@ -47,12 +47,13 @@ PROTOCOL_VERSION = f"{PROTOCOL_MAJOR}.{PROTOCOL_MINOR}"
 MAX_MESSAGE_BYTES = 96 * 1024 * 1024  # [bytes] cap on one encoded message
 MAX_STR_BYTES = 64 * 1024  # [bytes] cap on any one msgpack string
 MAX_CONTAINER_LEN = 1 << 20  # [items] cap on any one msgpack array or map
+MAX_NESTING = 32  # [levels] containers inside containers; the envelope map is level 1
 LARGE_ARRAY_BYTES = 16 * 1024  # [bytes] arrays from this size are copied once, not twice
 
 _SEQ = Int(ge=0, le=UINT64_MAX)
 _STAMP = Int(ge=0, le=2**63 - 1)
 _SENDER = Str(max_len=MAX_ID_LEN, non_empty=True)
-_MINOR = Int(ge=0, le=2**32)
+_MINOR = Int(ge=0, le=UINT32_MAX)
 
 DEFAULT_SENDER = f"pid{os.getpid()}"  # used when encode() is given no sender
 _sequence = itertools.count()
@@ -229,11 +230,14 @@ def _unpack(data: Any) -> Any:
     if size == 0:
         raise ProtocolError("empty message", field="payload")
     try:
-        return _cmsgpack.unpackb(
+        raw = _cmsgpack.unpackb(
             data, raw=False, use_list=True, strict_map_key=True,
+            object_pairs_hook=_map_of_pairs,
             max_str_len=min(size, MAX_STR_BYTES), max_bin_len=size,
             max_array_len=min(size, MAX_CONTAINER_LEN), max_map_len=min(size, MAX_CONTAINER_LEN),
             max_ext_len=0)
+    except ProtocolError:  # from _map_of_pairs
+        raise
     except RecursionError:
         raise ProtocolError("nested too deeply", field="payload") from None
     except MemoryError:
@@ -241,6 +245,41 @@ def _unpack(data: Any) -> Any:
     except Exception as exc:  # msgpack's FormatError, ExtraData, StackError, ValueError, ...
         text = f"not valid msgpack ({type(exc).__name__}: {exc})"[:200]
         raise ProtocolError(text, field="payload") from None
+    _check_nesting(raw)
+    return raw
+
+
+def _map_of_pairs(pairs: list[tuple[Any, Any]]) -> dict[str, Any]:
+    """A msgpack map as a dict: keys are str (not bin) and none appears twice."""
+    out = dict(pairs)
+    if len(out) != len(pairs):
+        seen: set[Any] = set()
+        for key, _ in pairs:
+            if key in seen:
+                raise ProtocolError(f"map key {str(key)[:40]!r} appears twice", field="payload")
+            seen.add(key)
+    for key in out:
+        if type(key) is not str:
+            raise ProtocolError(f"map keys must be str, got {type(key).__name__}",
+                                field="payload")
+    return out
+
+
+def _check_nesting(raw: Any) -> None:
+    """Refuse containers nested deeper than MAX_NESTING (the root is level 1).
+
+    The C unpacker itself stops at 1024 levels; the limit here is the contract's
+    (SPEC 4), low enough for any decoder to recurse safely.
+    """
+    stack = [(raw, 1)] if type(raw) in (dict, list) else []
+    while stack:
+        node, level = stack.pop()
+        if level > MAX_NESTING:
+            raise ProtocolError(f"containers nested deeper than {MAX_NESTING} levels",
+                                field="payload")
+        for child in (node.values() if type(node) is dict else node):
+            if type(child) in (dict, list):
+                stack.append((child, level + 1))
 
 
 def _decode(data: Any) -> tuple[Envelope, Message]:

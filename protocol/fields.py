@@ -37,6 +37,7 @@ WIRE_DTYPES: dict[str, np.dtype[Any]] = {
 INT64_MIN = -(2**63)
 INT64_MAX = 2**63 - 1
 UINT64_MAX = 2**64 - 1
+UINT32_MAX = 2**32 - 1
 
 MAX_STR_LEN = 256  # [characters] default cap of a string field
 
@@ -146,7 +147,12 @@ class Bool(Kind):
 
 
 class Str(Kind):
-    """A UTF-8 string of at most ``max_len`` characters, optionally non-empty or a key chunk."""
+    """A UTF-8 string of at most ``max_len`` code points, optionally non-empty or a key chunk.
+
+    Lengths count Unicode code points (Python's ``len``): not bytes, not UTF-16
+    units, not grapheme clusters ("é" written as one code point is 1, as "e" plus
+    a combining accent 2).
+    """
 
     def __init__(self, *, max_len: int = MAX_STR_LEN, non_empty: bool = False,
                  key_chunk: bool = False) -> None:
@@ -156,7 +162,7 @@ class Str(Kind):
         if not isinstance(value, str):
             raise ProtocolError(f"must be a string, got {_type_name(value)}", field=where)
         if len(value) > self.max_len:
-            raise ProtocolError(f"longer than {self.max_len} characters ({len(value)})",
+            raise ProtocolError(f"longer than {self.max_len} code points ({len(value)})",
                                 field=where)
         if self.non_empty and not value:
             raise ProtocolError("must not be empty", field=where)
@@ -171,7 +177,7 @@ class Str(Kind):
         """One-line wire description."""
         extra = ", non-empty" if self.non_empty else ""
         extra += ", [A-Za-z0-9_.-]" if self.key_chunk else ""
-        return f"str (<= {self.max_len} chars{extra})"
+        return f"str (<= {self.max_len} code points{extra})"
 
 
 _KEY_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-")

@@ -37,6 +37,42 @@ TOPICS: dict[str, str] = {
 }
 
 
+
+@dataclass(frozen=True)
+class TopicQos:
+    """How a topic's publisher sends (SPEC 2.2): Zenoh priority, congestion control, express.
+
+    Attributes:
+        priority: Zenoh priority name (``real_time`` .. ``background``, ``data`` the default).
+        congestion: ``drop`` (a full queue drops the message: never blocks a control
+            loop) or ``block`` (the publisher waits: for rare messages that must arrive).
+        express: Sent at once, not batched with others.
+    """
+
+    priority: str
+    congestion: str
+    express: bool
+
+
+# Every publication is reliable (Zenoh's reliable channel, over TCP links). Control traffic
+# first; what is rare and must arrive blocks on a full queue, at a priority of its own (a
+# blocking message stalls only its own priority's queue); bulk data last.
+TOPIC_QOS: dict[str, TopicQos] = {
+    "joint_command": TopicQos("real_time", "drop", True),
+    "robot_state": TopicQos("real_time", "drop", True),
+    "plan": TopicQos("interactive_high", "block", False),
+    "cancel": TopicQos("interactive_high", "block", False),
+    "plan_ack": TopicQos("interactive_low", "drop", False),
+    "execution_status": TopicQos("interactive_low", "drop", False),
+    "heartbeat": TopicQos("data_high", "drop", False),
+    "gait_state": TopicQos("data", "drop", False),
+    "depth": TopicQos("data_low", "drop", True),
+    "map": TopicQos("data_low", "drop", False),
+    "planner_tree": TopicQos("data_low", "drop", False),
+}
+DEFAULT_QOS = TopicQos("data", "drop", False)  # a key outside TOPIC_QOS (tests, tools)
+
+
 def _chunk(value: str, what: str) -> str:
     if not isinstance(value, str) or not is_key_chunk(value):
         raise ProtocolError(f"must be a non-empty [A-Za-z0-9_.-] word, got {value!r}",

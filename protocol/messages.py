@@ -23,6 +23,7 @@ import numpy.typing as npt
 
 from protocol.errors import ProtocolError
 from protocol.fields import (
+    UINT32_MAX,
     UINT64_MAX,
     Array,
     Bool,
@@ -43,8 +44,8 @@ F64 = npt.NDArray[np.float64]
 F32 = npt.NDArray[np.float32]
 
 # Size limits [elements unless stated] (SPEC.md, "Limits").
-MAX_ID_LEN = 64  # [characters] plan ids, goal ids, sender ids
-MAX_TEXT_LEN = 1024  # [characters] reasons, details
+MAX_ID_LEN = 64  # [code points] plan ids, goal ids, sender ids
+MAX_TEXT_LEN = 1024  # [code points] reasons, details
 MAX_JOINTS = 64
 MAX_FOOTSTEPS = 1024
 MAX_SWING_SAMPLES = 1024
@@ -150,10 +151,13 @@ def _check_quaternion(q: np.ndarray, where: str) -> None:
 
 
 def _check_same_length(where: str, **arrays: Any) -> None:
-    lengths = {name: len(value) for name, value in arrays.items() if value is not None}
-    if len(set(lengths.values())) > 1:
-        shown = ", ".join(f"{name}={n}" for name, n in lengths.items())
-        raise ProtocolError(f"lengths differ ({shown})", field=where)
+    """Every present value as long as the first; the error names the first one that is not."""
+    items = [(name, len(value)) for name, value in arrays.items() if value is not None]
+    reference, length = items[0]
+    for name, n in items[1:]:
+        if n != length:
+            raise ProtocolError(f"has {n} entries, {reference} has {length}",
+                                field=f"{where}.{name}")
 
 
 # --- nested structures -------------------------------------------------------------------
@@ -267,8 +271,8 @@ class GoalReply(Message):
     reason: str = wire(TEXT, default="")
     plan_id: str = wire(ID, default="")
     steps: int = wire(Int(ge=0, le=MAX_FOOTSTEPS), default=0)
-    tree_size: int = wire(Int(ge=0, le=2**32), default=0)
-    iterations: int = wire(Int(ge=0, le=2**32), default=0)
+    tree_size: int = wire(Int(ge=0, le=UINT32_MAX), default=0)
+    iterations: int = wire(Int(ge=0, le=UINT32_MAX), default=0)
     planning_time_ms: float = wire(Float(ge=0.0), default=0.0)
 
 
@@ -277,7 +281,8 @@ class GoalReply(Message):
 class FootstepPlan(Message):
     """A footstep plan for the gait (thesis Ch. 3 output, Ch. 4 input).
 
-    Rule: ``t_s`` equals ``t_ss + t_ds`` within 1e-6 s. Each footstep moves the
+    Rule: ``t_s`` equals ``t_ss + t_ds`` within 1e-6 s (the error names ``t_s``).
+    Each footstep moves the
     named foot from its previous pose (the start stance for the first move of
     each foot); sides need not alternate.
 
@@ -387,8 +392,8 @@ class DepthFrame(Message):
     A pixel (u, v) with depth d [m] is at ((u - cx) d / fx, (v - cy) d / fy, d)
     in it (u, v: column, row; pixel centres at integers).
 
-    Rules: ``depth`` has shape [height, width]; ``camera_orientation`` is a unit
-    quaternion.
+    Rules: ``depth`` has shape [height, width] (the error names ``depth``);
+    ``camera_orientation`` is a unit quaternion.
 
     Attributes:
         width: Image width [px], 1 to 2048.
@@ -437,9 +442,10 @@ class DepthFrame(Message):
 class RobotState(Message):
     """What the robot's drivers report each tick (100 Hz).
 
-    Rules: ``joint_names`` are unique; ``joint_positions`` and
-    ``joint_velocities`` have one entry per name; orientations are unit
-    quaternions.
+    Rules, checked in this order: ``joint_positions`` and ``joint_velocities``
+    have one entry per name (the error names the vector that differs from
+    ``joint_names``); ``joint_names`` are unique (names ``joint_names``);
+    orientations are unit quaternions (names the orientation).
 
     Attributes:
         tick: Robot tick counter (the simulator's step in lockstep).
@@ -489,8 +495,16 @@ class RobotState(Message):
 class JointCommand(Message):
     """Joint position targets from the gait (100 Hz).
 
-    Rules: ``joint_names`` are unique; ``positions`` (and ``velocities`` when
-    present) have one entry per name.
+    Rules, checked in this order: ``positions`` (and ``velocities`` when present)
+    have one entry per name (the error names the vector that differs from
+    ``joint_names``); ``joint_names`` are unique (names ``joint_names``).
+
+    A command may name any subset of the robot's joints: the named joints take
+    the new targets, every other joint keeps its last commanded target (before
+    the first command, the receiver's own: the simulator's stand posture, a
+    real robot's measured position). A receiver ignores, and counts, a name
+    it does not know (the rest of the command still applies). NAO's
+    ``RHipYawPitch`` has no motor of its own: it follows ``LHipYawPitch``.
 
     Attributes:
         tick: Gait tick this command belongs to (the simulator steps once per
@@ -518,9 +532,10 @@ class JointCommand(Message):
 class ElevationMap(Message):
     """An elevation map: the same fields as the DESIGN 4.1 ``.npz`` file.
 
-    Rules: ``elevation`` has at least one cell; ``variance``, ``min`` and
-    ``max``, when present, have its shape; ``variance`` is not negative.
-    NaN marks an unknown cell; infinity is refused.
+    Rules, checked in this order: ``elevation`` has at least one cell;
+    ``variance``, ``min`` and ``max``, when present, have its shape (the error
+    names the layer); ``variance`` is not negative. NaN marks an unknown cell;
+    infinity is refused.
 
     Attributes:
         elevation: Heights [ny, nx] [m], float32, NaN = unknown.
@@ -593,9 +608,10 @@ class PlannerTree(Message):
 
     Vertex i is a double-support stance; ``parents[i]`` is its parent's index.
 
-    Rules: ``midpoints``, ``left_feet``, ``right_feet`` and ``parents`` have
-    the same N; ``parents[0] = -1`` (the root) and ``0 <= parents[i] < i``
-    otherwise; ``path`` indices are in [0, N).
+    Rules, checked in this order: ``left_feet``, ``right_feet`` and ``parents``
+    have the N of ``midpoints`` (the error names the first that differs);
+    ``parents[0] = -1`` (the root) and ``0 <= parents[i] < i`` otherwise (names
+    ``parents``); ``path`` indices are in [0, N) (names ``path``).
 
     Attributes:
         plan_id: The plan this tree produced ("" if planning failed).

@@ -22,6 +22,7 @@ from collections.abc import Callable
 from typing import Any, Generic, TypeVar
 
 from protocol import Envelope, Keys, Message, ProtocolError, decode_envelope, encode
+from protocol.keys import DEFAULT_QOS, TOPIC_QOS, TopicQos
 
 M = TypeVar("M", bound=Message)
 
@@ -56,18 +57,21 @@ class ShmPool:
 class TypedPublisher(Generic[M]):
     """A Zenoh publisher of one message type with its own sequence numbers."""
 
-    def __init__(self, bus: Bus, key: str, message_type: type[M], express: bool,
+    def __init__(self, bus: Bus, key: str, message_type: type[M], qos: TopicQos,
                  shm: ShmPool | None = None) -> None:
         import zenoh
 
         self.key = key
         self.message_type = message_type
+        self.qos = qos
         self._bus = bus
-        self._seq = 0
+        self._seq = 0  # SPEC 3.4: one counter per (sender, key), from 0
         self._lock = threading.Lock()
         self._shm = shm
         self._publisher = bus.session.declare_publisher(
-            key, express=express, congestion_control=zenoh.CongestionControl.DROP)
+            key, express=qos.express, priority=getattr(zenoh.Priority, qos.priority.upper()),
+            congestion_control=getattr(zenoh.CongestionControl, qos.congestion.upper()),
+            reliability=zenoh.Reliability.RELIABLE)
 
     def put(self, message: M) -> int:
         """Encode and publish ``message``; return its sequence number."""
@@ -141,13 +145,20 @@ class Bus:
         self.counters: Counter[str] = Counter()
         self._declared: list[Any] = []
 
-    def publisher(self, key: str, message_type: type[M], *, express: bool = False,
-                  shm_bytes: int = 0) -> TypedPublisher[M]:
-        """Declare a publisher of ``message_type`` on ``key``.
+    def qos_of(self, key: str) -> TopicQos:
+        """The contract's QoS of ``key`` (``protocol.keys.TOPIC_QOS``; others: the default)."""
+        try:
+            return TOPIC_QOS.get(self.keys.topic_of(key), DEFAULT_QOS)
+        except ProtocolError:  # not a key of this robot (a test's, a tool's)
+            return DEFAULT_QOS
 
-        ``shm_bytes`` > 0 puts its messages through a shared-memory pool of that
-        size [bytes] (see :class:`ShmPool`); without shared memory in this zenoh
-        they go as bytes, logged once.
+    def publisher(self, key: str, message_type: type[M], *, express: bool | None = None,
+                  shm_bytes: int = 0) -> TypedPublisher[M]:
+        """Declare a publisher of ``message_type`` on ``key`` with the key's QoS (SPEC 2.2).
+
+        ``express`` given overrides the key's. ``shm_bytes`` > 0 puts its messages
+        through a shared-memory pool of that size [bytes] (see :class:`ShmPool`);
+        without shared memory in this zenoh they go as bytes, logged once.
         """
         shm = None
         if shm_bytes > 0:
@@ -155,7 +166,10 @@ class Bus:
                 shm = ShmPool(shm_bytes)
             except Exception as exc:  # ModuleNotFoundError (zenoh without SHM), ZError
                 self.log.warning("no shared memory for %s (%s): sent as bytes", key, exc)
-        publisher = TypedPublisher(self, key, message_type, express, shm)
+        qos = self.qos_of(key)
+        if express is not None and express != qos.express:
+            qos = TopicQos(qos.priority, qos.congestion, express)
+        publisher = TypedPublisher(self, key, message_type, qos, shm)
         self._declared.append(publisher)
         return publisher
 

@@ -19,8 +19,9 @@ from typing import Any
 import msgpack
 import numpy as np
 
-from protocol.codec import encode
+from protocol.codec import MAX_NESTING, encode
 from protocol.messages import (
+    MAX_JOINTS,
     Cancel,
     DepthFrame,
     ElevationMap,
@@ -132,6 +133,9 @@ def examples() -> dict[str, tuple[Message, dict[str, Any]]]:
         "cancel": (Cancel(plan_id="plan-1", reason="user"), "client"),
         "heartbeat": (Heartbeat(sender="gait", state="ready", uptime_s=12.5,
                                 counters={"ticks": 1250, "overruns": 0}), "gait"),
+        # at a limit: 64 code points of two-byte characters (128 bytes) is a valid id
+        "limit_goal_id_64_code_points": (Goal(goal_id="\u00e9" * 64, x=0.5, y=0.25),
+                                         "client"),
     }
     return {name: (message, {"seq": i, "stamp_ns": BASE_STAMP_NS + i, "sender": sender})
             for i, (name, (message, sender)) in enumerate(messages.items())}
@@ -150,7 +154,33 @@ def compat_examples() -> dict[str, tuple[bytes, str]]:
     raw["trace"] = "abc"  # unknown envelope key
     raw["body"]["priority"] = 3  # unknown body field
     raw["body"]["hint"] = {"via": [0.5, 0.0]}
-    return {"compat_newer_minor_goal": (msgpack.packb(raw), "goal")}
+    out = {"compat_newer_minor_goal": (msgpack.packb(raw), "goal")}
+    raw = _raw("goal")
+    raw["version"] = [1, 1]  # a newer minor's unknown field, nested to the limit
+    raw["body"]["deep"] = _nested(MAX_NESTING - 2)  # envelope 1, body 2, 30 more: level 32
+    out["compat_limit_nesting_32_levels"] = (msgpack.packb(raw), "goal")
+    return out
+
+
+def _nested(levels: int) -> Any:
+    """``levels`` arrays, one inside the other, around a 0."""
+    value: Any = 0
+    for _ in range(levels):
+        value = [value]
+    return value
+
+
+def _pack_map(pairs: list[tuple[Any, bytes]]) -> bytes:
+    """A msgpack map from (key, already packed value) pairs, duplicates kept as given."""
+    packer = msgpack.Packer(use_bin_type=True)
+    return packer.pack_map_header(len(pairs)) + b"".join(
+        packer.pack(key) + value for key, value in pairs)
+
+
+def _with_body(raw: dict[str, Any], body: bytes) -> bytes:
+    """The envelope of ``raw`` with its body replaced by the packed ``body``."""
+    return _pack_map([(key, body if key == "body" else msgpack.packb(value))
+                      for key, value in raw.items()])
 
 
 def refused_examples() -> dict[str, tuple[bytes, str, str]]:
@@ -191,4 +221,101 @@ def refused_examples() -> dict[str, tuple[bytes, str, str]]:
     del raw["body"]["positions"]
     out["refused_missing_field"] = (msgpack.packb(raw), "ProtocolError",
                                     "JointCommand.positions")
+
+    raw = _raw("cancel")
+    del raw["stamp_ns"]
+    out["refused_missing_envelope_field"] = (msgpack.packb(raw), "ProtocolError", "stamp_ns")
+
+    # cross-field rules: the error names the dependent field (SPEC 4)
+    raw = _raw("footstep_plan")
+    raw["body"]["t_s"] = 0.5
+    out["refused_rule_t_s"] = (msgpack.packb(raw), "ProtocolError", "FootstepPlan.t_s")
+
+    raw = _raw("joint_command")
+    raw["body"]["positions"] = _array_raw(np.zeros(len(JOINTS) - 1))
+    out["refused_rule_positions_length"] = (msgpack.packb(raw), "ProtocolError",
+                                            "JointCommand.positions")
+
+    raw = _raw("joint_command_with_velocities")
+    raw["body"]["velocities"] = _array_raw(np.zeros(3))
+    out["refused_rule_velocities_length"] = (msgpack.packb(raw), "ProtocolError",
+                                             "JointCommand.velocities")
+
+    raw = _raw("robot_state")
+    raw["body"]["joint_names"][1] = raw["body"]["joint_names"][0]
+    out["refused_rule_duplicate_joint_names"] = (msgpack.packb(raw), "ProtocolError",
+                                                 "RobotState.joint_names")
+
+    raw = _raw("depth_frame")
+    raw["body"]["camera_orientation"] = _array_raw(np.array([0.0, 0.0, 0.0, 2.0]))
+    out["refused_rule_quaternion_norm"] = (msgpack.packb(raw), "ProtocolError",
+                                           "DepthFrame.camera_orientation")
+
+    raw = _raw("planner_tree")
+    raw["body"]["parents"] = _array_raw(np.array([-1, 0, 2], dtype=np.int32))
+    out["refused_rule_tree_parents"] = (msgpack.packb(raw), "ProtocolError",
+                                        "PlannerTree.parents")
+
+    raw = _raw("elevation_map_layers")
+    raw["body"]["variance"] = _array_raw(np.zeros((3, 3), dtype=np.float32))
+    out["refused_rule_layer_shape"] = (msgpack.packb(raw), "ProtocolError",
+                                       "ElevationMap.variance")
+
+    # limits
+    raw = _raw("goal_reply")
+    raw["body"]["tree_size"] = 2**32  # uint32 ends at 2^32 - 1
+    out["refused_limit_uint32"] = (msgpack.packb(raw), "ProtocolError", "GoalReply.tree_size")
+
+    raw = _raw("goal")
+    raw["version"] = [1, 2**32]
+    out["refused_limit_minor_uint32"] = (msgpack.packb(raw), "ProtocolError", "version")
+
+    raw = _raw("goal")
+    raw["seq"] = -1
+    out["refused_limit_seq_negative"] = (msgpack.packb(raw), "ProtocolError", "seq")
+
+    raw = _raw("goal")
+    raw["body"]["goal_id"] = "\u00e9" * 65
+    out["refused_limit_id_65_code_points"] = (msgpack.packb(raw), "ProtocolError",
+                                              "Goal.goal_id")
+
+    raw = _raw("joint_command")
+    names = [f"J{i}" for i in range(MAX_JOINTS + 1)]
+    raw["body"]["joint_names"] = names
+    raw["body"]["positions"] = _array_raw(np.zeros(len(names)))
+    out["refused_limit_joints"] = (msgpack.packb(raw), "ProtocolError",
+                                   "JointCommand.joint_names")
+
+    raw = _raw("goal")
+    raw["body"]["deep"] = _nested(MAX_NESTING - 1)  # level 33
+    out["refused_limit_nesting_33_levels"] = (msgpack.packb(raw), "ProtocolError", "payload")
+
+    # malformed payloads
+    message, envelope = examples()["goal"]
+    goal = encode(message, **envelope)
+    out["refused_malformed_empty"] = (b"", "ProtocolError", "payload")
+    out["refused_malformed_truncated"] = (goal[:-3], "ProtocolError", "payload")
+    out["refused_malformed_trailing_bytes"] = (goal + b"\xc0", "ProtocolError", "payload")
+    sender = msgpack.packb("client")
+    assert goal.count(sender) == 1
+    out["refused_malformed_bad_utf8"] = (goal.replace(sender, sender[:-1] + b"\xff"),
+                                         "ProtocolError", "payload")
+    raw = _raw("goal")
+    pairs = [(key, msgpack.packb(value)) for key, value in raw["body"].items()]
+    out["refused_malformed_duplicate_key"] = (
+        _with_body(raw, _pack_map([*pairs, ("x", msgpack.packb(5.0))])), "ProtocolError",
+        "payload")
+    out["refused_malformed_bin_key"] = (
+        _with_body(raw, _pack_map([*pairs, (b"x", msgpack.packb(5.0))])), "ProtocolError",
+        "payload")
+    out["refused_malformed_ext"] = (
+        _with_body(raw, _pack_map([*pairs, ("when", msgpack.packb(msgpack.ExtType(1, b"t")))])),
+        "ProtocolError", "payload")
+    out["refused_malformed_not_a_map"] = (msgpack.packb([1, 0]), "ProtocolError", "envelope")
     return out
+
+
+def _array_raw(array: np.ndarray) -> list[Any]:
+    """A numeric array in its wire form (SPEC 3.2), without the message's checks."""
+    little = array.astype(array.dtype.newbyteorder("<"))
+    return [str(array.dtype), list(array.shape), little.tobytes()]
