@@ -143,26 +143,31 @@ class GoalProgress:
         self.clock = clock
         self.started = clock()
         self._shown = ""  # the last plain line printed
+        self._last_index = -1  # the last step seen in progress
         self._drawn = 0  # characters of the bar on screen
 
-    @staticmethod
-    def completed_steps(status: ExecutionStatus) -> int:
+    def _index(self, status: ExecutionStatus) -> int:
+        """The step in progress; a plan that ended early reports -1: the last one seen."""
+        if status.state in TERMINAL_STATES and status.state != ExecutionState.DONE \
+                and status.step_index < 0:
+            return self._last_index
+        return status.step_index
+
+    def completed_steps(self, status: ExecutionStatus) -> int:
         """Footsteps finished: all once done, the ones before the step in progress otherwise."""
         if status.state == ExecutionState.DONE:
             return status.steps_total
-        return max(0, min(status.step_index, status.steps_total))
+        return max(0, min(self._index(status), status.steps_total))
 
-    @staticmethod
-    def step_label(status: ExecutionStatus) -> str:
-        """``step k/n``: the step being made (1-based), n once done, 0 before the first."""
+    def step_label(self, status: ExecutionStatus) -> str:
+        """``step k/n``: the step being made (1-based; where it ended), n once done, 0 before."""
+        index = self._index(status)
         if status.state == ExecutionState.DONE:
             k = status.steps_total
-        elif status.step_index < 0:
+        elif index < 0:
             k = 0
-        elif status.state in TERMINAL_STATES:
-            k = min(status.step_index, status.steps_total)  # the last one completed
         else:
-            k = min(status.step_index + 1, status.steps_total)
+            k = min(index + 1, status.steps_total)
         return f"step {k}/{status.steps_total}"
 
     def line(self, status: ExecutionStatus) -> str:
@@ -181,6 +186,8 @@ class GoalProgress:
 
     def update(self, status: ExecutionStatus) -> None:
         """Show ``status``: redraw the bar, or print a line when it says something new."""
+        if status.state == ExecutionState.EXECUTING and status.step_index >= 0:
+            self._last_index = status.step_index
         if self.tty:
             text = self.bar(status, self.clock() - self.started)
             self.stream.write("\r" + text + " " * max(0, self._drawn - len(text)))

@@ -113,3 +113,16 @@ def test_status_prints_every_counter_with_the_key_ones_first():
     assert body[:4] == ["frames_fused=290", "plans=2", "overruns=0", "rejected_messages=1"]
     assert set(body[4:]) == {"received.DepthFrame=300", "sent.Heartbeat=12"}
     assert all(len(line) <= 50 for line in lines)
+
+
+def test_a_walk_that_ends_early_says_at_which_step():
+    out = io.StringIO()
+    progress = GoalProgress(out, tty=False)
+    for index in (-1, 0, 1, 2):
+        progress.update(ExecutionStatus(plan_id="p", state=ExecutionState.EXECUTING,
+                                        step_index=index, steps_total=8))
+    fallen = ExecutionStatus(plan_id="p", state=ExecutionState.FALLEN, step_index=-1,
+                             steps_total=8, detail="the robot reports a fall")
+    progress.update(fallen)
+    assert out.getvalue().splitlines()[-1] == "  fallen: step 3/8 (the robot reports a fall)"
+    assert progress.completed_steps(fallen) == 2
