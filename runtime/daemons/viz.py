@@ -61,6 +61,9 @@ class VizConfig:
     web_port: int = param(9090, ge=1, le=65535, doc="HTTP port of the served web viewer")
     depth_rate_hz: float = param(5.0, unit="Hz", gt=0.0, doc="depth images logged at most")
     state_rate_hz: float = param(50.0, unit="Hz", gt=0.0, doc="robot/gait states logged at most")
+    skeleton_rate_hz: float = param(
+        2.0, unit="Hz", ge=0.0,
+        doc="joint-to-joint lines (hidden in the default layout; 1.7 ms each), 0 = none")
     urdf: str = param(str(ROBOT_URDF), doc="robot model drawn from RobotState ('' = none)")
 
 
@@ -81,7 +84,7 @@ class VizBridge(BusDaemon):
         self._lock = threading.Lock()  # RerunLog is used from several zenoh threads
         self._sim_time = 0.0  # [s] from the robot's tick counter
         self.robot = RobotModel(config.urdf) if config.urdf else None
-        self.skeleton = Skeleton(config.urdf) if config.urdf else None
+        self.skeleton = Skeleton(config.urdf) if config.urdf and config.skeleton_rate_hz else None
         self._last_logged: dict[str, float] = {}
 
     def setup_bus(self) -> None:
@@ -136,7 +139,7 @@ class VizBridge(BusDaemon):
             rr_log.log_scalar("robot/imu_tilt_deg", tilt_deg(message.imu_orientation))
             rr_log.log_robot(message.base_position, message.base_orientation,
                              message.joint_names, message.joint_positions)
-            if self.skeleton is not None:
+            if self.skeleton is not None and self._due("skeleton", self.config.skeleton_rate_hz):
                 rr_log.log_skeleton(self.skeleton.segments(
                     message.base_position, message.base_orientation, message.joint_names,
                     message.joint_positions))
