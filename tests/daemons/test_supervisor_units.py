@@ -50,6 +50,10 @@ def test_the_shipped_target_starts_four_daemons_as_their_unit_files_say():
         # No drop-in: $STAIRS_ARGS is unset and adds no argument.
         assert expand_variables(list(unit.exec_words), dict(unit.environment))[-1] == config
     assert target.wants == tuple(s.name for s in services)
+    # The simulator stops its render worker itself: SIGTERM to it alone.
+    assert {u.short_name: u.kill_mode for u in services} == {
+        "planner": "control-group", "gait": "control-group", "sim": "mixed",
+        "viz": "control-group"}
 
 
 def test_words_quotes_escapes_and_variables_follow_systemd():
