@@ -194,6 +194,12 @@ class Supervisor:
 
     def _write_state(self, final: bool = False) -> None:
         self._dirty = False
+        try:
+            self._dump_state(final)
+        except OSError as exc:  # a full disk must not take the daemons down with it
+            log.error("cannot write %s: %s", self.state.state_file, exc)
+
+    def _dump_state(self, final: bool) -> None:
         write_json_atomic(self.state.state_file, {
             "supervisor": {"pid": os.getpid(), "target": self.target.name,
                            "started": self.started_wall, "stopping": self._stopping,

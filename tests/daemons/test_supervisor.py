@@ -212,3 +212,29 @@ def test_bad_units_and_names_are_one_line_errors_and_start_nothing(tmp_path):
     assert logs.returncode == 2 and "units: planner, gait, sim, viz" in logs.stderr
     assert len(logs.stderr.strip().splitlines()) == 1
     assert not os.path.exists(state)
+
+
+def test_malformed_notifications_are_dropped_and_the_supervisor_goes_on(supervised):
+    units, state = supervised
+    noisy = """\
+        import os, socket, time
+        address = "\\0" + os.environ["NOTIFY_SOCKET"][1:]
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        for junk in (b"\\xff\\xfe\\x00garbage", b"no equals sign", b"READY=0",
+                     b"WATCHDOG_USEC=soon\\nEXTEND_TIMEOUT_USEC=-5", b"=x", b"X" * 9000):
+            sock.sendto(junk, address)
+        time.sleep(0.3)
+        sock.sendto(b"STATUS=fine after junk\\nREADY=1", address)
+        time.sleep(30)
+    """
+    write_units(units, "demo.target", {"noisy.service": """\
+        [Service]
+        Type=notify
+        WorkingDirectory=@ROOT@
+        ExecStart=@PY@ @DIR@/noisy.py
+        TimeoutStartSec=10s
+        """}, {"noisy.py": noisy})
+    up = stairs("up", "--units", str(units), "--target", "demo.target", "--state-dir", str(state))
+    assert up.returncode == 0, up.stdout + up.stderr
+    unit = state_of(state)["noisy.service"]
+    assert unit["active"] == "active" and unit["status"] == "fine after junk"
