@@ -162,6 +162,9 @@ def _run_up(args: argparse.Namespace) -> int:
               f"nothing started")
         _print_table(state)
         return 0
+    orphans = _kill_leftovers(read_state(state))
+    if orphans:
+        print(f"killed what a supervisor that died left running: {', '.join(orphans)}")
     state.path.mkdir(parents=True, exist_ok=True)
     state.state_file.unlink(missing_ok=True)
     argv = [sys.executable, "-m", "runtime.supervisor", "--state-dir", str(state.path),
@@ -238,6 +241,10 @@ def _run_ps(args: argparse.Namespace) -> int:
     state = _state(args)
     if not supervisor_running(state):
         print(f"stack is down (no supervisor for {state.path})")
+        orphans = sorted(_leftovers(read_state(state)))
+        if orphans:
+            print(f"but a supervisor that died left {', '.join(orphans)} running: "
+                  f"`stairs down` stops them")
         return EXIT_DOWN
     data = read_state(state)
     if data is None:  # started a moment ago: no state written yet

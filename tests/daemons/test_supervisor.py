@@ -238,3 +238,25 @@ def test_malformed_notifications_are_dropped_and_the_supervisor_goes_on(supervis
     assert up.returncode == 0, up.stdout + up.stderr
     unit = state_of(state)["noisy.service"]
     assert unit["active"] == "active" and unit["status"] == "fine after junk"
+
+
+def test_what_a_killed_supervisor_left_is_shown_and_stopped(supervised):
+    units, state = supervised
+    write_units(units, "demo.target", {"sleeper.service": """\
+        [Service]
+        ExecStart=/bin/sleep 60
+        """}, {})
+    args = ["--units", str(units), "--target", "demo.target", "--state-dir", str(state)]
+    assert stairs("up", *args).returncode == 0
+    sleeper = state_of(state)["sleeper.service"]["pid"]
+    supervisor = int((state / "supervisor.pid").read_text())
+    os.kill(supervisor, 9)  # no chance to stop its units
+    wait_for(lambda: stairs("ps", "--state-dir", str(state)).returncode == 3, 10,
+             "the supervisor to be gone")
+    ps = stairs("ps", "--state-dir", str(state))
+    assert "left sleeper.service running" in ps.stdout, ps.stdout
+    again = stairs("up", *args)
+    assert again.returncode == 0 and "left running: sleeper.service" in again.stdout
+    assert not Path(f"/proc/{sleeper}").exists() or \
+        Path(f"/proc/{sleeper}/stat").read_text().split(") ")[1][0] == "Z"
+    assert state_of(state)["sleeper.service"]["pid"] != sleeper
