@@ -31,6 +31,14 @@ def state_of(state_dir: Path) -> dict[str, dict]:
     return {u["name"]: u for u in json.loads(result.stdout)["units"]}
 
 
+def polled(state_dir: Path) -> dict[str, dict]:
+    """The supervisor's state file as `stairs ps --json` prints it (cheap enough to poll)."""
+    try:
+        return {u["name"]: u for u in json.loads((state_dir / "state.json").read_text())["units"]}
+    except (OSError, ValueError):
+        return {}
+
+
 def wait_for(predicate, timeout: float, what: str):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -89,7 +97,7 @@ def test_a_hung_service_is_killed_by_the_watchdog_and_restarted(supervised):
     assert up.returncode == 0, up.stdout + up.stderr
     assert "hangs.service" in up.stdout and "ready in" in up.stdout
     # READY at t=0, pings until 0.6 s, the watchdog fires at 1.6 s, the restart comes 0.2 s later.
-    unit = wait_for(lambda: (u := state_of(state)["hangs.service"])["restarts"] >= 1
+    unit = wait_for(lambda: (u := polled(state).get("hangs.service", {"restarts": 0}))["restarts"] >= 1
                     and u["active"] == "active" and u, 10, "a restart after the watchdog")
     pids = (units / "pids").read_text().split()
     assert len(pids) >= 2 and unit["pid"] == int(pids[-1])
@@ -120,7 +128,7 @@ def test_no_ready_in_time_and_too_many_restarts_end_failed(supervised):
     up = stairs("up", "--units", str(units), "--target", "demo.target", "--state-dir", str(state))
     assert up.returncode == 1, "a unit that fails makes `stairs up` fail"
     assert "failed" in up.stderr
-    units_now = wait_for(lambda: (s := state_of(state)) and all(
+    units_now = wait_for(lambda: (s := polled(state)) and all(
         u["active"] == "failed" for u in s.values()) and s, 10, "both units to end failed")
     assert units_now["silent.service"]["result"] == "timeout"
     assert units_now["silent.service"]["last_exit"] == "signal=TERM"
@@ -152,7 +160,7 @@ def test_ready_counts_only_from_the_main_process_unless_notify_access_all(superv
                 {"helper.py": helper})
     stairs("up", "--units", str(units), "--target", "demo.target", "--state-dir", str(state),
            "--no-block")
-    final = wait_for(lambda: (s := state_of(state)) and s.get("main.service", {}).get("active")
+    final = wait_for(lambda: (s := polled(state)) and s.get("main.service", {}).get("active")
                      == "failed" and s, 15, "the main-only unit to time out")
     assert final["main.service"]["result"] == "timeout"
     assert final["all.service"]["active"] == "active"

@@ -87,7 +87,8 @@ def test_stairs_up_ps_restart_status_down_on_the_shipped_units(stack_dirs):
     restarted = None
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
-        viz = units_now(state)["viz"]
+        polled = json.loads((state / "state.json").read_text())["units"]
+        viz = next(u for u in polled if u["short_name"] == "viz")
         if viz["restarts"] == 1 and viz["active"] == "active":
             restarted = viz
             break
