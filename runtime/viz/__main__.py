@@ -4,8 +4,12 @@ The viz bridge (``stairs daemon viz``) with its viewer chosen on the command
 line: ``--spawn`` opens Rerun's native viewer in a window, ``--serve`` serves
 the web viewer on http://127.0.0.1:9090 (``--set web_port=N`` to move it),
 ``--connect URL`` streams to a viewer already running (default
-rerun+http://127.0.0.1:9876/proxy). It also writes ``recording`` (from the
-config, ``--recording PATH`` to change, ``''`` for none). Other settings as
+rerun+http://127.0.0.1:9876/proxy).
+
+It runs beside the stack's own bridge (``stairs daemon viz``): it listens on
+a free loopback port instead of the bridge's (and connects to the daemons'
+endpoints of the Zenoh config) and writes no recording unless
+``--recording PATH``. Other settings as
 ``stairs daemon viz``: ``--config FILE``, ``--set key=value``.
 """
 
@@ -35,7 +39,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                       help="serve the web viewer on 127.0.0.1 (port: --set web_port=N)")
     parser.add_argument("--config", default=None, help="viz TOML (e.g. config/viz.toml)")
     parser.add_argument("--recording", default=None, metavar="PATH",
-                        help="also write this .rrd ('' = none)")
+                        help="also write this .rrd (default: none)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override one setting (repeatable), e.g. --set bus.robot=nao2")
     return parser.parse_args(argv)
@@ -43,7 +47,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def overrides(args: argparse.Namespace) -> list[str]:
     """The ``--set`` overrides the flags stand for, then the user's own."""
-    out: list[str] = []
+    # beside a running stack: its own bridge keeps the listening port and the recording file
+    out: list[str] = ['bus.listen=["tcp/127.0.0.1:0"]', "recording=''"]
     if args.spawn:
         out.append("viewer=spawn")
     elif args.serve:

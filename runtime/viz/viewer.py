@@ -13,6 +13,7 @@ an SSH tunnel (``ssh -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876 robot-pc``).
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -46,7 +47,19 @@ def web_viewer_url(web_port: int, grpc_port: int) -> str:
 
 
 def rerun_executable() -> str:
-    """The ``rerun`` command installed with rerun-sdk beside this interpreter."""
+    """The ``rerun`` viewer binary shipped with rerun-sdk.
+
+    Not the ``rerun`` launcher script beside the interpreter: it runs the binary
+    as a child of its own, which outlives a terminated launcher.
+    """
+    try:
+        import rerun_cli
+
+        binary = Path(rerun_cli.__file__).with_name("rerun")
+        if binary.exists():
+            return str(binary)
+    except ImportError:
+        pass
     beside = Path(sys.executable).with_name("rerun")
     return str(beside) if beside.exists() else "rerun"
 
@@ -102,12 +115,11 @@ class Viewer:
             if log_path:
                 with open(log_path, "ab") as output:
                     process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=output,
-                                               stderr=subprocess.STDOUT,
-                                               start_new_session=mode == "spawn")
+                                               stderr=subprocess.STDOUT, start_new_session=True)
             else:
                 process = subprocess.Popen(command, stdin=subprocess.DEVNULL,
                                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                           start_new_session=mode == "spawn")
+                                           start_new_session=True)  # its own process group
         except OSError as exc:
             raise ViewerError(mode, f"cannot run rerun ({exc})") from None
         deadline = time.monotonic() + START_TIMEOUT_S
@@ -127,9 +139,13 @@ class Viewer:
         """Stop a served web viewer; a spawned window stays open for its user to close."""
         if self.process is None or self.mode != "serve":
             return
-        self.process.terminate()
-        try:
-            self.process.wait(timeout=2.0)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            self.process.wait(timeout=2.0)
+        for sig, wait_s in ((signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+            try:
+                os.killpg(self.process.pid, sig)  # the viewer and anything it started
+            except ProcessLookupError:
+                break
+            try:
+                self.process.wait(timeout=wait_s)
+                break
+            except subprocess.TimeoutExpired:
+                continue
