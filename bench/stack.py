@@ -8,7 +8,11 @@ during the walk, and measures from a client process on the bus:
   GaitState in single support (planning on the map from depth, the robot's
   ack, and the gait's start-up phase, in lockstep);
 - ``depth_latency_p99_ms``: send-to-receive latency of 640x480 DepthFrames
-  (codec + Zenoh, another process, as the planner receives them);
+  (from the sender's encode to the decoded frame in another process, as the
+  planner receives them), with its median, p95, p99 while standing and while
+  walking (the hog running), the fraction that came through shared memory,
+  and ``robot_state_latency_p99_ms`` of the small RobotState beside it (the
+  same tail for both says it is the host's scheduling, not the frame's size);
 - ``lockstep_realtime_factor``: simulated seconds per wall second while the
   robot walks (the whole loop: physics, depth rendering, RobotState, gait
   tick, JointCommand);
@@ -27,6 +31,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
     sys.path.pop(0)  # bench/protocol.py must not shadow the protocol package
@@ -44,6 +49,7 @@ from protocol import (
     RobotState,
     Support,
 )
+from protocol.codec import decode_envelope
 from protocol.scenario import load_scenario
 from runtime.bus import Bus
 from runtime.client import TERMINAL_STATES, send_goal
@@ -69,6 +75,9 @@ def main() -> int:
     specs = daemon_specs(scenario, RunOptions(scenario=args.scenario, out=str(out)), out)
     stack = Stack(specs, out / "logs")
     depth_latency_ms: list[float] = []
+    depth_shared: list[bool] = []  # came as a shared-memory buffer
+    depth_walking: list[bool] = []  # arrived while the hog ran
+    state_latency_ms: list[float] = []
     ticks: list[tuple[float, int]] = []
     heartbeats: dict[str, Heartbeat] = {}
     liftoff: list[float] = []
@@ -79,17 +88,23 @@ def main() -> int:
         keys = Keys("nao")
         bus = Bus(session, keys, "bench")
 
-        def on_depth(envelope: Envelope, _frame: DepthFrame) -> None:
-            depth_latency_ms.append((time.time_ns() - envelope.stamp_ns) / 1e6)
+        def on_depth(sample: Any) -> None:  # decoded as Bus.subscribe does, plus how it came
+            shared = sample.payload.as_shm() is not None
+            envelope, frame = decode_envelope(sample.payload.to_bytes())
+            if isinstance(frame, DepthFrame):
+                depth_latency_ms.append((time.time_ns() - envelope.stamp_ns) / 1e6)
+                depth_shared.append(shared)
+                depth_walking.append(hog is not None)
 
-        def on_state(_envelope: Envelope, state: RobotState) -> None:
+        def on_state(envelope: Envelope, state: RobotState) -> None:
             ticks.append((time.monotonic(), state.tick))
+            state_latency_ms.append((time.time_ns() - envelope.stamp_ns) / 1e6)
 
         def on_gait(_envelope: Envelope, gait: GaitState) -> None:
             if gait.support != Support.DOUBLE and not liftoff:
                 liftoff.append(time.monotonic())
 
-        bus.subscribe(keys.depth, DepthFrame, on_depth)
+        depth_subscriber = session.declare_subscriber(keys.depth, on_depth)
         bus.subscribe(keys.robot_state, RobotState, on_state)
         bus.subscribe(keys.gait_state, GaitState, on_gait)
         bus.subscribe(keys.heartbeats, Heartbeat,
@@ -120,6 +135,7 @@ def main() -> int:
             time.sleep(0.05)
         walk_end = ticks[-1]
         time.sleep(1.2)  # one more heartbeat with the loaded tick figures
+        depth_subscriber.undeclare()
     finally:
         if hog is not None:
             hog.terminate()
@@ -131,12 +147,22 @@ def main() -> int:
     tick_p99_ms = gait.counters.get("tick_us_p99", 0) / 1000 if gait else float("nan")
     overruns = gait.counters.get("overruns", 0) if gait else -1
     lat = np.asarray(depth_latency_ms)
+    walking = np.asarray(depth_walking, dtype=bool)
+
+    def p99(values: np.ndarray) -> float | None:
+        return round(float(np.percentile(values, 99)), 2) if values.size else None
     figures = {
         "goal_to_liftoff_ms": round((liftoff[0] - sent) * 1e3, 1) if liftoff else None,
         "planning_time_ms": round(reply.planning_time_ms, 1),
         "depth_latency_median_ms": round(float(np.median(lat)), 2) if lat.size else None,
-        "depth_latency_p99_ms": round(float(np.percentile(lat, 99)), 2) if lat.size else None,
+        "depth_latency_p95_ms": round(float(np.percentile(lat, 95)), 2) if lat.size else None,
+        "depth_latency_p99_ms": p99(lat),
+        "depth_latency_p99_standing_ms": p99(lat[~walking]),
+        "depth_latency_p99_walking_ms": p99(lat[walking]),
         "depth_frames": int(lat.size),
+        "depth_shared_memory_fraction": round(float(np.mean(depth_shared)), 3) if lat.size
+        else None,
+        "robot_state_latency_p99_ms": p99(np.asarray(state_latency_ms)),
         "lockstep_realtime_factor": round(sim_s / wall_s, 3) if wall_s > 0 else None,
         "gait_tick_p99_under_load_ms": round(tick_p99_ms, 3),
         "gait_overruns": overruns,
