@@ -64,18 +64,19 @@ ANKLE_LINKS = {"left": "l_ankle", "right": "r_ankle"}
 #   modulus of about 3.6 MPa (Gent's relation, in Qi, Joyce & Boyce, "Durometer hardness
 #   and the stress-strain behavior of elastomeric materials", Rubber Chem. Technol. 76
 #   (2003) 419). An unconfined pad of area A = 0.15 x 0.075 m and thickness t = 3 mm
-#   (the layer's thickness is an estimate) has k = E A / t = 1.35e7 N/m (bonding to the
-#   foot only stiffens it): 2 um under half the 5.3 kg, 4 um under all of it. That is the
-#   default: a compliant contact that is, for balance, as good as rigid, as the rubber
-#   is. What is compliant on a real NAO is the rest of the load path (the sole plate on
-#   its four FSRs, and most of all the geared, position-controlled joints), which this
-#   contact does not model. ``sole_stiffness = 5.2e4`` lumps about 1 mm of such
-#   compliance under the weight on one foot into the sole (the upper end of "a few mm at
-#   most"); measured with the open-loop gait of commit 89dfb16 (thesis scenarios and
-#   turning/backward primitives, 2 start delays each): 14 of 18 runs within the criteria
-#   against 18 of 18 rigid (flat-10-steps tips over after its last landing, 4 cm risers
-#   land 12-24 mm off) while turning walks land closer (1.2 mm against 6.2 mm).
-#   0 = pybullet's rigid contact.
+#   (the layer's thickness is an estimate) has k = E A / t = 1.35e7 N/m: 4 um under all
+#   of the 5.3 kg, as good as rigid. What is compliant on a real NAO is the rest of the
+#   load path (the sole plate on its four FSRs, and most of all the geared, position-
+#   controlled joints), which this contact does not otherwise model. The default,
+#   ``sole_stiffness = 5.2e4``, lumps about 1 mm of such compliance under the weight on
+#   one foot into the sole (the upper end of "a few mm at most"). Measured in closed
+#   loop (robot_sim.gait_trials, issue 9's diagnosis): on the rubber-only 1.35e7 a
+#   17 cm step chatters after its touch-down (each foot keeps 1-2 of its 4 contact
+#   points, the feet take the load in turn) and a foot on one point has no torsional
+#   friction: support feet spun 10-35 deg and 3 of 4 long-step trials fell; with the
+#   lumped compliance every foot keeps its 4 points, the same trials land within 1.2 cm
+#   and 0.3 deg, and with the balance feedback (runtime.gait.stabilizer) every flat
+#   trial and the full-width stairs walk. 1.35e7 stays a setting; 0 = rigid.
 # * Damping: critical for half the robot's mass on one sole spring (no bounce: rubber
 #   soles do not rebound, restitution 0): c = 2 sqrt(k m / 2).
 
@@ -108,10 +109,11 @@ class SimParams:
             "point on top of the corner points' own (already 1.75x a real 15 x 7.5 cm "
             "sole's mu N 0.0445 m), so 0")
     sole_stiffness: float = param(
-        1.35e7, ge=0.0, unit="N/m",
+        5.2e4, ge=0.0, unit="N/m",
         doc="vertical stiffness of a flat sole on the ground (split over its 4 contact "
-            "points): 1.35e7 = NAO's rubber layer (4 um under the whole weight); 5.2e4 "
-            "lumps ~1 mm of the leg's compliance into it; 0 = rigid (see robot_sim.nao)")
+            "points): 5.2e4 lumps ~1 mm of the leg's compliance (geared position-"
+            "controlled joints, sole plate on FSRs) into it; 1.35e7 = the rubber layer "
+            "alone (4 um under the whole weight); 0 = rigid (see robot_sim.nao)")
     sole_damping: float = param(
         -1.0, unit="N s/m",
         doc="damping of a flat sole; < 0: critical for half the robot's mass "

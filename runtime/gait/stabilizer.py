@@ -40,11 +40,12 @@ class StabilizerParams:
     """Gains and limits of the balance feedback (``enabled = false``: open loop)."""
 
     enabled: bool = param(
-        False, doc="(ours) close the balance loop; false = the thesis' open-loop tracking of "
-                   "the planned CoM. Off by default: measured on the simulated NAO with rigid "
-                   "rubber soles (robot_sim.gait_trials, 8 trials), open loop walks every flat "
-                   "trial with landings within 1 mm, the ankle damping adds 1-1.5 cm of drift; "
-                   "on 1 mm-compliant soles the damping is what keeps sideways walks up")
+        True, doc="(ours) close the balance loop; false = the thesis' open-loop tracking of "
+                  "the planned CoM. Measured on the simulated NAO with ~1 mm-compliant soles "
+                  "(robot_sim.gait_trials, 2 start delays): open loop, sideways walks fall "
+                  "and full-width stairs land 6-15 mm off; with the ankle damping and the "
+                  "force difference control below every flat trial lands within 2 mm and the "
+                  "stairs within 6 mm (on rigid rubber-only soles open loop was the better)")
     dcm_gain: float = param(
         0.0, ge=0.0, le=5.0,
         doc="(ours) k_p: CoM command offset per metre of DCM error (0: measured in closed "
@@ -69,10 +70,12 @@ class StabilizerParams:
     max_com_offset: float = param(0.03, unit="m", ge=0.0,
                                   doc="(ours) largest CoM command offset per axis")
     force_admittance: float = param(
-        0.0, unit="m/(N s)", ge=0.0,
+        5e-3, unit="m/(N s)", ge=0.0,
         doc="(ours) foot force difference control: rate of the feet's height difference "
             "per newton of load difference error (lipm_walking_controller uses 1e-4 on "
-            "HRP-4; NAO weighs 5.4 kg)")
+            "HRP-4; NAO weighs 5.4 kg). 5e-3 measured on stairs-up-4cm-20cm: landings "
+            "within 4.7 mm against 13.7 mm at 0 (the front foot on the upper tread took no "
+            "load in double support; the unloaded feet slid 2-6 mm per step)")
     force_height_limit: float = param(0.006, unit="m", ge=0.0,
                                       doc="(ours) largest height difference it commands")
     force_height_decay: float = param(

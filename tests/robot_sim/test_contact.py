@@ -55,7 +55,8 @@ def _stand_on_right_foot(sim: NaoSim) -> None:
         sim.step_control(_one_foot_posture(shift, lift))
 
 
-LUMPED_COMPLIANCE = 5.2e4  # [N/m] ~1 mm under the weight on one foot (see robot_sim.nao)
+LUMPED_COMPLIANCE = SimParams().sole_stiffness  # [N/m] the default: ~1 mm under one foot
+RUBBER_LAYER = 1.35e7  # [N/m] the rubber layer alone (see robot_sim.nao)
 
 
 def _stand(params: SimParams):
@@ -86,9 +87,9 @@ def test_compliant_soles_compress_as_springs_and_share_the_load():
         assert state.foot_force["right"] == pytest.approx(weight / 2, rel=0.03)
 
 
-@pytest.mark.parametrize("stiffness", [SimParams().sole_stiffness, 0.0])
+@pytest.mark.parametrize("stiffness", [RUBBER_LAYER, 0.0])
 def test_rubber_and_rigid_soles_barely_sink(stiffness):
-    """NAO's rubber layer (the default) and pybullet's rigid contact: a few micrometres."""
+    """NAO's rubber layer alone and pybullet's rigid contact: a few micrometres."""
     sim, state = _stand(SimParams(sole_stiffness=stiffness))
     with sim:
         truth = sim.ground_truth()
