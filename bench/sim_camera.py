@@ -7,8 +7,16 @@ caster of the collision shapes, on one thread); the same run measures it on all
 cores (``*_all_threads_*``) and pybullet's GL renderer, the reference, as EGL
 and tiny (``*_egl_*``, ``*_tiny_*``; ``*_gl_*`` is the one the ``"gl"`` choice
 takes: EGL at VGA, tiny at QVGA). A frame is the whole capture:
-the scene read from pybullet, rendering, and the noise model. Prints a table,
-then (last line) one JSON object.
+the scene read from pybullet, rendering, and the noise model.
+
+Then the VGA frame's way to a subscriber in another process, as the simulator
+publishes it (``Bus.publisher(..., shm_bytes=...)``) and the planner receives
+it (decoded): ``depth_transport_shm_*`` through Zenoh shared memory (one host),
+``depth_transport_tcp_*`` with shared memory off on both sides (the path
+between two hosts, over loopback TCP here), at 30 Hz, the two alternating in
+bursts so that both see the same load from whatever else runs. Latency is
+from the publisher's encode to the decoded frame. Prints a table, then (last
+line) one JSON object.
 """
 
 from __future__ import annotations
@@ -16,17 +24,21 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import multiprocessing
 import statistics
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 # bench/protocol.py would shadow the protocol package when run as `python bench/x.py`
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
 import numba  # noqa: E402
+import numpy as np  # noqa: E402
 import pybullet as pb  # noqa: E402
 
+from protocol import DepthFrame, Envelope, Keys  # noqa: E402
 from protocol.scenario import load_scenario  # noqa: E402
 from robot_sim import camera as cam  # noqa: E402
 from robot_sim.estimator import LegOdometry  # noqa: E402
@@ -54,6 +66,72 @@ def measure(client: int, pose: cam.CameraPose, camera: cam.XtionCamera, frames: 
     return statistics.median(total), statistics.median(render)
 
 
+TRANSPORT_RATE_HZ = 30.0  # [Hz] the Xtion's frame rate
+TRANSPORT_BURST = 30  # frames of one transport before switching to the other
+
+
+def _receive_frames(port: int, shared_memory: bool, count: int, queue: Any) -> None:
+    """Subscriber process: latency [ms] of ``count`` decoded depth frames, into ``queue``."""
+    from runtime.bus import Bus
+    from runtime.service import BusConfig, open_session
+
+    session = open_session(BusConfig(connect=(f"tcp/127.0.0.1:{port}",),
+                                     listen=("tcp/127.0.0.1:0",), shared_memory=shared_memory))
+    latencies: list[float] = []
+
+    def on_frame(envelope: Envelope, _frame: DepthFrame) -> None:
+        latencies.append((time.time_ns() - envelope.stamp_ns) / 1e6)
+
+    bus = Bus(session, Keys("nao"), "bench-subscriber")
+    bus.subscribe(bus.keys.depth, DepthFrame, on_frame)
+    queue.put("ready")
+    deadline = time.monotonic() + 4 * count / TRANSPORT_RATE_HZ + 30.0
+    while len(latencies) < count and time.monotonic() < deadline:
+        time.sleep(0.05)
+    queue.put(latencies[:count])
+    session.close()
+
+
+def transport_latency(frame: DepthFrame, frames: int) -> dict[str, list[float]]:
+    """Latency [ms] of ``frames`` frames each way: shared memory and TCP, in alternate bursts."""
+    from runtime.bus import Bus
+    from runtime.launch import free_tcp_port
+    from runtime.service import BusConfig, open_session
+
+    context = multiprocessing.get_context("spawn")
+    pool_bytes = 8 * (frame.depth.nbytes + 4096)  # as the simulator's pool: 8 frames
+    results: dict[str, list[float]] = {"shm": [], "tcp": []}
+    for _ in range(max(1, frames // TRANSPORT_BURST)):
+        for name, shared in (("shm", True), ("tcp", False)):
+            port = free_tcp_port()
+            session = open_session(BusConfig(listen=(f"tcp/127.0.0.1:{port}",),
+                                             shared_memory=shared))
+            queue = context.Queue()
+            receiver = context.Process(target=_receive_frames,
+                                       args=(port, shared, TRANSPORT_BURST, queue))
+            receiver.start()
+            try:
+                queue.get(timeout=60)  # subscribed
+                bus = Bus(session, Keys("nao"), "bench-camera")
+                pub = bus.publisher(bus.keys.depth, DepthFrame,
+                                    shm_bytes=pool_bytes if shared else 0)
+                time.sleep(0.5)  # the subscription reaches the publisher
+                next_t = time.monotonic()
+                for _ in range(4 * TRANSPORT_BURST):  # bounded: until the receiver has its burst
+                    if not queue.empty() or not receiver.is_alive():
+                        break
+                    pub.put(frame)
+                    next_t += 1.0 / TRANSPORT_RATE_HZ
+                    time.sleep(max(0.0, next_t - time.monotonic()))
+                results[name] += queue.get(timeout=60)
+            finally:
+                receiver.join(10)
+                if receiver.is_alive():
+                    receiver.kill()
+                session.close()
+    return results
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="few frames")
@@ -63,6 +141,7 @@ def main() -> None:
     gl_frames = 5 if args.quick else 30
     scenario = load_scenario(SCENARIO)
     results: dict[tuple[str, str], tuple[float, float]] = {}
+    vga_frame: DepthFrame | None = None
     for egl in (True, False):  # the EGL plugin must load before the world is built
         with NaoSim(scenario, rendering=egl) as sim:
             state = sim.read_state()
@@ -78,6 +157,14 @@ def main() -> None:
                                              **settings)
                     n = frames if renderer == "raycast" else gl_frames
                     results[(name, resolution)] = measure(sim.client, pose, camera, n)
+                    if vga_frame is None and renderer == "raycast" and resolution == "vga":
+                        image = camera.capture(sim.client, pose)
+                        k = image.intrinsics
+                        vga_frame = DepthFrame(
+                            width=k.width, height=k.height, fx=k.fx, fy=k.fy, cx=k.cx, cy=k.cy,
+                            depth=image.depth_mm, camera_position=np.asarray(pose.position, dtype=float),
+                            camera_orientation=np.array([0.0, 0.0, 0.0, 1.0]),
+                            capture_stamp_ns=time.time_ns())
     print(f"numba threads: {cam.XtionCamera().threads} (raycast, the default), "
           f"{numba.config.NUMBA_NUM_THREADS} (raycast_all_threads)")
     print(f"{'renderer':>19} {'res':>5} {'frame ms':>9} {'render ms':>10} {'fps':>7}  default")
@@ -96,6 +183,19 @@ def main() -> None:
             figures[f"{resolution}_gl_fps"] = figures[f"{resolution}_{name}_fps"]
             figures[f"{resolution}_speedup_vs_gl"] = round(
                 results[(name, resolution)][0] / results[("raycast", resolution)][0], 2)
+    if vga_frame is not None:
+        latency = transport_latency(vga_frame, 60 if args.quick else 300)
+        print(f"\nVGA depth frame to another process, decoded, at {TRANSPORT_RATE_HZ:.0f} Hz")
+        print(f"{'transport':>10} {'frames':>7} {'median ms':>10} {'p99 ms':>8} {'max ms':>8}")
+        for name, values in latency.items():
+            ms = np.asarray(values)
+            if not ms.size:
+                continue
+            print(f"{name:>10} {ms.size:7d} {np.median(ms):10.2f} {np.percentile(ms, 99):8.2f} "
+                  f"{ms.max():8.2f}")
+            figures[f"depth_transport_{name}_median_ms"] = round(float(np.median(ms)), 3)
+            figures[f"depth_transport_{name}_p99_ms"] = round(float(np.percentile(ms, 99)), 3)
+            figures[f"depth_transport_{name}_frames"] = int(ms.size)
     print(json.dumps(figures))
 
 
