@@ -159,28 +159,41 @@ def stairs_scenario(riser: float, tread: float, count: int, down: bool = False,
 
 def stairs_walk(scenario: Scenario, riser: float, tread: float, count: int,
                 down: bool = False, width: float = 0.11,
-                first_edge: float = SOLE_LENGTH / 2 + STAIR_CLEARANCE) -> PlanBuilder:
+                first_edge: float = SOLE_LENGTH / 2 + STAIR_CLEARANCE,
+                tread_step: float = 0.10) -> PlanBuilder:
     """Step-to over full-width stairs with the shortest crossings the treads allow.
 
-    The left foot leads every crossing and lands just beyond the riser (heel
-    ``STAIR_CLEARANCE`` past it); the right foot joins at the far end of the
-    tread (toe the same clearance behind the next riser), so each crossing is
-    a sole length plus two clearances ahead of the support foot. On the last
-    tread (the landing) the right foot closes beside the left.
+    The left foot leads every crossing from the far end of a tread (toe
+    ``STAIR_CLEARANCE`` behind the riser) to just beyond it (heel the same
+    clearance past it): a sole length plus two clearances, the capability's
+    ``forward_max``; the right foot closes beside it. Where a tread is deeper,
+    both feet walk it step-to in steps of at most ``tread_step`` [m] first, so
+    no swing is longer than the crossing (config/capability.toml: swing
+    ``length_max``).
     """
     near = SOLE_LENGTH / 2 + STAIR_CLEARANCE  # [m] sole centre beyond a riser edge
     def build(left: np.ndarray, right: np.ndarray) -> FootstepPlan:
         mid = _midpoint(left, right)
         steps = []
+        position = 0.0  # [m] both soles' forward position (step-to)
+        height = riser * count if down else 0.0
         for k in range(1, count + 1):
             edge = first_edge + (k - 1) * tread
-            z = riser * (count - k) if down else riser * k
-            lead = _place(mid, "left", width / 2, edge + near)
-            lead[2] = z
-            far = edge + tread - near if k < count else edge + near
-            trail = _place(mid, "right", width / 2, far)
-            trail[2] = z
-            steps += [("left", lead), ("right", trail)]
+            far = edge - near  # [m] the sole centre with its toe behind this riser
+            walk = far - position
+            strides = math.ceil(walk / tread_step - 1e-9) if walk > 1e-9 else 0
+            for j in range(1, strides + 1):
+                position_j = position + walk * j / strides
+                for side in ("left", "right"):
+                    pose = _place(mid, side, width / 2, position_j)
+                    pose[2] = height
+                    steps.append((side, pose))
+            position = edge + near
+            height = riser * (count - k) if down else riser * k
+            for side in ("left", "right"):
+                pose = _place(mid, side, width / 2, position)
+                pose[2] = height
+                steps.append((side, pose))
         return plan_from_steps(left, right, steps, apex=STAIR_APEX)
     _ = scenario
     return build

@@ -31,10 +31,14 @@ FLAT_LIFT_FRACTION = 0.1  # [-] the same for a swing that stays on one level
 LEVEL_TOLERANCE = 0.005  # [m] footholds closer in height than this are on one level
 
 
+def is_level(start: Pose, end: Pose) -> bool:
+    """Both footholds on one level (within :data:`LEVEL_TOLERANCE`)."""
+    return abs(float(np.asarray(end)[2]) - float(np.asarray(start)[2])) < LEVEL_TOLERANCE
+
+
 def lift_fraction(start: Pose, end: Pose) -> float:
     """Share of the swing at each end with no horizontal motion, for these footholds."""
-    rise = abs(float(np.asarray(end)[2]) - float(np.asarray(start)[2]))
-    return FLAT_LIFT_FRACTION if rise < LEVEL_TOLERANCE else LIFT_FRACTION
+    return FLAT_LIFT_FRACTION if is_level(start, end) else LIFT_FRACTION
 
 
 def peak_speed_factor(start: Pose, end: Pose) -> float:

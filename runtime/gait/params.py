@@ -44,6 +44,11 @@ class TimingParams:
             "path moves the foot horizontally in the middle half of the swing, so its peak "
             "speed is 3.75 d / t_SS: a 20 cm swing in 0.30 s needs 3.4x NAO's hip pitch speed")
 
+    max_level_swing_speed: float = param(
+        0.0, unit="m/s", ge=0.0,
+        doc="(ours) the same limit for a swing that stays on one level (0 = "
+            "max_swing_speed); a swing across a riser keeps max_swing_speed")
+
     max_zmp_shift_speed: float = param(
         0.0, unit="m/s", ge=0.0,
         doc="(ours) average speed of the box sliding from one foot to the other in double "
@@ -60,18 +65,20 @@ class TimingParams:
         return duration
 
     def single_support_for(self, distance: float, rise: float,
-                           peak_factor: float = PEAK_SPEED_FACTOR) -> float:
+                           peak_factor: float = PEAK_SPEED_FACTOR, level: bool = False) -> float:
         """Single-support time [s] for a swing of ``distance`` [m] that rises ``rise`` [m].
 
         At least t_SS; longer (whole control periods) when the swing path's peak
         horizontal or vertical speed would exceed ``max_swing_speed``;
         ``peak_factor`` is the path's peak speed x (t_SS / distance)
-        (runtime.swing.peak_speed_factor).
+        (runtime.swing.peak_speed_factor); ``level``: both footholds on one level
+        (``max_level_swing_speed`` applies).
         """
         duration = self.single_support
-        if self.max_swing_speed > 0.0:
-            needed = max(peak_factor * distance,
-                         PEAK_SPEED_FACTOR * rise) / self.max_swing_speed
+        speed = (self.max_level_swing_speed if level and self.max_level_swing_speed > 0.0
+                 else self.max_swing_speed)
+        if speed > 0.0:
+            needed = max(peak_factor * distance, PEAK_SPEED_FACTOR * rise) / speed
             if needed > duration:
                 ticks = math.ceil(needed / self.control_period - 1e-9)
                 duration = ticks * self.control_period

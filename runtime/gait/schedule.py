@@ -25,7 +25,7 @@ import numpy as np
 
 from runtime.gait.params import LegReach, TimingParams
 from runtime.gait.plan import FootstepPlan
-from runtime.swing import apex_height, peak_speed_factor, swing_path, swing_velocity
+from runtime.swing import apex_height, is_level, peak_speed_factor, swing_path, swing_velocity
 
 DOUBLE, LEFT, RIGHT = 0, 1, 2  # support codes (DESIGN 4.3 `support`)
 
@@ -98,7 +98,8 @@ class GaitSchedule:
             distance = float(np.linalg.norm(step.pose[:2] - start[:2]))
             rise = apex_height(start, step.pose, step.swing_height) - min(start[2], step.pose[2])
             single = timing.single_support_for(distance, rise,
-                                               peak_speed_factor(start, step.pose))
+                                               peak_speed_factor(start, step.pose),
+                                               level=is_level(start, step.pose))
             # the legs must reach the foot leaving and the foot landing: the crossing's
             # CoM stays as low as the lower of the two stances needs
             cap = min(reach.com_height_cap(start, support_pose),
