@@ -6,9 +6,13 @@ import subprocess
 import sys
 import time
 import urllib.request
+import warnings
 from pathlib import Path
 
+import rerun.chunk as rr_chunk
+
 from runtime.launch import free_tcp_port
+from runtime.viz.viewer import rerun_executable
 
 from .conftest import wait_until
 
@@ -77,3 +81,38 @@ def test_spawn_without_a_display_says_so_and_exits_2():
                             timeout=60, env=env)
     assert result.returncode == 2, result.stderr
     assert "no display" in result.stderr and "viewer=serve" in result.stderr
+
+
+def test_connect_streams_the_robot_model_and_layout_to_a_running_viewer(tmp_path):
+    port = free_tcp_port()
+    received = tmp_path / "received.rrd"
+    # a running viewer's stand-in: the rerun server saving what it receives
+    viewer = subprocess.Popen([rerun_executable(), "--bind", "127.0.0.1", "--port", str(port),
+                               "--save", str(received)], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL, start_new_session=True)
+    log = tmp_path / "viz.log"
+    try:
+        wait_until(lambda: _listening_addresses(port), 20, "the viewer listening")
+        with open(log, "wb") as out:
+            bridge = subprocess.Popen(
+                [*VIZ, "--connect", f"rerun+http://127.0.0.1:{port}/proxy", "--config",
+                 "config/viz.toml", "--set", 'bus.zenoh_config=""'],
+                cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
+        try:
+            wait_until(lambda: "ready" in log.read_text() or bridge.poll() is not None, 30,
+                       "the bridge ready")
+            wait_until(lambda: received.exists() and received.stat().st_size > 50_000, 20,
+                       "the model streamed")
+        finally:
+            bridge.send_signal(signal.SIGTERM)
+            assert bridge.wait(timeout=15) == 0, log.read_text()[-2000:]
+    finally:
+        os.killpg(viewer.pid, signal.SIGTERM)
+        viewer.wait(timeout=10)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a streamed file has no footer: read it whole
+        reader = rr_chunk.RrdReader(received)
+        entities = {chunk.to_record_batch().schema.metadata[b"rerun:entity_path"].decode()
+                    for chunk in reader.stream()}
+        assert reader.blueprints(), "no layout sent to the viewer"
+    assert {"/world/NaoH25V50", "/tf_static", "/plots/com/x"} <= entities
