@@ -197,6 +197,10 @@ class SimDaemon(BusDaemon):
         if self.judge is not None:
             self._write_findings(self.config.judge_out)
         if self.worker is not None:
+            if self.worker.busy:
+                # the child blocks sending its last frame (a pipe holds less than one VGA
+                # frame) and never reads the stop sentinel: take the frame first
+                self.worker.poll(min(0.5, self.stop_time_left()))
             self.worker.close()
         if self.sim is not None:
             self.sim.close()

@@ -286,6 +286,7 @@ class Service:
         self._watchdog_thread: threading.Thread | None = None
         self.started_at = time.monotonic()
         self._stop_deadline: float | None = None  # [s] monotonic; set when teardown starts
+        self._session_stuck = False  # the session's close outlived the stop budget
         self.watchdog_pings = 0  # WATCHDOG=1 sent
         self.watchdog_withheld = 0  # watchdog periods with a stalled loop (no ping)
 
@@ -380,6 +381,15 @@ class Service:
             self.stop_event.set()
             self.notifier.stopping()
             self._shutdown()
+        if self._session_stuck and threading.current_thread() is threading.main_thread():
+            # The interpreter's exit would end the thread still inside Zenoh's close with a
+            # forced unwind through native frames, which aborts the process ("FATAL:
+            # exception not rethrown", exit 134) after a further wait. Everything of ours is
+            # released and the peers see the sockets close: leave now, with the exit code.
+            logging.shutdown()
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(exit_code)
         return exit_code
 
     def _shutdown(self) -> None:
@@ -394,7 +404,8 @@ class Service:
             closer.start()
             closer.join(max(0.0, deadline - time.monotonic()))
             if closer.is_alive():
-                self.log.warning("zenoh session did not close in time")
+                self._session_stuck = True
+                self.log.warning("zenoh session did not close in time: exiting without it")
         if self._watchdog_thread is not None:
             self._watchdog_thread.join(0.1)
         self.log.info("stopped after %.1f s", time.monotonic() - self.started_at)
