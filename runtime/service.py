@@ -38,8 +38,9 @@ from runtime.config import param
 
 STOP_TIMEOUT_S = 2.0  # [s] SIGTERM to exit, systemd's TimeoutStopSec is larger
 # [s] what teardown and the session's close may take of it: the main loop's last step
-# (<= 0.1 s) comes before, the interpreter's exit after
-TEARDOWN_BUDGET_S = 1.4
+# (<= 0.1 s) comes before, the interpreter's exit after (0.5-0.9 s with numba and Zenoh
+# loaded, measured on the planner)
+TEARDOWN_BUDGET_S = 1.0
 MAIN_LOOP = "main"  # the worker name of the main loop in WorkerProgress
 
 _SYSLOG_PRIORITY = {logging.DEBUG: 7, logging.INFO: 6, logging.WARNING: 4,
@@ -286,7 +287,7 @@ class Service:
         self._watchdog_thread: threading.Thread | None = None
         self.started_at = time.monotonic()
         self._stop_deadline: float | None = None  # [s] monotonic; set when teardown starts
-        self._session_stuck = False  # the session's close outlived the stop budget
+        self._abandoned: list[str] = []  # what outlived the stop budget (a thread, the session)
         self.watchdog_pings = 0  # WATCHDOG=1 sent
         self.watchdog_withheld = 0  # watchdog periods with a stalled loop (no ping)
 
@@ -317,6 +318,10 @@ class Service:
     def busy(self, worker: str, budget_s: float) -> Any:
         """Context: ``worker`` runs one operation bounded by ``budget_s`` [s] (no beats needed)."""
         return self.progress.busy(worker, budget_s)
+
+    def abandon(self, what: str) -> None:
+        """``what`` (a thread) is still running past the stop budget: the exit will not wait."""
+        self._abandoned.append(what)
 
     def stop_time_left(self) -> float:
         """[s] left of the shutdown budget (teardown steps join and wait at most this long)."""
@@ -381,11 +386,14 @@ class Service:
             self.stop_event.set()
             self.notifier.stopping()
             self._shutdown()
-        if self._session_stuck and threading.current_thread() is threading.main_thread():
-            # The interpreter's exit would end the thread still inside Zenoh's close with a
-            # forced unwind through native frames, which aborts the process ("FATAL:
-            # exception not rethrown", exit 134) after a further wait. Everything of ours is
-            # released and the peers see the sockets close: leave now, with the exit code.
+        if self._abandoned and threading.current_thread() is threading.main_thread():
+            # The interpreter's exit would end a thread still inside native code (Zenoh's
+            # close, a compiled plan) with a forced unwind through native frames, which
+            # aborts the process ("FATAL: exception not rethrown", exit 134) after a further
+            # wait. Everything else is released and the peers see the sockets close: leave
+            # now, with the exit code.
+            self.log.info("exiting without finalisation (%s still running)",
+                          ", ".join(self._abandoned))
             logging.shutdown()
             sys.stdout.flush()
             sys.stderr.flush()
@@ -404,7 +412,7 @@ class Service:
             closer.start()
             closer.join(max(0.0, deadline - time.monotonic()))
             if closer.is_alive():
-                self._session_stuck = True
+                self.abandon("the Zenoh session's close")
                 self.log.warning("zenoh session did not close in time: exiting without it")
         if self._watchdog_thread is not None:
             self._watchdog_thread.join(0.1)

@@ -227,6 +227,7 @@ class PlannerDaemon(BusDaemon):
             thread.join(self.stop_time_left())
             if thread.is_alive():
                 self.log.warning("%s thread still busy at shutdown: abandoned", thread.name)
+                self.abandon(f"the {thread.name} thread")
 
     def check_jit(self, where: str) -> None:
         """Count and log kernel specialisations that appeared since the last check.
