@@ -194,3 +194,63 @@ def viz_args(recording: str, extra: Sequence[str] = ()) -> list[str]:
     """``stairs daemon viz`` writing ``recording``."""
     return ["daemon", "viz", "--config", str(CONFIG / "viz.toml"), "--set",
             f"recording={recording}", *extra]
+
+
+def standing_robot_state(tick: int) -> Any:
+    """A RobotState of the NAO standing in its stand posture (what the sim sends at rest)."""
+    import numpy as np
+
+    from protocol import RobotState
+    from robot_sim import model
+
+    n = len(model.JOINT_NAMES)
+    return RobotState(tick=tick, joint_names=list(model.JOINT_NAMES),
+                      joint_positions=model.STAND_POSTURE.copy(), joint_velocities=np.zeros(n),
+                      base_position=np.array([0.0, 0.0, 0.33]),
+                      base_orientation=np.array([0.0, 0.0, 0.0, 1.0]),
+                      imu_orientation=np.array([0.0, 0.0, 0.0, 1.0]),
+                      imu_angular_velocity=np.zeros(3),
+                      imu_linear_acceleration=np.array([0.0, 0.0, 9.81]),
+                      left_fsr=np.full(4, 12.0), right_fsr=np.full(4, 12.0),
+                      left_contact=True, right_contact=True)
+
+
+class NotifyListener:
+    """A datagram socket in systemd's place for an in-process daemon (``SdNotifier``)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self.sock.bind(str(path))
+        self.sock.settimeout(0.05)
+        self.pings: list[float] = []  # monotonic arrival of each WATCHDOG=1
+        self._reading = True
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        while self._reading:
+            try:
+                data = self.sock.recv(4096).decode(errors="replace")
+            except (TimeoutError, BlockingIOError):
+                continue
+            except OSError:
+                return
+            if "WATCHDOG=1" in data.split("\n"):
+                self.pings.append(time.monotonic())
+
+    def pings_between(self, start: float, end: float) -> int:
+        """WATCHDOG=1 datagrams that arrived in [start, end] (monotonic [s])."""
+        return sum(1 for t in self.pings if start <= t <= end)
+
+    def notifier(self, watchdog_usec: int) -> Any:
+        """An SdNotifier sending here with the given watchdog period."""
+        from runtime.service import SdNotifier
+
+        return SdNotifier({"NOTIFY_SOCKET": str(self.path), "WATCHDOG_USEC": str(watchdog_usec)})
+
+    def close(self) -> None:
+        """Stop reading and release the socket."""
+        self._reading = False
+        self._thread.join(1.0)
+        self.sock.close()
