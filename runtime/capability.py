@@ -65,6 +65,9 @@ class SwingLimits:
     length_max: float = param(0.21, unit="m", gt=0.0,
                               doc="planar distance between the foot's successive poses")
     turn_max: float = param(0.27, unit="rad", ge=0.0, doc="the foot's own yaw change")
+    apex_max: float = param(0.07, unit="m", gt=0.0,
+                            doc="highest swing apex above the higher foothold (the planner's "
+                                "R3 apex search stops here; the thesis' h_max is 0.07 m)")
 
 
 @dataclass
@@ -136,7 +139,7 @@ NO_RULES = np.zeros(R_SIZE)  # R_ENABLED 0: every step passes
 
 OK = 0
 (FORWARD, BACKWARD, NARROW, WIDE, TURN_OUT, TURN_IN, SWING_LENGTH, SWING_TURN, RISE, DROP,
- TURN_RISING, TURN_DROPPING, BACKWARD_AFTER_LONG, TURN_REVERSAL) = range(1, 15)
+ TURN_RISING, TURN_DROPPING, BACKWARD_AFTER_LONG, TURN_REVERSAL, APEX) = range(1, 16)
 _TOLERANCE = 1e-6  # [m, rad] round-off (map heights are float32)
 
 
@@ -245,6 +248,7 @@ REASONS = {
                  "{trise_deg:.1f} deg)",
     TURN_DROPPING: "turns {rotation_deg:.1f} deg while stepping down "
                    "(height.turn_dropping_max {tdrop_deg:.1f} deg)",
+    APEX: "swings {apex:.3f} m high (swing.apex_max {amax} m)",
 }
 
 
@@ -271,7 +275,7 @@ class StepLike(Protocol):
 
 
 def _reason(code: int, cap: Capability, support: np.ndarray, swing: np.ndarray,
-            support_left: bool, target: np.ndarray) -> str:
+            support_left: bool, target: np.ndarray, apex: float = 0.0) -> str:
     forward, lateral, turn = _relative(support, target[0], target[1], target[3], support_left)
     prev, _, _ = _relative(swing, support[0], support[1], support[3], not support_left)
     rotation = abs(_wrap(target[3] - swing[3]))
@@ -285,7 +289,7 @@ def _reason(code: int, cap: Capability, support: np.ndarray, swing: np.ndarray,
         tout_deg=math.degrees(r.turn_out_max), tin_deg=math.degrees(r.turn_in_max),
         smax=s.length_max, srot_deg=math.degrees(s.turn_max), bafm=q.backward_after_forward_max,
         rmax=h.rise_max, dmax=h.drop_max, trise_deg=math.degrees(h.turn_rising_max),
-        tdrop_deg=math.degrees(h.turn_dropping_max))
+        tdrop_deg=math.degrees(h.turn_dropping_max), apex=apex, amax=s.apex_max)
 
 
 def check_plan(capability: Capability, start_left: npt.ArrayLike, start_right: npt.ArrayLike,
@@ -297,7 +301,8 @@ def check_plan(capability: Capability, start_left: npt.ArrayLike, start_right: n
         start_left: Left sole pose (x, y, z, yaw) at the start.
         start_right: Right sole pose at the start.
         footsteps: In execution order; each moves ``side`` ("left"/"right") to
-            its (x, y, z, yaw).
+            its (x, y, z, yaw); a ``swing_height`` [m] attribute, where a step has
+            one, is its apex (checked against ``swing.apex_max``).
     """
     rules = capability.rules()
     feet = {"left": np.asarray(start_left, dtype=np.float64),
@@ -310,9 +315,13 @@ def check_plan(capability: Capability, start_left: npt.ArrayLike, start_right: n
         support_left = other == "left"
         code = step_violation.py_func(feet[other], feet[side], support_left, target[0],
                                       target[1], target[2], target[3], rules)
+        apex = getattr(step, "swing_height", None)
+        if code == OK and apex is not None and float(apex) > capability.swing.apex_max + _TOLERANCE:
+            code = APEX
         if code != OK:
             out.append(Violation(i, code, _reason(code, capability, feet[other], feet[side],
-                                                  support_left, target)))
+                                                  support_left, target,
+                                                  float(apex) if apex is not None else 0.0)))
         feet[side] = target
     return out
 

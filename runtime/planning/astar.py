@@ -257,7 +257,7 @@ def feasibility_vector(checker: StepChecker) -> np.ndarray:
     out[ak.F_FLATNESS], out[ak.F_DZ_MAX] = feas.flatness_tolerance, feas.dz_max
     out[ak.F_CLEARANCE], out[ak.F_SWING_TOLERANCE] = feas.swing_clearance, feas.swing_margin
     out[ak.F_UNKNOWN_BLOCKS] = 1.0 if feas.unknown_blocks_swing else 0.0
-    out[ak.F_H_MIN], out[ak.F_H_MAX], out[ak.F_DH] = feas.h_min, feas.h_max, feas.dh
+    out[ak.F_H_MIN], out[ak.F_H_MAX], out[ak.F_DH] = feas.h_min, checker.h_max, feas.dh
     out[ak.F_BLOCK_CELLS] = float(BLOCK_CELLS)
     out[ak.F_LEVEL_TOLERANCE] = checker.basis.level_tolerance
     return out

@@ -121,9 +121,12 @@ class StepChecker:
         self.half_width = 0.5 * config.foot.width + feas.footprint_margin
         self._offsets = (self.catalogue.for_support(False), self.catalogue.for_support(True))
         self.weights = cost_vector(config.cost, config.foot.nominal_spacing)
+        # R3's apex search ends where the robot's swings do (capability swing.apex_max)
+        self.h_max = (min(feas.h_max, capability.swing.apex_max) if capability is not None
+                      else feas.h_max)  # [m]
         self.kernel_args: tuple[Any, ...] = (
             feas.flatness_tolerance, feas.dz_max, feas.swing_clearance, feas.swing_margin,
-            feas.unknown_blocks_swing, feas.h_min, feas.h_max, feas.dh, self.basis.blend,
+            feas.unknown_blocks_swing, feas.h_min, self.h_max, feas.dh, self.basis.blend,
             self.basis.level_tolerance, self.basis.c_start, self.basis.c_end, self.basis.c_top,
             self.blocks, BLOCK_CELLS)
 

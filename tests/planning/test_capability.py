@@ -30,6 +30,7 @@ class Step:
     y: float
     z: float = 0.0
     yaw: float = 0.0
+    swing_height: float | None = None  # [m] apex, where a step states one
 
 
 LEFT0, RIGHT0 = (0.0, 0.055, 0.0, 0.0), (0.0, -0.055, 0.0, 0.0)
@@ -96,6 +97,7 @@ def test_check_plan_names_the_step_and_the_rule():
                           Step("right", 0.0285, -0.051, yaw=0.0)],
         "rise_max": [Step("left", 0.10, 0.055, z=0.06)],
         "turn_rising_max": [Step("left", 0.10, 0.055, z=0.02, yaw=math.radians(15))],
+        "apex_max": [Step("left", 0.08, 0.055, swing_height=0.07)],
     }
     for rule, steps in cases.items():
         found = check_plan(cap, LEFT0, RIGHT0, steps)
@@ -140,6 +142,7 @@ def test_the_shipped_planner_plans_only_what_the_gait_walks(name):
     result = planner.plan(start, Goal(*sc.goal_position, sc.goal_radius), seed=0)
     assert result.ok, result.reason
     assert check_plan(setup.capability, start.left, start.right, result.footsteps) == []
+    assert max(s.swing_height for s in result.footsteps) <= setup.capability.swing.apex_max
     top = float(sc.ground_height(*sc.goal_position))
     final = result.stance_after(len(result.footsteps))
     assert final.left.z == pytest.approx(top, abs=1e-6) and final.right.z == pytest.approx(top, abs=1e-6)
