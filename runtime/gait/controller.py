@@ -47,7 +47,12 @@ class ControllerParams:
     balance: BalanceParams = param(default_factory=BalanceParams)
     stabilizer: StabilizerParams = param(default_factory=StabilizerParams)
     prepare_time: float = param(1.0, unit="s", ge=0.0,
-                                doc="(ours) time to lower the CoM to the MPC start height")
+                                doc="(ours) longest time to bring the CoM to the MPC start")
+    prepare_speed: float = param(
+        0.03, unit="m/s", gt=0.0,
+        doc="(ours) mean CoM speed of the prepare phase: a robot already standing at the "
+            "walking height (after a plan) starts at once; from NAO's upright standing "
+            "posture (about 3 cm higher) it takes the whole prepare_time")
     settle_time: float = param(0.5, unit="s", ge=0.0,
                                doc="(ours) time after the plan's end before reporting done")
     foot_feedback: bool = param(
@@ -155,7 +160,7 @@ class WalkingController:
         self.ticks = 0
         self._com_start = self.ik.com()
         self._com_goal = self.generator.mpc.state.com
-        self._prepare_ticks = round(params.prepare_time / dt)
+        self._prepare_ticks = self._prepare_duration_ticks(heading_rate is not None)
         self._done_after = self.generator.schedule.duration + params.settle_time
         self.last: TickOutput | None = None
         self._foot_estimate = {"left": plan.start_left.copy(), "right": plan.start_right.copy()}
@@ -168,6 +173,19 @@ class WalkingController:
         self._heading_rate = heading_rate or 0.0  # [rad/s] IMU heading drift (gyro bias)
         self._heading_rate_known = heading_rate is not None
         self._heading_samples: list[tuple[float, float]] = []
+
+    def _prepare_duration_ticks(self, heading_known: bool) -> int:
+        """Prepare-phase length [periods]: the CoM's way to the MPC start at prepare_speed.
+
+        Without a heading drift measured by the caller the whole prepare_time is
+        kept: the drift is fitted over it.
+        """
+        p = self.params
+        longest = round(p.prepare_time / self.dt)
+        if not heading_known:
+            return longest
+        distance = float(np.linalg.norm(self._com_goal - self._com_start))  # [m]
+        return min(longest, math.ceil(distance / p.prepare_speed / self.dt - 1e-9))
 
     @property
     def walk_time(self) -> float:

@@ -102,3 +102,27 @@ def test_stop_after_lands_the_swing_under_way_and_settles():
     assert np.allclose(right, second.end, atol=1e-3)  # the swing in the air landed
     mid = 0.5 * (left[:3] + right[:3])
     assert np.allclose(ctrl.generator.mpc.state.com[:2], mid[:2], atol=5e-3)
+
+
+def test_a_robot_already_at_walking_height_starts_at_once():
+    """After a plan (the CoM at the MPC's start height) the next one skips the prepare phase;
+    from the upright standing posture, or with no heading drift measured, it is kept."""
+    names, _ = urdf_joint_order(DEFAULT_URDF)
+    params = simulated_nao_params()
+    first = WalkingController(stairs_plan(riser=0.03), params, stand_posture(names),
+                              heading_rate=0.0)
+    while not first.finished:
+        walked = first.tick()
+    assert first.walk_time > 0.0
+    upright = first._prepare_ticks  # the CoM lowers from the standing posture
+    assert upright * first.dt >= 0.2
+    crouched = walked.joint_targets  # where the first plan left the robot: at walking height
+    plan = stairs_plan(riser=0.0)
+    again = WalkingController(plan, params, crouched, heading_rate=0.0)
+    assert again._prepare_ticks * again.dt <= 0.1 < upright * first.dt
+    unknown = WalkingController(plan, params, crouched)  # the drift is fitted over the phase
+    assert unknown._prepare_ticks * unknown.dt == params.prepare_time
+    ticks = 0
+    while again.tick().reference is None:
+        ticks += 1
+    assert ticks == again._prepare_ticks
