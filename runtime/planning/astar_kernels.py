@@ -54,7 +54,7 @@ SEARCH_FULL = 3  # an array is full: grow it and call again
 _EPS = 1e-9
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def check_packed(terrain: tuple, feas: np.ndarray, support_z: float, swing_start: np.ndarray,
                  x: float, y: float, yaw: float) -> tuple[int, float, float]:
     """``kernels.check_transition`` with the map and R1-R3 scalars packed."""
@@ -69,7 +69,7 @@ def check_packed(terrain: tuple, feas: np.ndarray, support_z: float, swing_start
 
 # -- heap ------------------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _before(f: np.ndarray, g: np.ndarray, v: np.ndarray, i: int, j: int) -> bool:
     if f[i] != f[j]:
         return f[i] < f[j]
@@ -78,14 +78,14 @@ def _before(f: np.ndarray, g: np.ndarray, v: np.ndarray, i: int, j: int) -> bool
     return v[i] < v[j]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _swap(f: np.ndarray, g: np.ndarray, v: np.ndarray, i: int, j: int) -> None:
     f[i], f[j] = f[j], f[i]
     g[i], g[j] = g[j], g[i]
     v[i], v[j] = v[j], v[i]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def heap_push(heap: tuple, counters: np.ndarray, f_value: float, g_value: float,
               vertex: int) -> None:
     """Insert (f, g, vertex); the caller made sure there is room."""
@@ -103,7 +103,7 @@ def heap_push(heap: tuple, counters: np.ndarray, f_value: float, g_value: float,
         i = up
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def heap_pop(heap: tuple, counters: np.ndarray) -> tuple[float, float, int]:
     """Remove and return the first (f, g, vertex)."""
     f, g, v = heap
@@ -130,7 +130,7 @@ def heap_pop(heap: tuple, counters: np.ndarray) -> tuple[float, float, int]:
 
 # -- state table -----------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def state_key(out: np.ndarray, support: np.ndarray, swing: np.ndarray, support_left: bool,
               position_quantum: float, yaw_quantum: float) -> None:
     """The quantised stance: stances whose feet agree this closely are one state."""
@@ -143,7 +143,7 @@ def state_key(out: np.ndarray, support: np.ndarray, swing: np.ndarray, support_l
     out[6] = int(math.floor(wrap_angle(swing[3]) / yaw_quantum + 0.5))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def table_slot(keys: np.ndarray, vertex: np.ndarray, key: np.ndarray) -> int:
     """Slot holding ``key``, or the empty slot where it belongs (open addressing)."""
     mask = keys.shape[0] - 1
@@ -164,7 +164,7 @@ def table_slot(keys: np.ndarray, vertex: np.ndarray, key: np.ndarray) -> int:
     return i
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def table_rehash(old: tuple, new: tuple) -> None:
     """Move every entry of the ``old`` table into the (larger, empty) ``new`` one."""
     okeys, overtex, og, oclosed = old
@@ -181,7 +181,7 @@ def table_rehash(old: tuple, new: tuple) -> None:
 
 # -- the search ------------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def cost_to_go(x: float, y: float, yaw: float, placed_left: bool, dist: float,
                goal: np.ndarray, reach: float, unit: float, hops: np.ndarray,
                hops_geometry: np.ndarray, level: np.ndarray, lattice: np.ndarray) -> float:
@@ -208,7 +208,7 @@ def cost_to_go(x: float, y: float, yaw: float, placed_left: bool, dist: float,
     return max(unit * steps, chain)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _add_vertex(tree: tuple, counters: np.ndarray, x: float, y: float, z: float, yaw: float,
                 near: int, h: float, g_value: float) -> int:
     (support, swing, support_left, parent, depth, apex, cost, mid_x, mid_y, mid_z, heading,
@@ -241,7 +241,7 @@ def _add_vertex(tree: tuple, counters: np.ndarray, x: float, y: float, z: float,
     return new
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def open_roots(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: np.ndarray,
                reach: float, hops: np.ndarray, hops_geometry: np.ndarray, level: np.ndarray,
                lattice: np.ndarray, weight: float, bound: float, quantum: np.ndarray,
@@ -273,7 +273,7 @@ def open_roots(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goa
         heap_push(heap, counters, cost[i] + weight * h, cost[i], i)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def reopen(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: np.ndarray,
            reach: float, hops: np.ndarray, hops_geometry: np.ndarray, level: np.ndarray,
            lattice: np.ndarray, weight: float, bound: float, unit: float) -> None:
@@ -304,7 +304,7 @@ def reopen(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: n
         heap_push(heap, counters, g + weight * h, g, v)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def expand(terrain: tuple, feas: np.ndarray, offsets_right_support: np.ndarray,
            offsets_left_support: np.ndarray, goal: np.ndarray, reach: float,
            hops: np.ndarray, hops_geometry: np.ndarray, level: np.ndarray, lattice: np.ndarray,

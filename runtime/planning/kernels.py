@@ -25,13 +25,13 @@ REJECTION_SLOTS = len(CODE_NAMES)  # counts per code 1.., then one for the searc
 _EPS = 1e-9  # [m] slack for float round-off in bound comparisons
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def wrap_angle(angle: float) -> float:
     """Angle wrapped to [-pi, pi)."""
     return angle - 2.0 * math.pi * math.floor((angle + math.pi) / (2.0 * math.pi))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def box_window(ox: float, oy: float, res: float, x: float, y: float, yaw: float,
                half_length: float, half_width: float
                ) -> tuple[float, float, float, float, int, int, int, int]:
@@ -54,7 +54,7 @@ def box_window(ox: float, oy: float, res: float, x: float, y: float, yaw: float,
     return c, s, reach_u, reach_v, ix0, ix1, iy0, iy1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def footprint_range(elevation: np.ndarray, ox: float, oy: float, res: float, x: float,
                     y: float, yaw: float, half_length: float,
                     half_width: float) -> tuple[float, float]:
@@ -84,7 +84,7 @@ def footprint_range(elevation: np.ndarray, ox: float, oy: float, res: float, x: 
     return lo, hi
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def box_max(elevation: np.ndarray, ox: float, oy: float, res: float, x: float, y: float,
             yaw: float, half_length: float, half_width: float, unknown_blocks: bool) -> float:
     """Highest terrain [m] under a box; +inf if it covers unknown cells and they block."""
@@ -132,7 +132,7 @@ def block_summary(elevation: np.ndarray, block_cells: int) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def region_summary(blocks: np.ndarray, block_cells: int, ox: float, oy: float, res: float,
                    ny: int, nx: int, x_lo: float, x_hi: float, y_lo: float,
                    y_hi: float) -> tuple[float, float, bool]:
@@ -158,7 +158,7 @@ def region_summary(blocks: np.ndarray, block_cells: int, ox: float, oy: float, r
     return lo, hi, unknown
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def check_transition(elevation: np.ndarray, ox: float, oy: float, res: float,
                      support_z: float, swing_start: np.ndarray, x: float, y: float, yaw: float,
                      half_length: float, half_width: float, flatness_tolerance: float,
@@ -264,7 +264,7 @@ def check_transition(elevation: np.ndarray, ox: float, oy: float, res: float,
     return CODE_SWING, z, math.nan
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _gamma(mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarray, heading: np.ndarray,
            i: int, px: float, py: float, pz: float, alpha: float, best: float) -> float:
     """gamma(v_i, p), or +inf as soon as the distance alone exceeds ``best``."""
@@ -279,7 +279,7 @@ def _gamma(mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarray, heading: np.
     return d + alpha * theta
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def nearest_vertex(mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarray,
                    heading: np.ndarray, active: np.ndarray, count: int, px: float, py: float,
                    pz: float, alpha: float) -> int:
@@ -300,7 +300,7 @@ def nearest_vertex(mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarray,
     return arg
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def nearest_vertex_indexed(mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarray,
                            heading: np.ndarray, active: np.ndarray, bucket_head: np.ndarray,
                            bucket_next: np.ndarray, geometry: np.ndarray, ny: int, nx: int,
@@ -349,7 +349,7 @@ def nearest_vertex_indexed(mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarr
 LATTICE_UNREACHABLE = -1.0  # lattice_cost: no foothold chain reaches the goal from here
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def lattice_cost(level: np.ndarray, lattice: np.ndarray, x: float, y: float, yaw: float,
                  support_left: bool) -> float:
     """Lower bound on the cost to go from ``lattice_cost_to_go`` for a foot placed last there.
@@ -377,7 +377,7 @@ def lattice_cost(level: np.ndarray, lattice: np.ndarray, x: float, y: float, yaw
     return max(0.0, value * lattice[6] - lattice[7])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def foothold_hops(node_lo: np.ndarray, node_hi: np.ndarray, node_x: np.ndarray,
                   node_y: np.ndarray, goal_nodes: np.ndarray, hop: float,
                   dz_max: float) -> np.ndarray:
@@ -417,7 +417,7 @@ def foothold_hops(node_lo: np.ndarray, node_hi: np.ndarray, node_x: np.ndarray,
     return hops
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def oriented_footholds(elevation: np.ndarray, ox: float, oy: float, res: float, block: int,
                        by0: int, bx0: int, ny: int, nx: int, half_length: float,
                        half_width: float, yaw0: float, yaw_bins: int, tolerance: float,
@@ -479,7 +479,7 @@ def oriented_footholds(elevation: np.ndarray, ox: float, oy: float, res: float, 
     return valid, z_lo, z_hi
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float, oy: float,
                        cell: float, prims: np.ndarray, shifts: np.ndarray, yaw_bins: int,
                        yaw0: float, goal: np.ndarray, dz_max: float,

@@ -25,7 +25,7 @@ GROW_LIMIT = 1  # the iteration limit (or the chunk end) was reached
 GROW_FULL = 2  # the tree arrays are full: grow them and call again
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def grow_tree(rng: np.random.Generator, elevation: np.ndarray, ox: float, oy: float,
               res: float, extent: np.ndarray, goal: np.ndarray, alpha: float,
               exploitation_probability: float, offsets_right_support: np.ndarray,
