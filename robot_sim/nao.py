@@ -314,9 +314,26 @@ class NaoSim:
                           physicsClientId=self.client)
         dyn = pb.getDynamicsInfo(self.body, -1, physicsClientId=self.client)
         self._base_inertial = (dyn[3], dyn[4])  # torso link frame -> its inertial frame
+        self._base_inertial_inverse = pb.invertTransform(*self._base_inertial)
+        # (link, mass [kg]) of every link with mass, base (-1) first: the whole-body CoM
+        self._link_masses = [
+            (link, mass) for link in range(-1, pb.getNumJoints(self.body,
+                                                               physicsClientId=self.client))
+            if (mass := pb.getDynamicsInfo(self.body, link, physicsClientId=self.client)[0])
+            > 0.0]
         self._ticks = 0  # physics steps since spawn
+        self._steps_taken = 0  # physics steps ever (spawn included): what a cache is valid for
+        self._truth: tuple[int, GroundTruth] | None = None  # (steps taken, ground truth)
         self.fall: FallEvent | None = None
         self._targets = model.STAND_POSTURE.copy()
+        # one batched motor call per physics step (pybullet's setJointMotorControlArray) in
+        # place of one call per joint: the same targets, torque limits and gains
+        self._motor_forces = (model.JOINT_EFFORT_LIMIT * p.effort_scale).tolist()  # [N m]
+        self._position_gains = [p.position_gain] * len(self.joint_ids)
+        self._velocity_gains = [p.velocity_gain] * len(self.joint_ids)
+        self._zero_velocities = [0.0] * len(self.joint_ids)  # [rad/s] target velocity
+        self._mimic_slaves = [slave for slave, _ in self._mimic]
+        self._mimic_masters = [master for _, master in self._mimic]
         self._last_imu_velocity = np.zeros(3)
         self.sensors = SensorModel(p.sensors, len(model.JOINT_NAMES), p.control_period)
         self._last_q: np.ndarray | None = None
@@ -357,12 +374,13 @@ class NaoSim:
         offset = np.array([c * mid[0] - s * mid[1], s * mid[0] + c * mid[1], mid[2]])
         base = np.array([x, y, ground + self.params.spawn_clearance]) - offset
         self._set_base_link_pose(tuple(base), yaw_quaternion(yaw))
-        self._command(stand)
+        self._configure_motors(stand)
         self._last_imu_velocity = np.zeros(3)
         settle = round(self.params.settle_time / self.params.control_period)
         for _ in range(settle):
             self.step_control(stand)
         self._ticks = 0  # time starts when the settled robot is handed over
+        self._truth = None  # it was read on the old clock
         self.fall = None
         # the inertial unit's yaw is zeroed on the start heading at hand-over
         self.sensors.yaw_error = 0.0
@@ -382,24 +400,43 @@ class NaoSim:
         return self._ticks * self.params.physics_dt
 
     def _limited(self, targets: np.ndarray) -> np.ndarray:
-        """Targets clipped to the joint limits, with the mimic joint following its master."""
+        """Targets clipped to the joint limits, with the mimic joint following its master.
+
+        ``targets`` may be one vector or a stack of them (one row per physics step).
+        """
         target = np.clip(np.asarray(targets, dtype=np.float64),
                          model.JOINT_LOWER, model.JOINT_UPPER)
-        for slave, master in self._mimic:
-            target[slave] = target[master]  # one HipYawPitch motor drives both joints
+        # one HipYawPitch motor drives both joints
+        target[..., self._mimic_slaves] = target[..., self._mimic_masters]
         return target
 
-    def _command(self, targets: np.ndarray) -> None:
+    def _configure_motors(self, targets: np.ndarray) -> None:
+        """Command every motor once joint by joint, with its velocity limit.
+
+        ``setJointMotorControlArray`` (the batched call of :meth:`_command`) takes no
+        ``maxVelocity``; a pybullet motor keeps the velocity limit it was last given
+        (the multibody motor's right-hand-side clamp is set only by a command that
+        names one), so it is given here, once, before the first step.
+        """
         target = self._limited(targets)
         self._targets = target
         p = self.params
         for i, jid in enumerate(self.joint_ids):
             pb.setJointMotorControl2(
                 self.body, jid, pb.POSITION_CONTROL, targetPosition=float(target[i]),
-                targetVelocity=0.0, force=float(model.JOINT_EFFORT_LIMIT[i] * p.effort_scale),
+                targetVelocity=0.0, force=self._motor_forces[i],
                 maxVelocity=float(model.JOINT_VELOCITY_LIMIT[i]),
                 positionGain=p.position_gain, velocityGain=p.velocity_gain,
                 physicsClientId=self.client)
+
+    def _command(self, target: np.ndarray) -> None:
+        """Send already limited targets [rad] to every motor in one call."""
+        self._targets = target
+        pb.setJointMotorControlArray(
+            self.body, self.joint_ids, pb.POSITION_CONTROL, targetPositions=target.tolist(),
+            targetVelocities=self._zero_velocities, forces=self._motor_forces,
+            positionGains=self._position_gains, velocityGains=self._velocity_gains,
+            physicsClientId=self.client)
 
     def step_control(self, joint_targets: np.ndarray, period: float | None = None) -> RobotState:
         """Apply joint position targets and advance one control period.
@@ -424,15 +461,21 @@ class NaoSim:
         steps = max(1, round(period / self.params.physics_dt))
         start = self._targets.copy()
         goal = self._limited(targets)
-        for k in range(1, steps + 1):
-            if self.params.interpolate_targets:
-                # NAO's motor boards (the DCM) ramp each 10 ms command over the period;
-                # a jump every period would jerk the servos and make the feet chatter
-                self._command(start + (k / steps) * (goal - start))
-            elif k == 1:
-                self._command(goal)
-            pb.stepSimulation(physicsClientId=self.client)
-            self._ticks += 1
+        if self.params.interpolate_targets:
+            # NAO's motor boards (the DCM) ramp each 10 ms command over the period; a jump
+            # every period would jerk the servos and make the feet chatter. Row k - 1 is
+            # step k's target, start + (k / steps) (goal - start), limited as one command.
+            fractions = np.arange(1, steps + 1) / steps
+            ramp = self._limited(start + fractions[:, None] * (goal - start))
+        else:
+            ramp = goal[None, :]
+        client = self.client
+        for k in range(steps):
+            if k < len(ramp):
+                self._command(ramp[k])
+            pb.stepSimulation(physicsClientId=client)
+        self._ticks += steps
+        self._steps_taken += steps
         self._sample(steps * self.params.physics_dt)
         self._judge_fall()
         return self.read_state()
@@ -468,26 +511,31 @@ class NaoSim:
         self._last_imu_velocity = velocity
         specific_force = rot.T @ (accel_world + np.array([0.0, 0.0, GRAVITY]))
         reading = self.sensors.imu(rot, rot.T @ np.array(imu[7]), specific_force)
+        left, right = self._link_poses((ANKLE_LINKS["left"], ANKLE_LINKS["right"]))
         self._reading = RobotState(
             t=self.t, q=q, dq=dq, imu_quaternion=reading.quaternion, gyro=reading.gyro,
             accelerometer=reading.accelerometer,
-            fsr_left=self.sensors.fsr("left", self._fsr_truth("left")),
-            fsr_right=self.sensors.fsr("right", self._fsr_truth("right")))
+            fsr_left=self.sensors.fsr("left", self._fsr_truth("left", left)),
+            fsr_right=self.sensors.fsr("right", self._fsr_truth("right", right)))
 
     def _imu_velocity(self) -> np.ndarray:
         imu = pb.getLinkState(self.body, self.link_index[model.IMU_LINK],
                               computeLinkVelocity=1, physicsClientId=self.client)
         return np.array(imu[6])
 
-    def _fsr_truth(self, side: str) -> np.ndarray:
-        """Split each foot contact's normal force over the 4 FSRs (bilinear weights)."""
+    def _fsr_truth(self, side: str, ankle: Pose | None = None) -> np.ndarray:
+        """Split each foot contact's normal force over the 4 FSRs (bilinear weights).
+
+        ``ankle``: the ankle's pose now, if the caller has it (else it is looked up).
+        """
         link = self.link_index[ANKLE_LINKS[side]]
         contacts = pb.getContactPoints(bodyA=self.body, linkIndexA=link,
                                        physicsClientId=self.client)
         out = np.zeros(4)
         if not contacts:
             return out
-        ankle = self._link_pose(ANKLE_LINKS[side])
+        if ankle is None:
+            ankle = self._link_pose(ANKLE_LINKS[side])
         fsr = FSR_POSITIONS[side]
         x_front, x_rear = fsr[0, 0], fsr[2, 0]
         y_left, y_right = fsr[0, 1], fsr[1, 1]
@@ -506,37 +554,46 @@ class NaoSim:
         if index == -1:
             com_pos, com_quat = pb.getBasePositionAndOrientation(self.body,
                                                                  physicsClientId=self.client)
-            inv = pb.invertTransform(*self._base_inertial)
-            pos, quat = pb.multiplyTransforms(com_pos, com_quat, *inv)
+            pos, quat = pb.multiplyTransforms(com_pos, com_quat, *self._base_inertial_inverse)
         else:
             state = pb.getLinkState(self.body, index, computeForwardKinematics=1,
                                     physicsClientId=self.client)
             pos, quat = state[4], state[5]
         return Pose(np.array(pos), _rotation(quat))
 
+    def _link_poses(self, names: tuple[str, ...]) -> list[Pose]:
+        """Poses of several (non-base) links in one query (one forward kinematics)."""
+        states = pb.getLinkStates(self.body, [self.link_index[name] for name in names],
+                                  computeForwardKinematics=1, physicsClientId=self.client)
+        return [Pose(np.array(state[4]), _rotation(state[5])) for state in states]
+
     def ground_truth(self) -> GroundTruth:
-        """Simulator ground truth. FOR TESTS ONLY: no controller may read it."""
+        """Simulator ground truth. FOR TESTS ONLY: no controller may read it.
+
+        Computed once per physics state: asking again before the next step (the fall
+        check, the referee, the camera all do) returns the same object.
+        """
+        if self._truth is not None and self._truth[0] == self._steps_taken:
+            return self._truth[1]
         torso = self._link_pose(model.TORSO_LINK)
-        soles = {side: self._link_pose(name) for side, name in model.SOLE_LINKS.items()}
+        left, right, camera = self._link_poses(
+            (model.SOLE_LINKS["left"], model.SOLE_LINKS["right"], model.CAMERA_LINK))
         tilt = math.degrees(math.acos(float(np.clip(torso.rotation[2, 2], -1.0, 1.0))))
         ground = float(self.scenario.ground_height(torso.position[0], torso.position[1]))
-        camera = self._link_pose(model.CAMERA_LINK)
-        return GroundTruth(t=self.t, torso=torso, soles=soles, camera=camera, com=self._com(),
-                           torso_tilt_deg=tilt, torso_height=float(torso.position[2] - ground))
+        truth = GroundTruth(t=self.t, torso=torso, soles={"left": left, "right": right},
+                            camera=camera, com=self._com(), torso_tilt_deg=tilt,
+                            torso_height=float(torso.position[2] - ground))
+        self._truth = (self._steps_taken, truth)
+        return truth
 
     def _com(self) -> np.ndarray:
+        base = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.client)[0]
+        links = iter(pb.getLinkStates(self.body, [k for k, _ in self._link_masses if k >= 0],
+                                      physicsClientId=self.client))
         total, acc = 0.0, np.zeros(3)
-        n = pb.getNumJoints(self.body, physicsClientId=self.client)
-        for link in range(-1, n):
-            mass = pb.getDynamicsInfo(self.body, link, physicsClientId=self.client)[0]
-            if mass <= 0.0:
-                continue
-            if link == -1:
-                pos = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.client)[0]
-            else:
-                pos = pb.getLinkState(self.body, link, physicsClientId=self.client)[0]
+        for link, mass in self._link_masses:
             total += mass
-            acc += mass * np.array(pos)
+            acc += mass * np.array(base if link == -1 else next(links)[0])
         return acc / total
 
     def _judge_fall(self) -> None:
