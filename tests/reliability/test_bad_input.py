@@ -8,7 +8,6 @@ its reason while the robot keeps standing. ``bench/faults.py`` sends 10^5
 such messages; these tests send a few thousand.
 """
 
-import math
 import threading
 import time
 from collections import Counter
@@ -18,8 +17,8 @@ import numpy as np
 import pytest
 import zenoh
 
+from protocol import Goal as GoalMessage
 from protocol import (
-    FootstepPlan,
     GoalReply,
     JointCommand,
     Keys,
@@ -28,26 +27,16 @@ from protocol import (
     decode,
     encode,
 )
-from protocol import Goal as GoalMessage
 from protocol.mapfile import save_map
-from protocol.plan_json import plan_from_document
-from protocol.scenario import parse_scenario
 from runtime.bus import Bus
 from runtime.config import load_config
 from runtime.daemons.gait import GaitDaemon, GaitDaemonConfig
 from runtime.daemons.planner import PlannerDaemon, PlannerDaemonConfig
-from runtime.planning.cli import document
-from runtime.planning.config import load_planning
-from runtime.planning.model import FootPose, Goal, Stance
-from runtime.planning.planner import Planner
 from runtime.service import BusConfig, open_session
 
+from .bad_plans import FLAT, infeasible_plans, plan_from
 from .fuzz import Fuzzer, expected_refusal, targets
 from .harness import free_port, standing_robot_state, wait_until
-
-FLAT = parse_scenario({"name": "flat", "robot": {"start": [0, 0, 0]},
-                       "goal": {"position": [0.6, 0.0]}, "map": {"source": "ground-truth"},
-                       "patch": [{"center": [1.5, 0.0], "size": [0.3, 0.3], "height": 0.02}]})
 
 
 class Daemons:
@@ -167,55 +156,6 @@ def test_fuzzed_messages_on_every_key_crash_nothing_and_are_counted(stack):
 
 
 # -- infeasible plans sent straight to the gait daemon ----------------------------------------
-
-
-def plan_from(left: np.ndarray, right: np.ndarray) -> FootstepPlan:
-    """A plan of the shipped planner from where the gait daemon's feet are."""
-    setup = load_planning("config/planner.toml", ["feasibility.flatness_tolerance=0.0"])
-    planner = Planner(FLAT.rasterise(), setup.config, setup.capability)
-    start = Stance(FootPose(*map(float, left)), FootPose(*map(float, right)), support="left")
-    result = planner.plan(start, Goal(0.6, 0.0, 0.1), seed=3)
-    assert result.ok
-    return plan_from_document(document(result, setup.config), plan_id="good")
-
-
-def infeasible_plans(good: FootstepPlan) -> dict[str, bytes]:
-    """Encoded plans the robot must refuse, by what is wrong with them."""
-    import dataclasses
-
-    def with_step(plan_id: str, index: int, **changes) -> FootstepPlan:
-        steps = list(good.footsteps)
-        steps[index] = dataclasses.replace(steps[index], **changes)
-        return dataclasses.replace(good, plan_id=plan_id, footsteps=steps)
-
-    first = good.footsteps[0]
-    start = good.start
-    moved_start = dataclasses.replace(start, left=dataclasses.replace(start.left,
-                                                                      x=start.left.x + 0.05))
-    out = {
-        "step too high": encode(with_step("bad-high", 0, z=0.08, swing=np.zeros((0, 3)))),
-        "outside the capability (reach)": encode(with_step(
-            "bad-reach", 0, x=first.x + 0.4, swing=np.zeros((0, 3)))),
-        "feet crossing": encode(with_step(
-            "bad-crossing", 0, y=-0.12 if str(first.side) == "left" else 0.12,
-            swing=np.zeros((0, 3)))),
-        "discontinuous start": encode(dataclasses.replace(good, plan_id="bad-start",
-                                                          start=moved_start)),
-        "swing not the gait's": encode(with_step("bad-swing", 0,
-                                                 swing_height=first.swing_height + 0.02)),
-        "timing not the gait's": encode(dataclasses.replace(good, plan_id="bad-timing",
-                                                            t_ss=0.5, t_s=0.68)),
-    }
-    # what encode() itself refuses, written at the msgpack level as a broken planner would
-    tree = msgpack.unpackb(encode(good), raw=False)
-    tree["body"]["plan_id"] = "bad-nan"
-    tree["body"]["footsteps"][0]["x"] = math.nan
-    out["NaN"] = msgpack.packb(tree, use_bin_type=True)
-    tree = msgpack.unpackb(encode(good), raw=False)
-    tree["body"]["plan_id"] = "bad-10k"
-    tree["body"]["footsteps"] = tree["body"]["footsteps"][:1] * 10_000
-    out["10^4 footsteps"] = msgpack.packb(tree, use_bin_type=True)
-    return out
 
 
 def test_infeasible_plans_are_refused_with_the_reason_and_the_robot_stands(tmp_path):

@@ -1,0 +1,396 @@
+"""Benchmark: faults survived and bad input refused, with figures (issue 12).
+
+Every daemon runs as a child process on a private loopback mesh, as systemd
+would run it; the simulator's referee (ground truth) judges falls. Phases:
+
+1. fuzz: random and mutated messages on every key a daemon subscribes to
+   (planner: depth, gait state, execution status, plan ack; gait: robot
+   state, plan, cancel; sim: joint command) and as queries to the planner's
+   goal queryable, round robin; then every daemon must still be running,
+   each must have counted at least the refusals the protocol's own decoder
+   predicts (``rejected_messages`` in its heartbeat), and the planner must
+   still answer a goal;
+2. infeasible plans sent straight to the gait daemon of a standing robot
+   (step too high, out of the capability's reach, feet crossing, a start
+   that is not where the feet are, a swing or timing the gait does not run,
+   NaN, 10^4 footsteps): each must be refused with a reason, and the robot
+   must not move (its base, as the sim publishes it, within 2 mm);
+3. planner killed (SIGKILL) at a random moment of a walk (live clock): the
+   robot must finish the step in progress and stop in double support
+   without falling; a restarted planner must then bring a new goal to its
+   end;
+4. load: depth at 30 fps (VGA, live clock) fused by the planner, the Rerun
+   bridge recording everything, walks planned back and forth: the gait
+   daemon's missed deadlines (ticks over its 10 ms period) and tick times.
+
+Two-host link cuts and access control are not measured here (see
+docs/reliability.md). Usage: python bench/faults.py [--quick] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
+    sys.path.pop(0)  # bench/protocol.py must not shadow the protocol package
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # the fault harness lives beside the tests that use it
+
+import msgpack  # noqa: E402
+import numpy as np  # noqa: E402
+import zenoh  # noqa: E402
+
+from protocol import (  # noqa: E402
+    ExecutionState,
+    GoalReply,
+    Heartbeat,
+    Keys,
+    PlanAck,
+    RobotState,
+)
+from protocol import Goal as GoalMessage  # noqa: E402
+from runtime.bus import Bus  # noqa: E402
+from runtime.service import BusConfig, open_session  # noqa: E402
+from tests.reliability.bad_plans import infeasible_plans, plan_from  # noqa: E402
+from tests.reliability.fuzz import Fuzzer, expected_refusal, targets  # noqa: E402
+from tests.reliability.harness import (  # noqa: E402
+    DaemonProcess,
+    free_port,
+    gait_args,
+    planner_args,
+    sim_args,
+    viz_args,
+)
+from tests.reliability.walking_stack import (  # noqa: E402
+    FLAT_WALK,
+    WalkingStack,
+    planner_kill_trial,
+    wait,
+)
+
+
+def log(text: str) -> None:
+    """One progress line on stderr (the table and the JSON go to stdout)."""
+    print(f"[faults {time.strftime('%H:%M:%S')}] {text}", file=sys.stderr, flush=True)
+
+
+# -- 1. fuzz ------------------------------------------------------------------------------
+
+
+def fuzz_phase(out: Path, count: int, seed: int) -> dict[str, Any]:
+    """``count`` fuzzed messages at the sim, gait and planner; what survived and was counted."""
+    from protocol.mapfile import save_map
+    from protocol.scenario import load_scenario
+
+    save_map(out / "map.npz", load_scenario(FLAT_WALK).rasterise())
+    ports = {name: free_port() for name in ("sim", "gait", "planner")}
+    args = {"sim": sim_args(FLAT_WALK), "gait": gait_args(),
+            "planner": planner_args(str(out / "map.npz"))}
+    children = {name: DaemonProcess(name, args[name], port, out,
+                                    [p for n, p in ports.items() if n != name])
+                for name, port in ports.items()}
+    session = None
+    try:
+        for child in children.values():
+            child.wait_ready(240)
+        session = open_session(BusConfig(connect=tuple(f"tcp/127.0.0.1:{p}"
+                                                       for p in ports.values())))
+        keys = Keys("nao")
+        beats: dict[str, Heartbeat] = {}
+        Bus(session, keys, "fuzz").subscribe(keys.heartbeats, Heartbeat,
+                                             lambda _e, h: beats.__setitem__(h.sender, h))
+        wait(lambda: set(beats) >= set(ports), 10, "every daemon's heartbeat")
+        time.sleep(1.5)
+        before = {name: beats[name].counters.get("rejected_messages", 0) for name in ports}
+        publishers = {t.key: session.declare_publisher(
+            t.key, congestion_control=zenoh.CongestionControl.BLOCK)
+            for t in targets(keys) if not t.query}
+        fuzzer = Fuzzer(seed)
+        must_refuse: Counter[str] = Counter()
+        sent: Counter[str] = Counter()
+        kinds: Counter[str] = Counter()
+        replies: list[Any] = []
+        queries_sent = 0
+        started = time.monotonic()
+        for target, kind, payload in fuzzer.stream(targets(keys), count):
+            kinds[str(kind)] += 1
+            sent[target.daemon] += 1
+            must_refuse[target.daemon] += expected_refusal(target, payload)
+            if target.query:
+                queries_sent += 1
+                session.get(target.key, replies.append, payload=payload, timeout=5.0)
+            else:
+                publishers[target.key].put(payload)
+        sending_s = time.monotonic() - started
+        log(f"fuzz: {count} messages sent in {sending_s:.1f} s; waiting for the counts")
+
+        def counted() -> dict[str, int]:
+            return {n: beats[n].counters.get("rejected_messages", 0) - before[n] for n in ports}
+
+        try:
+            wait(lambda: all(counted()[n] >= must_refuse[n] for n in ports), 60,
+                 "the daemons' counts of refused messages")
+        except AssertionError as exc:
+            log(str(exc))
+        time.sleep(1.2)
+        crashed = [name for name, child in children.items() if child.proc.poll() is not None]
+        answer = None
+        if "planner" not in crashed:
+            from runtime.client import send_goal
+
+            answer = send_goal(session, keys, GoalMessage(x=50.0, y=0.0), 30.0)
+        goal_replies = sum(1 for r in replies if r.ok is not None)
+        callback_errors = sum(beats[n].counters.get("callback_errors", 0) for n in beats)
+        return {
+            "fuzzed_messages": count,
+            "fuzz_sent_per_daemon": dict(sent),
+            "fuzz_kinds": dict(kinds),
+            "fuzz_refusals_expected": dict(must_refuse),
+            "fuzz_refusals_counted": counted(),
+            "fuzz_goal_queries": queries_sent,
+            "fuzz_goal_replies": goal_replies,
+            "fuzz_rate_msg_per_s": round(count / sending_s),
+            "fuzz_callback_errors": callback_errors,
+            "fuzz_crashed": crashed,
+            "fuzz_planner_answers_after": isinstance(answer, GoalReply),
+        }
+    finally:
+        if session is not None:
+            session.close()
+        for child in children.values():
+            child.stop()
+            child.close()
+
+
+# -- 2. infeasible plans -----------------------------------------------------------------
+
+
+def infeasible_phase(stack: WalkingStack, repeats: int) -> dict[str, Any]:
+    """Every kind of infeasible plan, ``repeats`` times each, to the standing robot's gait."""
+    keys, bus = stack.keys, stack.bus
+    acks: dict[str, PlanAck] = {}
+    bases: list[np.ndarray] = []
+    bus.subscribe(keys.plan_ack, PlanAck, lambda _e, a: acks.__setitem__(a.plan_id, a))
+    bus.subscribe(keys.robot_state, RobotState,
+                  lambda _e, s: bases.append(np.asarray(s.base_position, dtype=float)))
+    assert stack.gait is not None
+    left, right = np.asarray(stack.gait.left_foot), np.asarray(stack.gait.right_foot)
+    good = plan_from(left, right, target=(0.6, 0.0))
+    time.sleep(0.5)
+    start_base = bases[-1].copy()
+    status_start = len(stack.status)
+    sent = 0
+    by_kind: dict[str, list[str]] = {}
+    for r in range(repeats):
+        for name, payload in infeasible_plans(good, tag=f"-{r}").items():
+            plan_id = msgpack.unpackb(payload, raw=False)["body"]["plan_id"]
+            stack.session.put(keys.plan, payload)
+            sent += 1
+            try:
+                wait(lambda i=plan_id: i in acks, 10, f"the ack of {plan_id}")
+            except AssertionError:
+                by_kind.setdefault(name, []).append("(no ack)")
+                continue
+            by_kind.setdefault(name, []).append(acks[plan_id].reason
+                                                if not acks[plan_id].accepted else "ACCEPTED")
+    time.sleep(0.5)
+    moved = float(np.max(np.linalg.norm(np.asarray(bases[-200:]) - start_base, axis=1)))
+    executing = [s for s in stack.status[status_start:] if s.state == ExecutionState.EXECUTING]
+    accepted = sum(1 for reasons in by_kind.values() for r in reasons if r == "ACCEPTED")
+    unanswered = sum(1 for reasons in by_kind.values() for r in reasons if r == "(no ack)")
+    return {
+        "infeasible_plans_sent": sent,
+        "infeasible_plans_accepted": accepted,
+        "infeasible_plans_unanswered": unanswered,
+        "infeasible_reasons": {k: v[0] for k, v in by_kind.items()},
+        "infeasible_base_moved_mm": round(1e3 * moved, 2),
+        "infeasible_executing_statuses": len(executing),
+    }
+
+
+# -- 3. planner killed mid-walk ----------------------------------------------------------
+
+
+def kill_phase(stack: WalkingStack, trials: int, rng: np.random.Generator) -> dict[str, Any]:
+    """``trials`` planner kills at random moments of walks between x = 0.3 and x = 0.9."""
+    results = []
+    for i in range(trials):
+        trial = planner_kill_trial(stack, goal=(0.9, 0.0), next_goal=(0.3, 0.0), rng=rng)
+        results.append(trial)
+        log(f"kill {i + 1}/{trials}: killed {trial.kill_after_s:.2f} s into the walk during "
+            f"step {trial.step_at_kill} of {trial.steps_planned}; {trial.final_state} "
+            f"({trial.detail}); planner back in {trial.restart_s:.1f} s; "
+            f"{'ok' if trial.ok else trial.problems}")
+        if trial.fallen or stack.children["sim"].proc.poll() is not None:
+            break
+    return {
+        "planner_kill_trials": len(results),
+        "planner_kill_falls": sum(1 for t in results if t.fallen),
+        "planner_kill_ok": sum(1 for t in results if t.ok),
+        "planner_kill_stopped_mid_walk": sum(1 for t in results if t.final_state == "stopped"),
+        "planner_kill_restart_median_s": round(float(np.median([t.restart_s for t in results
+                                                                if t.restart_s])), 2)
+        if any(t.restart_s for t in results) else None,
+        "planner_kill_problems": [p for t in results for p in t.problems],
+    }
+
+
+# -- 4. load -----------------------------------------------------------------------------
+
+
+def load_phase(out: Path, walks: int) -> dict[str, Any]:
+    """Depth at 30 fps fused, viz recording, walks planned back and forth: the gait's ticks."""
+    ports = {name: free_port() for name in ("sim", "gait", "planner", "viz")}
+    scenario = FLAT_WALK
+    from protocol.scenario import load_scenario
+
+    start = load_scenario(scenario).start_midpoint()
+    args = {"sim": sim_args(scenario, camera=True),
+            "gait": gait_args(start),
+            "planner": planner_args(None, ["--set", "min_frames=10"]),
+            "viz": viz_args(str(out / "load.rrd"))}
+    children = {name: DaemonProcess(name, args[name], port, out,
+                                    [p for n, p in ports.items() if n != name])
+                for name, port in ports.items()}
+    session = None
+    try:
+        for child in children.values():
+            child.wait_ready(240)
+        session = open_session(BusConfig(connect=tuple(f"tcp/127.0.0.1:{p}"
+                                                       for p in ports.values())))
+        keys = Keys("nao")
+        beats: dict[str, Heartbeat] = {}
+        frames: list[float] = []
+        bus = Bus(session, keys, "load")
+        bus.subscribe(keys.heartbeats, Heartbeat, lambda _e, h: beats.__setitem__(h.sender, h))
+        session.declare_subscriber(keys.depth, lambda _s: frames.append(time.monotonic()))
+        wait(lambda: "gait" in beats and "planner" in beats, 20, "heartbeats")
+        time.sleep(2.0)  # the map fills from the first frames
+        before = dict(beats["gait"].counters)
+        from runtime.client import send_goal
+
+        done = 0
+        p99s: list[int] = []
+        goals = [(0.6, 0.0), (0.1, 0.0)]
+        started = time.monotonic()
+        statuses: list[Any] = []
+        from protocol import ExecutionStatus
+
+        bus.subscribe(keys.execution_status, ExecutionStatus, lambda _e, s: statuses.append(s))
+        for i in range(walks):
+            gx, gy = goals[i % 2]
+            reply = send_goal(session, keys, GoalMessage(x=gx, y=gy, radius=0.1), 120.0)
+            if reply is None or not reply.accepted:
+                log(f"load walk {i}: {reply.reason if reply else 'no answer'}")
+                continue
+            deadline = time.monotonic() + 60.0
+            while time.monotonic() < deadline:
+                ends = [s for s in statuses if s.plan_id == reply.plan_id and s.state in (
+                    ExecutionState.DONE, ExecutionState.FAILED, ExecutionState.STOPPED,
+                    ExecutionState.FALLEN)]
+                if ends:
+                    done += ends[0].state == ExecutionState.DONE
+                    break
+                p99s.append(beats["gait"].counters.get("tick_us_p99", 0))
+                time.sleep(0.5)
+            log(f"load walk {i + 1}/{walks}: {reply.steps} steps, "
+                f"{'done' if ends and ends[0].state == ExecutionState.DONE else ends}")
+        elapsed = time.monotonic() - started
+        time.sleep(1.2)
+        after = beats["gait"].counters
+        recent = [t for t in frames if t > started]
+        return {
+            "gait_deadline_misses_under_load": after.get("overruns", 0) - before.get("overruns", 0),
+            "gait_ticks_under_load": after.get("ticks", 0) - before.get("ticks", 0),
+            "gait_tick_p99_under_load_ms": round(max(p99s or [0]) / 1e3, 2),
+            "gait_tick_max_under_load_ms": round(after.get("tick_us_max", 0) / 1e3, 2),
+            "load_walks_done": done,
+            "load_walks": walks,
+            "load_depth_fps": round(len(recent) / elapsed, 1),
+            "load_planner_frames_skipped": beats["planner"].counters.get("frames_skipped", 0),
+            "load_crashed": [n for n, c in children.items() if c.proc.poll() is not None],
+        }
+    finally:
+        if session is not None:
+            session.close()
+        for child in children.values():
+            child.stop()
+            child.close()
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true",
+                        help="5 planner kills, 2 walks under load (the fuzz is 10^5 either way)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--fuzz", type=int, default=100_000, help="fuzzed messages")
+    parser.add_argument("--out", default="", help="logs here (default: a temporary folder)")
+    args = parser.parse_args()
+    out = Path(args.out or tempfile.mkdtemp(prefix="stairs-bench-faults-"))
+    out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(args.seed)
+    trials = 5 if args.quick else 20
+    figures: dict[str, Any] = {}
+    started = time.monotonic()
+
+    log(f"logs in {out}")
+    log(f"fuzz: {args.fuzz} messages")
+    figures.update(fuzz_phase(out / "fuzz", args.fuzz, args.seed))
+    stack = WalkingStack(out / "walk")
+    try:
+        stack.start()
+        log("infeasible plans to the standing robot")
+        figures.update(infeasible_phase(stack, repeats=2 if args.quick else 10))
+        log(f"planner kills: {trials} trials")
+        figures.update(kill_phase(stack, trials, rng))
+        walk_crashed = [n for n, c in stack.children.items() if c.proc.poll() is not None]
+    finally:
+        findings = stack.close()
+    figures["referee_fell"] = bool(findings.get("fell", False)) if findings else None
+    if findings.get("fell"):
+        figures["planner_kill_falls"] = max(1, figures.get("planner_kill_falls", 0))
+    log("load: depth 30 fps, viz, walks")
+    figures.update(load_phase(out / "load", walks=2 if args.quick else 6))
+    crashed = figures["fuzz_crashed"] + walk_crashed + figures["load_crashed"]
+    figures["daemon_crashes"] = len(crashed)
+    figures["wall_time_s"] = round(time.monotonic() - started, 1)
+
+    rows = [("fuzzed messages (all keys + goal queryable)", figures["fuzzed_messages"]),
+            ("  refusals expected / counted",
+             f"{figures['fuzz_refusals_expected']} / {figures['fuzz_refusals_counted']}"),
+            ("  goal queries answered", f"{figures['fuzz_goal_replies']} of "
+                                        f"{figures['fuzz_goal_queries']}"),
+            ("daemon crashes", figures["daemon_crashes"]),
+            ("infeasible plans sent / accepted", f"{figures['infeasible_plans_sent']} / "
+                                                 f"{figures['infeasible_plans_accepted']}"),
+            ("  robot base moved [mm]", figures["infeasible_base_moved_mm"]),
+            ("planner kills / falls / ok", f"{figures['planner_kill_trials']} / "
+                                           f"{figures['planner_kill_falls']} / "
+                                           f"{figures['planner_kill_ok']}"),
+            ("gait deadline misses under load", figures["gait_deadline_misses_under_load"]),
+            ("gait tick p99 / max under load [ms]",
+             f"{figures['gait_tick_p99_under_load_ms']} / "
+             f"{figures['gait_tick_max_under_load_ms']}"),
+            ("depth under load [fps]", figures["load_depth_fps"])]
+    width = max(len(r[0]) for r in rows)
+    for name, value in rows:
+        print(f"{name:<{width}}  {value}")
+    keys = ("planner_kill_trials", "planner_kill_falls", "fuzzed_messages", "daemon_crashes",
+            "infeasible_plans_sent", "infeasible_plans_accepted",
+            "gait_deadline_misses_under_load", "gait_tick_p99_under_load_ms")
+    last = {k: figures[k] for k in keys}
+    last.update({k: v for k, v in figures.items() if k not in last and not isinstance(
+        v, (list, dict))})
+    print(json.dumps(last))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
