@@ -1,0 +1,545 @@
+"""On-board base pose: a contact-aided invariant EKF on the IMU and leg kinematics.
+
+The filter of Hartley et al. 2020 ("Contact-aided invariant extended Kalman
+filtering for robot state estimation", IJRR), the leg-inertial odometry of
+Bloesch et al. 2013 (the thesis' [41]) in its invariant form, with flat feet:
+each foot in contact is a landmark with a full pose (position and
+orientation, as DILIGENT-KIO, Ramadoss et al. 2021, does for humanoids), so
+that the heading is carried from foot to foot and the gyro's yaw bias is
+observable while a foot stands. Fed only by what NAO's drivers report
+(:class:`protocol.RobotState`):
+
+* gyro and accelerometer (IMU frame) -> the prediction: orientation, velocity
+  and position of the inertial unit, integrated at the sensor rate, with the
+  gyro bias in the state;
+* joint encoders -> forward kinematics of each sole in the IMU frame
+  (:mod:`runtime.estimation.leg_kinematics`): the measurement of every foot in
+  contact, with the encoders' quantisation carried through the leg Jacobian;
+* FSRs -> which feet are in contact. A foot that lands enters the state where
+  the kinematics put it (its covariance from the base's, as Hartley's
+  augmentation); a foot that lifts leaves the measurement;
+* the inertial unit's own roll and pitch (its yaw drifts: never used) -> a
+  slow, loosely weighted measurement of the gravity direction.
+
+State X = (R, v, p, d_L, d_R) in SE_4(3), the foot orientations Z_L, Z_R in
+SO(3), and the gyro bias b_g. Error (right-invariant, "left" perturbation)
+xi: R = Exp(xi_R) R_hat, x = Exp(xi_R) x_hat + J_l(xi_R) xi_x for x in v, p,
+d, Z = Exp(xi_Z) Z_hat, b_g = b_hat + xi_b; order of xi:
+R, v, p, b_g, d_L, Z_L, d_R, Z_R (24). With it the prediction's error
+dynamics do not depend on the estimate (bias terms aside) and the foot
+position measurement has no orientation term: the unobservable yaw and
+position are not made observable by linearisation, which keeps the
+covariance consistent over long walks.
+
+Output, every update: the torso (base link) pose, its 6x6 covariance over
+(position [m] in world axes, rotation [rad] as a world-frame rotation
+vector, ROS's PoseWithCovariance order), the velocity and the contacts.
+
+Pure: numpy in, numpy out; the caller supplies the sample period.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from runtime.config import param
+from runtime.estimation.leg_kinematics import SIDES, LegKinematics, SoleInImu
+from runtime.estimation.lie import exp_so3, left_jacobian, log_so3, skew
+from runtime.gait.balance import quaternion_matrix, yaw_of
+
+DEG = math.pi / 180.0
+GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2] world
+UP = np.array([0.0, 0.0, 1.0])
+N_STATE = 24
+# slices of the error state
+ROT, VEL, POS, BIAS = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
+FOOT_POS = {"left": slice(12, 15), "right": slice(18, 21)}
+FOOT_ROT = {"left": slice(15, 18), "right": slice(21, 24)}
+VECTOR_BLOCKS = (VEL, POS, FOOT_POS["left"], FOOT_POS["right"])  # coupled to xi_R
+
+
+@dataclass(frozen=True)
+class EstimatorParams:
+    """Noise model and contact rules of the base estimator (``[estimator]`` of gait.toml)."""
+
+    gyro_noise_density_dps: float = param(
+        0.03, unit="deg/s/sqrt(Hz)", gt=0.0,
+        doc="gyro white noise (B-Human's NAO figure; robot_sim.sensors models the same)")
+    gyro_bias_sigma_dps: float = param(
+        0.2, unit="deg/s", gt=0.0,
+        doc="prior sigma of each gyro bias axis (a still NAO above 1 deg/s is recalibrated)")
+    gyro_bias_walk_dps: float = param(
+        0.002, unit="deg/s/sqrt(s)", ge=0.0, doc="random walk of the gyro bias")
+    accel_noise_density: float = param(
+        0.02, unit="m/s^2/sqrt(Hz)", gt=0.0,
+        doc="accelerometer noise: twice the sensor's 1 % of g per 100 Hz sample, for the "
+            "vibration of foot impacts (at 1x the tilt is overconfident: NEES 2.4x, measured "
+            "with bench/estimation.py)")
+    encoder_bits: int = param(12, ge=0, le=24,
+                              doc="joint encoder resolution, bits per turn (NAO: 12); 0 = exact")
+    kinematics_position_floor_m: float = param(
+        0.0015, unit="m", gt=0.0,
+        doc="sole position error beyond the encoders': the ~1 mm compliant sole and link "
+            "tolerances")
+    kinematics_rotation_floor_deg: float = param(
+        0.15, unit="deg", gt=0.0,
+        doc="sole orientation error beyond the encoders' (the sole's rocking, modelled from "
+            "its FSR loads, is ~0.1 deg off)")
+    foot_slip_density: float = param(
+        0.0005, unit="m/sqrt(s)", ge=0.0,
+        doc="random walk of a foot in contact (small slips)")
+    foot_tilt_density_dps: float = param(
+        0.5, unit="deg/sqrt(s)", ge=0.0,
+        doc="random walk of a standing foot's roll and pitch beyond the modelled rocking")
+    foot_yaw_density_dps: float = param(
+        0.02, unit="deg/sqrt(s)", ge=0.0,
+        doc="random walk of a standing foot's yaw: the heading is carried from foot to foot")
+    contact_force_n: float = param(
+        10.0, unit="N", ge=0.0,
+        doc="a foot carrying this much (its four FSRs summed) stands (NAO weighs ~52 N)")
+    lift_time_s: float = param(
+        0.05, unit="s", ge=0.0,
+        doc="a foot unloaded this long has lifted (its landmark is dropped); a shorter gap "
+            "is a bounce on the spot (the load can flip between the feet from one 10 ms "
+            "sample to the next during a weight shift) and keeps it")
+    sole_stiffness_n_per_m: float = param(
+        5.2e4, unit="N/m", ge=0.0,
+        doc="vertical stiffness between the sole and the ground, split over four springs "
+            "each under one FSR: the sole sinks and rocks with the FSR loads (NAO: ~1 mm "
+            "under its weight, the geared joints and the sole plate on its FSRs; "
+            "robot_sim's default); 0 = rigid")
+    spring_half_length_m: float = param(
+        0.075, unit="m", gt=0.0,
+        doc="the springs' x offset from the sole centre (robot_sim: the sole box's corners, "
+            "each FSR reading one corner; a real NAO: its FSRs, ~0.05 m)")
+    spring_half_width_m: float = param(
+        0.0375, unit="m", gt=0.0, doc="the springs' y offset from the sole centre")
+    tilt_sigma_deg: float = param(
+        0.5, unit="deg", ge=0.0,
+        doc="sigma given to the inertial unit's roll and pitch (its 0.2 deg error is "
+            "correlated over ~1 s, so it is weighted as one sample per tilt_period_s); "
+            "0 = not used")
+    tilt_period_s: float = param(0.5, unit="s", gt=0.0,
+                                 doc="the inertial unit's roll and pitch used once per this")
+    gate_chi2: float = param(
+        40.0, gt=0.0,
+        doc="a foot measurement whose squared Mahalanobis distance exceeds this (6 dof; "
+            "chi2 p = 1e-6 is 35.9) is refused (the foot slipped or rocked)")
+    reanchor_after: int = param(
+        5, ge=1, doc="refused measurements in a row after which the foot is re-anchored "
+                     "where the kinematics put it")
+    initial_position_sigma_m: float = param(
+        0.002, unit="m", gt=0.0,
+        doc="the start stance against the world it defines (the robot settles after it is "
+            "put down)")
+    initial_yaw_sigma_deg: float = param(0.2, unit="deg", gt=0.0)
+    initial_tilt_sigma_deg: float = param(0.5, unit="deg", gt=0.0)
+    initial_velocity_sigma: float = param(0.01, unit="m/s", gt=0.0,
+                                          doc="the robot starts standing")
+
+
+class EstimatorInputError(ValueError):
+    """A sensor reading the estimator cannot use; the filter is left unchanged.
+
+    Attributes:
+        field: The reading at fault (e.g. ``"gyro"``).
+        reason: What is wrong with it.
+    """
+
+    def __init__(self, field: str, reason: str) -> None:
+        super().__init__(f"{field}: {reason}")
+        self.field = field
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class BasePoseEstimate:
+    """The estimated torso pose at one sample.
+
+    Attributes:
+        position: Torso (base link) origin [3] [m], world.
+        rotation: Torso orientation [3, 3], world.
+        velocity: Inertial unit velocity [3] [m/s], world.
+        covariance: [6, 6] over (position [m], world-frame rotation vector [rad]).
+        contacts: Feet used as landmarks at this sample.
+        gyro_bias: Estimated gyro bias [3] [rad/s], IMU frame.
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    velocity: np.ndarray
+    covariance: np.ndarray
+    contacts: tuple[str, ...]
+    gyro_bias: np.ndarray
+
+    @property
+    def yaw(self) -> float:
+        """Heading of the torso's x axis [rad]."""
+        return yaw_of(self.rotation)
+
+
+@dataclass
+class EstimatorStats:
+    """Counters of the filter's decisions."""
+
+    updates: int = 0
+    touchdowns: int = 0
+    measurements: int = 0
+    refused: int = 0
+    reanchored: int = 0
+    tilt_updates: int = 0
+    refused_in_row: dict[str, int] = field(default_factory=lambda: {"left": 0, "right": 0})
+
+
+def _finite(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    array = np.asarray(value, dtype=np.float64)
+    if array.shape != shape:
+        raise EstimatorInputError(name, f"shape {array.shape}, expected {shape}")
+    if not np.all(np.isfinite(array)):
+        raise EstimatorInputError(name, "not finite")
+    return array
+
+
+class BaseEstimator:
+    """Contact-aided invariant EKF: :meth:`start` once, then one :meth:`update` per sample.
+
+    Args:
+        kinematics: Sole poses in the IMU frame from the encoders.
+        params: Noise model and contact rules.
+    """
+
+    def __init__(self, kinematics: LegKinematics, params: EstimatorParams | None = None) -> None:
+        self.kin = kinematics
+        self.params = params or EstimatorParams()
+        p = self.params
+        step = 2.0 * math.pi / 2 ** p.encoder_bits if p.encoder_bits > 0 else 0.0  # [rad]
+        self._encoder_variance = step * step / 12.0  # uniform quantisation error
+        self.R = np.eye(3)
+        self.v = np.zeros(3)
+        self.p = np.zeros(3)
+        self.bias = np.zeros(3)
+        self.feet = {side: (np.zeros(3), np.eye(3)) for side in SIDES}  # (d, Z) world
+        self.contact = {side: False for side in SIDES}  # a landmark (standing foot)
+        self.loaded = {side: False for side in SIDES}  # measured this sample
+        self._unloaded_s = {side: 0.0 for side in SIDES}  # [s] since the foot was loaded
+        self.P = np.eye(N_STATE)
+        self.stats = EstimatorStats()
+        self._since_tilt = 0.0  # [s]
+        self._last_gyro: np.ndarray | None = None  # [rad/s] the previous sample's rate
+        self._started = False
+
+    @property
+    def started(self) -> bool:
+        """Whether :meth:`start` has placed the robot."""
+        return self._started
+
+    # --- set-up ------------------------------------------------------------------------
+
+    def start(self, joints: np.ndarray, imu_quaternion: np.ndarray, left_sole: np.ndarray,
+              right_sole: np.ndarray, fsr_left: np.ndarray | None = None,
+              fsr_right: np.ndarray | None = None) -> BasePoseEstimate:
+        """Place the robot standing on two soles of known world pose (x, y, z, yaw).
+
+        The poses are the ground under the soles (footholds, as plans write them);
+        the FSR loads [N] (default none) say how far the soles sink into it. Roll
+        and pitch come from the inertial unit, the heading from the left sole's
+        yaw (the inertial unit's yaw is not trusted), the position from both
+        soles; both feet are landmarks from here on.
+        """
+        joints = _finite("joints", joints, (self.kin.joint_count,))
+        quat = _finite("imu_quaternion", imu_quaternion, (4,))
+        left = _finite("left_sole", left_sole, (4,))
+        right = _finite("right_sole", right_sole, (4,))
+        fsr = {"left": np.zeros(4) if fsr_left is None else _finite("fsr_left", fsr_left, (4,)),
+               "right": np.zeros(4) if fsr_right is None else _finite("fsr_right", fsr_right,
+                                                                     (4,))}
+        if np.linalg.norm(quat) < 0.5:
+            raise EstimatorInputError("imu_quaternion", "not a rotation")
+        p = self.params
+        soles = self.kin.soles(joints)
+        imu = quaternion_matrix(quat)
+        level = _rz(-yaw_of(imu)) @ imu  # roll and pitch of the inertial unit, heading 0
+        self.R = _rz(float(left[3]) - yaw_of(level @ soles["left"].rotation)) @ level
+        anchors = {"left": left[:3], "right": right[:3]}
+        sunk = {side: anchors[side] + self._compression(fsr[side])[0] for side in SIDES}
+        self.p = np.mean([sunk[s] - self.R @ soles[s].position for s in SIDES], axis=0)
+        self.v = np.zeros(3)
+        self.bias = np.zeros(3)
+        p_add = np.zeros((N_STATE, N_STATE))
+        tilt, yaw = p.initial_tilt_sigma_deg * DEG, p.initial_yaw_sigma_deg * DEG
+        p_add[ROT, ROT] = np.diag([tilt ** 2, tilt ** 2, yaw ** 2])
+        p_add[VEL, VEL] = np.eye(3) * p.initial_velocity_sigma ** 2
+        p_add[POS, POS] = np.eye(3) * p.initial_position_sigma_m ** 2
+        p_add[BIAS, BIAS] = np.eye(3) * (p.gyro_bias_sigma_dps * DEG) ** 2
+        for side in SIDES:  # placeholders until the feet are anchored below
+            p_add[FOOT_POS[side], FOOT_POS[side]] = np.eye(3)
+            p_add[FOOT_ROT[side], FOOT_ROT[side]] = np.eye(3)
+        t_inv = self._t_inverse()
+        self.P = t_inv @ p_add @ t_inv.T
+        for side in SIDES:
+            self._anchor(side, soles[side], fsr[side])
+            self.contact[side] = self.loaded[side] = True
+            self._unloaded_s[side] = 0.0
+        self._since_tilt = 0.0
+        self._last_gyro = None
+        self.stats = EstimatorStats()
+        self._started = True
+        return self.estimate()
+
+    # --- the filter --------------------------------------------------------------------
+
+    def update(self, joints: np.ndarray, imu_quaternion: np.ndarray, gyro: np.ndarray,
+               accelerometer: np.ndarray, fsr_left: np.ndarray, fsr_right: np.ndarray,
+               dt: float) -> BasePoseEstimate:
+        """Advance by one sensor sample ``dt`` [s] after the previous one.
+
+        Raises:
+            EstimatorInputError: A reading is not finite or has the wrong shape, or
+                ``dt`` is not positive; nothing is changed then.
+        """
+        if not self._started:
+            raise RuntimeError("start() the estimator first")
+        joints = _finite("joints", joints, (self.kin.joint_count,))
+        quat = _finite("imu_quaternion", imu_quaternion, (4,))
+        omega = _finite("gyro", gyro, (3,))
+        accel = _finite("accelerometer", accelerometer, (3,))
+        fsr = {"left": _finite("fsr_left", fsr_left, (4,)),
+               "right": _finite("fsr_right", fsr_right, (4,))}
+        forces = {side: float(np.sum(np.clip(fsr[side], 0.0, None))) for side in SIDES}
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise EstimatorInputError("dt", f"must be > 0, got {dt}")
+        # the gyro samples the rate at each instant: its mean over the period is the
+        # mean of the two ends (the latest alone lags the orientation by dt / 2, ~0.15
+        # deg of tilt at the torso's 0.5 rad/s sway)
+        previous = omega if self._last_gyro is None else self._last_gyro
+        self._propagate(0.5 * (previous + omega), accel, dt)
+        self._last_gyro = omega
+        soles = self.kin.soles(joints)
+        for side in SIDES:
+            loaded = forces[side] >= self.params.contact_force_n
+            self.loaded[side] = loaded
+            if not loaded:
+                self._unloaded_s[side] += dt
+                if self._unloaded_s[side] >= self.params.lift_time_s - 1e-9:
+                    self.contact[side] = False  # lifted: the landmark goes
+                continue
+            self._unloaded_s[side] = 0.0
+            if not self.contact[side]:
+                self._anchor(side, soles[side], fsr[side])  # touch-down: a new landmark
+                self.contact[side] = True
+                self.stats.touchdowns += 1
+            else:
+                self._correct_foot(side, soles[side], fsr[side])
+        self._since_tilt += dt
+        if self.params.tilt_sigma_deg > 0.0 and self._since_tilt >= self.params.tilt_period_s:
+            self._since_tilt = 0.0
+            if float(np.linalg.norm(quat)) > 0.5:
+                self._correct_tilt(quaternion_matrix(quat))
+        self.stats.updates += 1
+        return self.estimate()
+
+    def _t(self) -> np.ndarray:
+        """Additive error = T @ xi (position-like blocks: delta x = xi_x - [x]x xi_R)."""
+        t = np.eye(N_STATE)
+        for block, value in zip(VECTOR_BLOCKS, self._vectors(), strict=True):
+            t[block, ROT] = -skew(value)
+        return t
+
+    def _t_inverse(self) -> np.ndarray:
+        t = np.eye(N_STATE)
+        for block, value in zip(VECTOR_BLOCKS, self._vectors(), strict=True):
+            t[block, ROT] = skew(value)
+        return t
+
+    def _vectors(self) -> tuple[np.ndarray, ...]:
+        return self.v, self.p, self.feet["left"][0], self.feet["right"][0]
+
+    def _propagate(self, omega: np.ndarray, accel: np.ndarray, dt: float) -> None:
+        p = self.params
+        rate = omega - self.bias  # [rad/s] IMU frame
+        t_before = self._t()
+        step = rate * dt
+        self.R = self.R @ exp_so3(step)
+        # the accelerometer's sample is in the IMU frame at the end of the period (the
+        # mean acceleration over it): rotating it with the orientation at the start
+        # instead tilts gravity by the rotation over one period (0.3 deg at 0.5 rad/s)
+        world_accel = self.R @ accel + GRAVITY
+        self.p = self.p + self.v * dt + 0.5 * world_accel * dt * dt
+        self.v = self.v + world_accel * dt
+        # additive-error transition (world-frame rotation error)
+        f = np.eye(N_STATE)
+        f[ROT, BIAS] = -self.R @ _right_jacobian(step) * dt
+        specific = skew(self.R @ accel)
+        f[VEL, ROT] = -specific * dt
+        f[VEL, BIAS] = -specific @ f[ROT, BIAS] * dt
+        f[POS, ROT] = -0.5 * specific * dt * dt
+        f[POS, BIAS] = 0.5 * f[VEL, BIAS] * dt
+        f[POS, VEL] = np.eye(3) * dt
+        q = np.zeros((N_STATE, N_STATE))
+        q[ROT, ROT] = np.eye(3) * (p.gyro_noise_density_dps * DEG) ** 2 * dt
+        acc = p.accel_noise_density ** 2
+        q[VEL, VEL] = np.eye(3) * acc * dt
+        q[POS, POS] = np.eye(3) * acc * dt ** 3 / 4.0
+        q[POS, VEL] = q[VEL, POS] = np.eye(3) * acc * dt * dt / 2.0
+        q[BIAS, BIAS] = np.eye(3) * (p.gyro_bias_walk_dps * DEG) ** 2 * dt
+        tilt, yaw = p.foot_tilt_density_dps * DEG, p.foot_yaw_density_dps * DEG
+        for side in SIDES:
+            if self.contact[side]:
+                q[FOOT_POS[side], FOOT_POS[side]] = np.eye(3) * p.foot_slip_density ** 2 * dt
+                q[FOOT_ROT[side], FOOT_ROT[side]] = np.diag([tilt ** 2, tilt ** 2,
+                                                             yaw ** 2]) * dt
+        t_after_inv = self._t_inverse()
+        phi = t_after_inv @ f @ t_before
+        self.P = phi @ self.P @ phi.T + t_after_inv @ q @ t_after_inv.T
+        self.P = 0.5 * (self.P + self.P.T)
+
+    def _measurement_noise(self, sole: SoleInImu) -> np.ndarray:
+        p = self.params
+        jac = sole.jacobian
+        noise = self._encoder_variance * (jac @ jac.T)
+        noise[:3, :3] += np.eye(3) * p.kinematics_position_floor_m ** 2
+        noise[3:, 3:] += np.eye(3) * (p.kinematics_rotation_floor_deg * DEG) ** 2
+        return noise
+
+    def _compression(self, fsr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The loaded sole in the frame of the ground under it: (offset [m], rotation).
+
+        Four springs of a quarter of the stiffness, one under each FSR (FL, FR, RL,
+        RR at (+-a, +-b)), sink by their loads: the sole's centre by the mean, its
+        pitch and roll by the front-rear and left-right differences.
+        """
+        p = self.params
+        k = p.sole_stiffness_n_per_m
+        if k <= 0.0:
+            return np.zeros(3), np.eye(3)
+        sink = np.clip(fsr, 0.0, None) / (k / 4.0)  # [m] each spring
+        centre = float(np.mean(sink))
+        slope_x = (sink[0] + sink[1] - sink[2] - sink[3]) / (4.0 * p.spring_half_length_m)
+        slope_y = (sink[0] + sink[2] - sink[1] - sink[3]) / (4.0 * p.spring_half_width_m)
+        # front lower: nose down (+ about y); left lower: - about x
+        return np.array([0.0, 0.0, -centre]), exp_so3(np.array([-slope_y, slope_x, 0.0]))
+
+    def _anchor(self, side: str, sole: SoleInImu, fsr: np.ndarray) -> None:
+        """Put foot ``side`` where the kinematics see it, its covariance from the base's.
+
+        The landmark is the ground under the sole: the sole frame without what it
+        sinks and rocks under its FSR loads ``fsr`` [N].
+        """
+        offset, tilt = self._compression(fsr)
+        ground_rotation = self.R @ sole.rotation @ tilt.T
+        self.feet[side] = (self.p + self.R @ sole.position - ground_rotation @ offset,
+                           ground_rotation)
+        # xi_d = xi_p - R n_pos, xi_Z = xi_R - R n_rot (n: the kinematics' error)
+        a = np.zeros((6, N_STATE))
+        a[:3, POS] = np.eye(3)
+        a[3:, ROT] = np.eye(3)
+        b = np.zeros((6, 6))
+        b[:3, :3] = b[3:, 3:] = -self.R
+        rows = np.r_[np.arange(N_STATE)[FOOT_POS[side]], np.arange(N_STATE)[FOOT_ROT[side]]]
+        cross = a @ self.P
+        self.P[rows, :] = cross
+        self.P[:, rows] = cross.T
+        self.P[np.ix_(rows, rows)] = (a @ self.P @ a.T
+                                      + b @ self._measurement_noise(sole) @ b.T)
+        self.stats.refused_in_row[side] = 0
+
+    def _correct_foot(self, side: str, sole: SoleInImu, fsr: np.ndarray) -> None:
+        ground, ground_rotation = self.feet[side]
+        offset, tilt = self._compression(fsr)
+        lever = ground_rotation @ offset
+        d = ground + lever  # where the loaded sole frame is
+        z = ground_rotation @ tilt
+        rt = self.R.T
+        residual = np.concatenate([sole.position - rt @ (d - self.p),
+                                   log_so3(sole.rotation @ (rt @ z).T)])
+        h_add = np.zeros((6, N_STATE))
+        h_add[:3, ROT] = rt @ skew(d - self.p)
+        h_add[:3, POS] = -rt
+        h_add[:3, FOOT_POS[side]] = rt
+        h_add[:3, FOOT_ROT[side]] = -rt @ skew(lever)
+        h_add[3:, ROT] = -rt
+        h_add[3:, FOOT_ROT[side]] = rt
+        h = h_add @ self._t()  # the invariant form: no rotation term in the position rows
+        if self._kalman(h, residual, self._measurement_noise(sole)):
+            self.stats.measurements += 1
+            self.stats.refused_in_row[side] = 0
+            return
+        self.stats.refused += 1
+        self.stats.refused_in_row[side] += 1
+        if self.stats.refused_in_row[side] >= self.params.reanchor_after:
+            self._anchor(side, sole, fsr)  # it moved: a new landmark where it is now
+            self.stats.reanchored += 1
+
+    def _correct_tilt(self, measured: np.ndarray) -> None:
+        """The inertial unit's gravity direction (roll and pitch; its yaw plays no part)."""
+        residual = measured.T @ UP - self.R.T @ UP
+        h_add = np.zeros((3, N_STATE))
+        h_add[:, ROT] = self.R.T @ skew(UP)
+        sigma = self.params.tilt_sigma_deg * DEG
+        if self._kalman(h_add @ self._t(), residual, np.eye(3) * sigma * sigma, gate=False):
+            self.stats.tilt_updates += 1
+
+    def _kalman(self, h: np.ndarray, residual: np.ndarray, noise: np.ndarray,
+                gate: bool = True) -> bool:
+        """One EKF correction in xi coordinates; False if the measurement is refused."""
+        ph = self.P @ h.T
+        s = h @ ph + noise
+        s_inv = np.linalg.inv(s)
+        if gate and float(residual @ s_inv @ residual) > self.params.gate_chi2:
+            return False
+        gain = ph @ s_inv
+        xi = gain @ residual
+        ikh = np.eye(N_STATE) - gain @ h
+        self.P = ikh @ self.P @ ikh.T + gain @ noise @ gain.T  # Joseph form
+        self.P = 0.5 * (self.P + self.P.T)
+        self._inject(xi)
+        return True
+
+    def _inject(self, xi: np.ndarray) -> None:
+        """X <- Exp(xi) X: the group exponential on (R, v, p, d), SO(3) on Z, + on the bias."""
+        phi = xi[ROT]
+        rot = exp_so3(phi)
+        jl = left_jacobian(phi)
+        self.R = rot @ self.R
+        self.v = rot @ self.v + jl @ xi[VEL]
+        self.p = rot @ self.p + jl @ xi[POS]
+        self.bias = self.bias + xi[BIAS]
+        for side in SIDES:
+            d, z = self.feet[side]
+            self.feet[side] = (rot @ d + jl @ xi[FOOT_POS[side]],
+                               exp_so3(xi[FOOT_ROT[side]]) @ z)
+
+    # --- output ------------------------------------------------------------------------
+
+    def estimate(self) -> BasePoseEstimate:
+        """The torso pose and its covariance now."""
+        rot_ti = self.kin.imu_in_torso_rotation
+        torso_rotation = self.R @ rot_ti.T
+        torso_position = self.p - torso_rotation @ self.kin.imu_in_torso_position
+        # delta p_torso = xi_p - [p_torso]x xi_R, delta theta = xi_R
+        out = np.zeros((6, N_STATE))
+        out[:3, POS] = np.eye(3)
+        out[:3, ROT] = -skew(torso_position)
+        out[3:, ROT] = np.eye(3)
+        covariance = out @ self.P @ out.T
+        return BasePoseEstimate(
+            position=torso_position, rotation=torso_rotation, velocity=self.v.copy(),
+            covariance=0.5 * (covariance + covariance.T),
+            contacts=tuple(s for s in SIDES if self.contact[s]), gyro_bias=self.bias.copy())
+
+    def foot_pose(self, side: str) -> np.ndarray:
+        """(x, y, z, yaw) of a foot's landmark (where it stands, or last stood)."""
+        d, z = self.feet[side]
+        return np.array([*d, yaw_of(z)])
+
+
+def _rz(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _right_jacobian(phi: np.ndarray) -> np.ndarray:
+    return left_jacobian(-phi)
