@@ -18,6 +18,7 @@ CODE_UNKNOWN = 1  # R2: a cell under the sole is unknown (NaN) or off the map
 CODE_UNEVEN = 2  # R2: cells under the sole differ by more than the tolerance
 CODE_HEIGHT_STEP = 3  # R1: |dz| > dz_max
 CODE_SWING = 4  # R3: no apex in [h_min, h_max] clears the terrain
+FOOTHOLD_CLEARANCE = 0.01  # [m] R3's largest margin where the swing foot only rises or sinks
 CODE_CAPABILITY = 5  # beyond what the gait can walk (runtime.capability)
 CODE_NAMES = ("ok", "R2 unknown", "R2 uneven", "R1", "R3", "capability")
 REJECTION_SLOTS = len(CODE_NAMES)  # counts per code 1.., then one for the search bound
@@ -208,6 +209,10 @@ def check_transition(elevation: np.ndarray, ox: float, oy: float, res: float,
     dyaw = wrap_angle(yaw - yaw0)
     hl = half_length + clearance
     hw = half_width + clearance
+    # along the sole and over its footholds the foot keeps at most the foothold's margin
+    # (a riser 1 cm from the toe or heel is walkable); sideways the margin grows to the
+    # full clearance mid-travel, where a real foot sways farthest from its path
+    rise_clearance = min(clearance, FOOTHOLD_CLEARANCE)
     top = max(z0, z)
     # shortcut: the terrain around the whole sweep is below every interior sample at h_min
     sweep = math.sqrt(hl * hl + hw * hw) + res
@@ -233,6 +238,9 @@ def check_transition(elevation: np.ndarray, ox: float, oy: float, res: float,
             bx = x0 + (x - x0) * b
             by = y0 + (y - y0) * b
             byaw = yaw0 + dyaw * b
+            hl = half_length + rise_clearance
+            hw = half_width + rise_clearance + (clearance - rise_clearance) * (
+                1.0 - abs(2.0 * b - 1.0))
             cb = abs(math.cos(byaw))
             sb = abs(math.sin(byaw))
             ext_x = cb * (hl + res) + sb * (hw + res)
