@@ -14,17 +14,20 @@ would run it; the simulator's referee (ground truth) judges falls. Phases:
    (step too high, out of the capability's reach, feet crossing, a start
    that is not where the feet are, a swing or timing the gait does not run,
    NaN, 10^4 footsteps): each must be refused with a reason, and the robot
-   must not move (its base, as the sim publishes it, within 2 mm);
+   must not move (the gait's joint targets stay the standing ones);
 3. planner killed (SIGKILL) at a random moment of a walk (live clock): the
    robot must finish the step in progress and stop in double support
    without falling; a restarted planner must then bring a new goal to its
    end;
 4. load: depth at 30 fps (VGA, live clock) fused by the planner, the Rerun
-   bridge recording everything, walks planned back and forth: the gait
-   daemon's missed deadlines (ticks over its 10 ms period) and tick times.
+   bridge recording everything, walks planned one after the other on the map
+   from depth: the gait daemon's missed deadlines (ticks over its 10 ms
+   period) and tick times;
+5. access control (``bench/_access_trials.py``, the secured configs): three
+   intruders send goals, plans, cancels and joint commands; what got through.
 
-Two-host link cuts and access control are not measured here (see
-docs/reliability.md). Usage: python bench/faults.py [--quick] [--out DIR]
+Two-host link cuts are not measured here (see docs/reliability.md).
+Usage: python bench/faults.py [--quick] [--out DIR]
 """
 
 from __future__ import annotations
@@ -51,6 +54,7 @@ from protocol import (  # noqa: E402
     ExecutionState,
     GoalReply,
     Heartbeat,
+    JointCommand,
     Keys,
     PlanAck,
     RobotState,
@@ -177,7 +181,10 @@ def infeasible_phase(stack: WalkingStack, repeats: int) -> dict[str, Any]:
     keys, bus = stack.keys, stack.bus
     acks: dict[str, PlanAck] = {}
     bases: list[np.ndarray] = []
+    targets_sent: list[np.ndarray] = []  # the gait's joint targets meanwhile
     bus.subscribe(keys.plan_ack, PlanAck, lambda _e, a: acks.__setitem__(a.plan_id, a))
+    bus.subscribe(keys.joint_command, JointCommand,
+                  lambda _e, c: targets_sent.append(np.asarray(c.positions, dtype=float)))
     bus.subscribe(keys.robot_state, RobotState,
                   lambda _e, s: bases.append(np.asarray(s.base_position, dtype=float)))
     assert stack.gait is not None
@@ -202,6 +209,7 @@ def infeasible_phase(stack: WalkingStack, repeats: int) -> dict[str, Any]:
                                                 if not acks[plan_id].accepted else "ACCEPTED")
     time.sleep(0.5)
     moved = float(np.max(np.linalg.norm(np.asarray(bases[-200:]) - start_base, axis=1)))
+    joint_change = float(np.max(np.abs(np.asarray(targets_sent) - targets_sent[0])))
     executing = [s for s in stack.status[status_start:] if s.state == ExecutionState.EXECUTING]
     accepted = sum(1 for reasons in by_kind.values() for r in reasons if r == "ACCEPTED")
     unanswered = sum(1 for reasons in by_kind.values() for r in reasons if r == "(no ack)")
@@ -210,7 +218,8 @@ def infeasible_phase(stack: WalkingStack, repeats: int) -> dict[str, Any]:
         "infeasible_plans_accepted": accepted,
         "infeasible_plans_unanswered": unanswered,
         "infeasible_reasons": {k: v[0] for k, v in by_kind.items()},
-        "infeasible_base_moved_mm": round(1e3 * moved, 2),
+        "infeasible_base_moved_mm": round(1e3 * moved, 2),  # the robot's own estimate
+        "infeasible_joint_targets_changed_rad": joint_change,
         "infeasible_executing_statuses": len(executing),
     }
 
@@ -278,14 +287,15 @@ def load_phase(out: Path, walks: int) -> dict[str, Any]:
 
         done = 0
         p99s: list[int] = []
-        goals = [(0.6, 0.0), (0.1, 0.0)]
+        # forward in stages: the camera has seen the floor ahead, never the floor behind
+        goals = [(0.35 * (i + 1), 0.0) for i in range(walks)]
         started = time.monotonic()
         statuses: list[Any] = []
         from protocol import ExecutionStatus
 
         bus.subscribe(keys.execution_status, ExecutionStatus, lambda _e, s: statuses.append(s))
         for i in range(walks):
-            gx, gy = goals[i % 2]
+            gx, gy = goals[i]
             reply = send_goal(session, keys, GoalMessage(x=gx, y=gy, radius=0.1), 120.0)
             if reply is None or not reply.accepted:
                 log(f"load walk {i}: {reply.reason if reply else 'no answer'}")
@@ -357,9 +367,17 @@ def main() -> int:
     if findings.get("fell"):
         figures["planner_kill_falls"] = max(1, figures.get("planner_kill_falls", 0))
     log("load: depth 30 fps, viz, walks")
-    figures.update(load_phase(out / "load", walks=2 if args.quick else 6))
+    figures.update(load_phase(out / "load", walks=2 if args.quick else 4))
+    log("access control: intruders against the secured stack")
+    from bench._access_trials import run_access_trials
+
+    access = run_access_trials(n=20 if args.quick else 100, work_dir=str(out / "access"),
+                               progress=log)
+    figures.update({k: v for k, v in access.items() if k.startswith("unauthorized_")})
+    if not access.get("daemons_alive", True):
+        figures["access_daemons_dead"] = 1
     crashed = figures["fuzz_crashed"] + walk_crashed + figures["load_crashed"]
-    figures["daemon_crashes"] = len(crashed)
+    figures["daemon_crashes"] = len(crashed) + figures.pop("access_daemons_dead", 0)
     figures["wall_time_s"] = round(time.monotonic() - started, 1)
 
     rows = [("fuzzed messages (all keys + goal queryable)", figures["fuzzed_messages"]),
@@ -378,12 +396,17 @@ def main() -> int:
             ("gait tick p99 / max under load [ms]",
              f"{figures['gait_tick_p99_under_load_ms']} / "
              f"{figures['gait_tick_max_under_load_ms']}"),
-            ("depth under load [fps]", figures["load_depth_fps"])]
+            ("depth under load [fps]", figures["load_depth_fps"]),
+            ("unauthorized goals sent / accepted",
+             f"{figures.get('unauthorized_goals_sent')} / "
+             f"{figures.get('unauthorized_goals_accepted')}"),
+            ("unauthorized commands accepted", figures.get("unauthorized_commands_accepted"))]
     width = max(len(r[0]) for r in rows)
     for name, value in rows:
         print(f"{name:<{width}}  {value}")
-    keys = ("planner_kill_trials", "planner_kill_falls", "fuzzed_messages", "daemon_crashes",
-            "infeasible_plans_sent", "infeasible_plans_accepted",
+    keys = ("planner_kill_trials", "planner_kill_falls", "unauthorized_goals_sent",
+            "unauthorized_goals_accepted", "unauthorized_commands_accepted", "fuzzed_messages",
+            "daemon_crashes", "infeasible_plans_sent", "infeasible_plans_accepted",
             "gait_deadline_misses_under_load", "gait_tick_p99_under_load_ms")
     last = {k: figures[k] for k in keys}
     last.update({k: v for k, v in figures.items() if k not in last and not isinstance(

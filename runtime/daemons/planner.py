@@ -90,6 +90,9 @@ class PlannerDaemonConfig:
                                     doc="give up waiting for min_frames after this long")
     seed: int = param(0, ge=0, doc="planner seed (deterministic plans per goal)")
     ack_timeout_s: float = param(5.0, unit="s", gt=0.0, doc="wait for the robot's PlanAck")
+    gait_state_wait_s: float = param(3.0, unit="s", ge=0.0,
+                                     doc="a goal before any GaitState (a planner just "
+                                         "started or restarted) waits this long for one")
     plan_stall_s: float = param(15.0, unit="s", gt=0.0,
                                 doc="a plan running longer than this counts as hung: the "
                                     "watchdog is no longer fed (anytime plans stop at "
@@ -401,6 +404,16 @@ class PlannerDaemon(BusDaemon):
                                   reason=f"planner error: {exc}")
             self._reply(query, reply)
 
+    def _wait_for_gait_state(self) -> GaitState | None:
+        """The robot's newest GaitState, waiting ``gait_state_wait_s`` for a first one."""
+        deadline = time.monotonic() + self.config.gait_state_wait_s
+        gait = self.gait_state.get()
+        while gait is None and time.monotonic() < deadline and not self.stop_event.is_set():
+            self.alive("planning")
+            self.gait_state.wait(0.05)
+            gait = self.gait_state.get()
+        return gait
+
     def _wait_for_map(self) -> str:
         if self.file_map is not None:
             return ""
@@ -419,7 +432,7 @@ class PlannerDaemon(BusDaemon):
         status = self.status.get()
         if status is not None and str(status.state) == "executing":
             return GoalReply(goal_id=goal_id, accepted=False, reason="busy: a plan is executing")
-        gait = self.gait_state.get()
+        gait = self._wait_for_gait_state()
         if gait is None:
             return GoalReply(goal_id=goal_id, accepted=False,
                              reason="no GaitState: where the robot stands is unknown")
