@@ -19,10 +19,10 @@ would run it; the simulator's referee (ground truth) judges falls. Phases:
    robot must finish the step in progress and stop in double support
    without falling; a restarted planner must then bring a new goal to its
    end;
-4. load: depth at 30 fps (VGA, live clock) fused by the planner, the Rerun
-   bridge recording everything, walks planned one after the other on the map
-   from depth: the gait daemon's missed deadlines (ticks over its 10 ms
-   period) and tick times;
+4. load: the robot walking back and forth (plans sent to its gait daemon),
+   depth at 30 fps (VGA, live clock) fused by the planner, the Rerun bridge
+   recording everything, a second planner daemon planning back to back: the
+   gait daemon's missed deadlines (ticks over its 10 ms period) and tick times;
 5. access control (``bench/_access_trials.py``, the secured configs): three
    intruders send goals, plans, cancels and joint commands; what got through.
 
@@ -36,6 +36,7 @@ import argparse
 import json
 import sys
 import tempfile
+import threading
 import time
 from collections import Counter
 from pathlib import Path
@@ -52,6 +53,7 @@ import zenoh  # noqa: E402
 
 from protocol import (  # noqa: E402
     ExecutionState,
+    FootstepPlan,
     GoalReply,
     Heartbeat,
     JointCommand,
@@ -255,67 +257,101 @@ def kill_phase(stack: WalkingStack, trials: int, rng: np.random.Generator) -> di
 
 
 def load_phase(out: Path, walks: int) -> dict[str, Any]:
-    """Depth at 30 fps fused, viz recording, walks planned back and forth: the gait's ticks."""
-    ports = {name: free_port() for name in ("sim", "gait", "planner", "viz")}
-    scenario = FLAT_WALK
-    from protocol.scenario import load_scenario
+    """The gait's ticks while depth is fused at 30 fps, a planner plans back to back, viz records.
 
-    start = load_scenario(scenario).start_midpoint()
-    args = {"sim": sim_args(scenario, camera=True),
-            "gait": gait_args(start),
+    The robot walks plans sent straight to its gait daemon (the shipped planner's, on the
+    flat floor, from where its feet are), back and forth. The planner daemon fuses the
+    camera's depth frames meanwhile (it takes no goal while a plan executes), and a
+    second planner daemon (robot name ``load``, the same map as a file) is given goals
+    back to back: the planning load of the off-board PC, here on the same two cores.
+    """
+    from protocol import ExecutionStatus, GaitState, Support
+    from protocol.mapfile import save_map
+    from protocol.scenario import load_scenario
+    from runtime.client import send_goal
+
+    scenario = load_scenario(FLAT_WALK)
+    out.mkdir(parents=True, exist_ok=True)
+    save_map(out / "map.npz", scenario.rasterise())
+    ports = {name: free_port() for name in ("sim", "gait", "planner", "viz", "planner2")}
+    args = {"sim": sim_args(FLAT_WALK, camera=True),
+            "gait": gait_args(scenario.start_midpoint()),
             "planner": planner_args(None, ["--set", "min_frames=10"]),
-            "viz": viz_args(str(out / "load.rrd"))}
+            "viz": viz_args(str(out / "load.rrd")),
+            "planner2": planner_args(str(out / "map.npz"), [
+                "--set", "bus.robot=load", "--set", "ack_timeout_s=0.1"])}
     children = {name: DaemonProcess(name, args[name], port, out,
                                     [p for n, p in ports.items() if n != name])
                 for name, port in ports.items()}
     session = None
+    loader: threading.Thread | None = None
+    stop = threading.Event()
     try:
         for child in children.values():
             child.wait_ready(240)
         session = open_session(BusConfig(connect=tuple(f"tcp/127.0.0.1:{p}"
                                                        for p in ports.values())))
-        keys = Keys("nao")
+        keys, load_keys = Keys("nao"), Keys("load")
         beats: dict[str, Heartbeat] = {}
         frames: list[float] = []
+        statuses: list[ExecutionStatus] = []
+        gait_states: list[GaitState] = []
         bus = Bus(session, keys, "load")
         bus.subscribe(keys.heartbeats, Heartbeat, lambda _e, h: beats.__setitem__(h.sender, h))
-        session.declare_subscriber(keys.depth, lambda _s: frames.append(time.monotonic()))
-        wait(lambda: "gait" in beats and "planner" in beats, 20, "heartbeats")
-        time.sleep(2.0)  # the map fills from the first frames
-        before = dict(beats["gait"].counters)
-        from runtime.client import send_goal
-
-        done = 0
-        p99s: list[int] = []
-        # forward in stages: the camera has seen the floor ahead, never the floor behind
-        goals = [(0.35 * (i + 1), 0.0) for i in range(walks)]
-        started = time.monotonic()
-        statuses: list[Any] = []
-        from protocol import ExecutionStatus
-
         bus.subscribe(keys.execution_status, ExecutionStatus, lambda _e, s: statuses.append(s))
+        bus.subscribe(keys.gait_state, GaitState, lambda _e, g: gait_states.append(g))
+        session.declare_subscriber(keys.depth, lambda _s: frames.append(time.monotonic()))
+        load_bus = Bus(session, load_keys, "load")
+        load_beats: list[Heartbeat] = []
+        load_bus.subscribe(load_keys.heartbeat("planner"), Heartbeat,
+                           lambda _e, h: load_beats.append(h))
+        feet = load_bus.publisher(load_keys.gait_state, GaitState)
+
+        def second_planner_load() -> None:  # its robot stands; goals back to back
+            while not stop.is_set():
+                feet.put(GaitState(tick=1, support=Support.DOUBLE, com=np.array([0, 0, 0.22]),
+                                   zmp=np.zeros(3), left_foot=np.array([0, 0.055, 0, 0.0]),
+                                   right_foot=np.array([0, -0.055, 0, 0.0])))
+                try:
+                    send_goal(session, load_keys, GoalMessage(x=0.9, y=0.0, radius=0.1), 10.0)
+                except Exception:  # the session closed at the end
+                    return
+
+        wait(lambda: "gait" in beats and "planner" in beats and gait_states, 20, "heartbeats")
+        time.sleep(2.0)
+        loader = threading.Thread(target=second_planner_load, daemon=True)
+        loader.start()
+        time.sleep(2.0)
+        before = dict(beats["gait"].counters)
+        plans_before = load_beats[-1].counters.get("plans", 0) if load_beats else 0
+        plans_pub = bus.publisher(keys.plan, FootstepPlan)
+        time.sleep(0.3)  # the gait hears of the new publisher
+        started = time.monotonic()
+        p99s: list[int] = []
+        done = 0
         for i in range(walks):
-            gx, gy = goals[i]
-            reply = send_goal(session, keys, GoalMessage(x=gx, y=gy, radius=0.1), 120.0)
-            if reply is None or not reply.accepted:
-                log(f"load walk {i}: {reply.reason if reply else 'no answer'}")
-                continue
+            state = gait_states[-1]
+            target = (0.5, 0.0) if i % 2 == 0 else (0.05, 0.0)
+            plan = plan_from(np.asarray(state.left_foot), np.asarray(state.right_foot),
+                             target=target, plan_id=f"load-{i}")
+            plans_pub.put(plan)
+            end = None
             deadline = time.monotonic() + 60.0
-            while time.monotonic() < deadline:
-                ends = [s for s in statuses if s.plan_id == reply.plan_id and s.state in (
+            while time.monotonic() < deadline and end is None:
+                ends = [s for s in statuses if s.plan_id == plan.plan_id and s.state in (
                     ExecutionState.DONE, ExecutionState.FAILED, ExecutionState.STOPPED,
                     ExecutionState.FALLEN)]
-                if ends:
-                    done += ends[0].state == ExecutionState.DONE
-                    break
+                end = ends[0] if ends else None
                 p99s.append(beats["gait"].counters.get("tick_us_p99", 0))
                 time.sleep(0.5)
-            log(f"load walk {i + 1}/{walks}: {reply.steps} steps, "
-                f"{'done' if ends and ends[0].state == ExecutionState.DONE else ends}")
+            done += end is not None and end.state == ExecutionState.DONE
+            log(f"load walk {i + 1}/{walks} to x = {target[0]}: {len(plan.footsteps)} steps, "
+                f"{end.state.value if end else 'no end'}")
         elapsed = time.monotonic() - started
         time.sleep(1.2)
         after = beats["gait"].counters
         recent = [t for t in frames if t > started]
+        plans_after = load_beats[-1].counters.get("plans", 0) if load_beats else 0
         return {
             "gait_deadline_misses_under_load": after.get("overruns", 0) - before.get("overruns", 0),
             "gait_ticks_under_load": after.get("ticks", 0) - before.get("ticks", 0),
@@ -324,10 +360,16 @@ def load_phase(out: Path, walks: int) -> dict[str, Any]:
             "load_walks_done": done,
             "load_walks": walks,
             "load_depth_fps": round(len(recent) / elapsed, 1),
+            "load_frames_fused": beats["planner"].counters.get("frames_fused", 0),
             "load_planner_frames_skipped": beats["planner"].counters.get("frames_skipped", 0),
+            "load_back_to_back_plans": plans_after - plans_before,
+            "load_seconds": round(elapsed, 1),
             "load_crashed": [n for n, c in children.items() if c.proc.poll() is not None],
         }
     finally:
+        stop.set()
+        if loader is not None:
+            loader.join(12.0)
         if session is not None:
             session.close()
         for child in children.values():
