@@ -1,12 +1,14 @@
 """Benchmark: the whole stack over loopback Zenoh (sim, gait, planner, viz processes).
 
 Runs one scenario as ``stairs sim run`` does (lockstep clock, map from the
-simulated depth camera), with a CPU hog process competing for the two cores
-during the walk, and measures from a client process on the bus:
+simulated depth camera at 30 Hz), lets the robot walk a while alone on the
+machine, then with a CPU hog process competing for the two cores, and
+measures from a client process on the bus:
 
-- ``goal_to_liftoff_ms``: wall time from sending the goal to the first
-  GaitState in single support (planning on the map from depth, the robot's
-  ack, and the gait's start-up phase, in lockstep);
+- ``goal_to_liftoff_sim_ms``: robot time from the goal's arrival to the first
+  foot leaving the ground (the first RobotState with a foot's FSRs under the
+  contact threshold: planning on the map from depth, the robot's ack, and the
+  gait's start-up phase), and ``goal_to_liftoff_ms``, the same in wall time;
 - ``depth_latency_p99_ms``: send-to-receive latency of 640x480 DepthFrames
   (from the sender's encode to the decoded frame in another process, as the
   planner receives them), with its median, p95, p99 while standing and while
@@ -14,8 +16,12 @@ during the walk, and measures from a client process on the bus:
   and ``robot_state_latency_p99_ms`` of the small RobotState beside it (the
   same tail for both says it is the host's scheduling, not the frame's size);
 - ``lockstep_realtime_factor``: simulated seconds per wall second while the
-  robot walks (the whole loop: physics, depth rendering, RobotState, gait
-  tick, JointCommand);
+  robot walks, the hog not yet started (the whole loop: physics, depth
+  rendering at 30 Hz, RobotState, gait tick, JointCommand), and
+  ``lockstep_realtime_factor_under_load`` with the hog running; beside them
+  the simulator's main loop per control period by section (its heartbeat's
+  ``time_us.*``: ``sim_<section>_ms``; ``wait`` is the bus round trip and the
+  gait's tick), see docs/performance.md;
 - ``gait_tick_p99_under_load_ms``: the gait daemon's own tick time p99
   (its heartbeat), with the hog running and the planner fusing depth.
 
@@ -27,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
+import os
 import sys
 import tempfile
 import time
@@ -42,12 +49,10 @@ from protocol import (
     DepthFrame,
     Envelope,
     ExecutionStatus,
-    GaitState,
     Goal,
     Heartbeat,
     Keys,
     RobotState,
-    Support,
 )
 from protocol.codec import decode_envelope
 from protocol.scenario import load_scenario
@@ -65,9 +70,75 @@ def _hog(stop_at: float) -> None:
         x = (x * 1103515245 + 12345) % 2147483647
 
 
+def _cpu_s(pid: int) -> float | None:
+    """CPU time [s] (user + system) a process has used so far; None if it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            fields = handle.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _children(pid: int) -> list[int]:
+    """Child processes of ``pid`` (Linux /proc), e.g. the simulator's render worker."""
+    try:
+        tasks = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return []
+    out: list[int] = []
+    for task in tasks:
+        try:
+            with open(f"/proc/{pid}/task/{task}/children") as handle:
+                out += [int(child) for child in handle.read().split()]
+        except OSError:
+            continue
+    return out
+
+
+def _cpu_snapshot(stack: Stack) -> dict[str, float]:
+    """CPU seconds used so far by each daemon (and the simulator's render worker)."""
+    out: dict[str, float] = {}
+    for name, child in stack.children.items():
+        pids = [(name, child.proc.pid)]
+        if name == "sim":
+            pids += [("render", pid) for pid in _children(child.proc.pid)]
+        for label, pid in pids:
+            used = _cpu_s(pid)
+            if used is not None:
+                out[label] = out.get(label, 0.0) + used
+    return out
+
+
+def _per_period_ms(beats: list[tuple[float, Heartbeat]], start: float, end: float,
+                   ) -> dict[str, float]:
+    """The sim's main loop per control period [ms] by section, between two wall times.
+
+    From the first heartbeat at or after ``start`` to the last one at or before
+    ``end``: ``time_us.<section>`` (wall, as ``<section>``) and ``cpu_us.<section>``
+    (the loop thread's CPU, as ``cpu_<section>``) over ``ticks``; empty if the
+    simulator reports no sections or too few heartbeats fell inside.
+    """
+    inside = [hb for t, hb in beats if start <= t <= end]
+    if len(inside) < 2:
+        return {}
+    first, last = inside[0].counters, inside[-1].counters
+    periods = last.get("ticks", 0) - first.get("ticks", 0)
+    if periods <= 0:
+        return {}
+    out = {}
+    for key in sorted(last):
+        kind, _, section = key.partition(".")
+        if kind in ("time_us", "cpu_us"):
+            name = section if kind == "time_us" else f"cpu_{section}"
+            out[name] = (last[key] - first.get(key, 0)) / periods / 1e3
+    return out
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="walk for at most 4 s sim time")
+    parser.add_argument("--quick", action="store_true",
+                        help="walk 3 s (sim time) alone, then 2 s beside the hog")
     parser.add_argument("--scenario", default="config/scenarios/stair-climbing-unknown.toml")
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
@@ -80,7 +151,9 @@ def main() -> int:
     state_latency_ms: list[float] = []
     ticks: list[tuple[float, int]] = []
     heartbeats: dict[str, Heartbeat] = {}
-    liftoff: list[float] = []
+    sim_beats: list[tuple[float, Heartbeat]] = []  # (monotonic arrival, heartbeat)
+    goal_tick: list[int] = []  # the robot's tick when the goal went out
+    liftoff: list[tuple[float, int]] = []  # (monotonic, tick): first foot off the ground
     hog = None
     stack.start()
     session = open_session(BusConfig(connect=tuple(s.endpoint for s in specs)))
@@ -97,43 +170,56 @@ def main() -> int:
                 depth_walking.append(hog is not None)
 
         def on_state(envelope: Envelope, state: RobotState) -> None:
-            ticks.append((time.monotonic(), state.tick))
+            now = time.monotonic()
+            ticks.append((now, state.tick))
             state_latency_ms.append((time.time_ns() - envelope.stamp_ns) / 1e6)
+            if goal_tick and not liftoff and state.tick > goal_tick[0] and not (
+                    state.left_contact and state.right_contact):
+                liftoff.append((now, state.tick))
 
-        def on_gait(_envelope: Envelope, gait: GaitState) -> None:
-            if gait.support != Support.DOUBLE and not liftoff:
-                liftoff.append(time.monotonic())
+        def on_heartbeat(_envelope: Envelope, beat: Heartbeat) -> None:
+            heartbeats[beat.sender] = beat
+            if beat.sender == "sim":
+                sim_beats.append((time.monotonic(), beat))
 
         depth_subscriber = session.declare_subscriber(keys.depth, on_depth)
         bus.subscribe(keys.robot_state, RobotState, on_state)
-        bus.subscribe(keys.gait_state, GaitState, on_gait)
-        bus.subscribe(keys.heartbeats, Heartbeat,
-                      lambda _e, hb: heartbeats.__setitem__(hb.sender, hb))
+        bus.subscribe(keys.heartbeats, Heartbeat, on_heartbeat)
         status = bus.latest(keys.execution_status, ExecutionStatus)
         while not ticks or ticks[-1][1] < 100:  # 1 s standing: the map fills
             stack.check_alive()
             time.sleep(0.05)
         gx, gy = scenario.goal_position
+        goal_tick.append(ticks[-1][1])
         sent = time.monotonic()
         reply = send_goal(session, keys, Goal(goal_id="bench", x=gx, y=gy,
                                               radius=scenario.goal_radius), 120.0)
         if reply is None or not reply.accepted:
             print(f"no plan: {reply.reason if reply else 'no answer'}", file=sys.stderr)
             return 1
-        walk_limit = 4.0 if args.quick else 60.0  # [s] sim time
-        hog = multiprocessing.Process(target=_hog, args=(time.time() + 600.0,), daemon=True)
-        hog.start()
-        walk_start = (time.monotonic(), ticks[-1][1])
-        while True:
-            stack.check_alive()
-            last = status.get()
-            if last is not None and last.plan_id == reply.plan_id and (
-                    last.state in TERMINAL_STATES):
+        alone_s, loaded_s = (3.0, 2.0) if args.quick else (6.0, 54.0)  # [s] sim time
+        phases: dict[str, tuple[tuple[float, int], tuple[float, int]]] = {}
+        cpu: dict[str, dict[str, float]] = {}  # phase -> process -> CPU seconds in it
+        for phase, limit in (("alone", alone_s), ("loaded", loaded_s)):
+            if phase == "loaded":
+                hog = multiprocessing.Process(target=_hog, args=(time.time() + 600.0,),
+                                              daemon=True)
+                hog.start()
+            begin = ticks[-1]
+            cpu_begin = _cpu_snapshot(stack)
+            while True:
+                stack.check_alive()
+                last = status.get()
+                done = last is not None and last.plan_id == reply.plan_id and (
+                    last.state in TERMINAL_STATES)
+                if done or (ticks[-1][1] - begin[1]) * 0.01 >= limit:
+                    break
+                time.sleep(0.05)
+            phases[phase] = (begin, ticks[-1])
+            cpu[phase] = {name: used - cpu_begin.get(name, 0.0)
+                          for name, used in _cpu_snapshot(stack).items()}
+            if done:
                 break
-            if (ticks[-1][1] - walk_start[1]) * 0.01 > walk_limit:
-                break
-            time.sleep(0.05)
-        walk_end = ticks[-1]
         time.sleep(1.2)  # one more heartbeat with the loaded tick figures
         depth_subscriber.undeclare()
     finally:
@@ -141,8 +227,6 @@ def main() -> int:
             hog.terminate()
         session.close()
         stack.stop()
-    sim_s = (walk_end[1] - walk_start[1]) * 0.01
-    wall_s = walk_end[0] - walk_start[0]
     gait = heartbeats.get("gait")
     tick_p99_ms = gait.counters.get("tick_us_p99", 0) / 1000 if gait else float("nan")
     overruns = gait.counters.get("overruns", 0) if gait else -1
@@ -151,8 +235,17 @@ def main() -> int:
 
     def p99(values: np.ndarray) -> float | None:
         return round(float(np.percentile(values, 99)), 2) if values.size else None
-    figures = {
-        "goal_to_liftoff_ms": round((liftoff[0] - sent) * 1e3, 1) if liftoff else None,
+
+    def realtime_factor(phase: str) -> float | None:
+        if phase not in phases:
+            return None
+        (wall0, tick0), (wall1, tick1) = phases[phase]
+        return round((tick1 - tick0) * 0.01 / (wall1 - wall0), 3) if wall1 > wall0 else None
+
+    walk = (phases["alone"][0], phases.get("loaded", phases["alone"])[1])
+    figures: dict[str, Any] = {
+        "goal_to_liftoff_sim_ms": (liftoff[0][1] - goal_tick[0]) * 10 if liftoff else None,
+        "goal_to_liftoff_ms": round((liftoff[0][0] - sent) * 1e3, 1) if liftoff else None,
         "planning_time_ms": round(reply.planning_time_ms, 1),
         "depth_latency_median_ms": round(float(np.median(lat)), 2) if lat.size else None,
         "depth_latency_p95_ms": round(float(np.percentile(lat, 95)), 2) if lat.size else None,
@@ -163,15 +256,22 @@ def main() -> int:
         "depth_shared_memory_fraction": round(float(np.mean(depth_shared)), 3) if lat.size
         else None,
         "robot_state_latency_p99_ms": p99(np.asarray(state_latency_ms)),
-        "lockstep_realtime_factor": round(sim_s / wall_s, 3) if wall_s > 0 else None,
+        "lockstep_realtime_factor": realtime_factor("alone"),
+        "lockstep_realtime_factor_under_load": realtime_factor("loaded"),
         "gait_tick_p99_under_load_ms": round(tick_p99_ms, 3),
         "gait_overruns": overruns,
-        "walk_sim_s": round(sim_s, 2),
+        "walk_sim_s": round((walk[1][1] - walk[0][1]) * 0.01, 2),
     }
-    print(f"stack benchmark on {scenario.name} (lockstep, CPU hog during the walk)")
-    print(f"{'figure':34s} value")
+    (wall0, tick0), (wall1, tick1) = phases["alone"]
+    for section, ms in _per_period_ms(sim_beats, wall0, wall1).items():
+        figures[f"sim_{section}_ms"] = round(ms, 3)  # per control period, walking alone
+    for name, used in sorted(cpu.get("alone", {}).items()):  # CPU per control period
+        figures[f"cpu_{name}_ms"] = round(used / max(1, tick1 - tick0) * 1e3, 3)
+    print(f"stack benchmark on {scenario.name} (lockstep, camera 30 Hz; walking alone, "
+          "then beside a CPU hog)")
+    print(f"{'figure':38s} value")
     for key, value in figures.items():
-        print(f"{key:34s} {value}")
+        print(f"{key:38s} {value}")
     print(json.dumps(figures))
     return 0
 

@@ -59,6 +59,7 @@ from robot_sim.nao import NaoSim, SimParams
 from robot_sim.nao import RobotState as SimState
 from robot_sim.pacing import PacedLockstep, PeriodKind
 from robot_sim.render_worker import RenderRequest, RenderWorker
+from robot_sim.section_clock import SectionClock
 from runtime.config import param
 from runtime.daemons.base import BusDaemon
 from runtime.service import BusConfig
@@ -67,6 +68,8 @@ CONTACT_FORCE = 5.0  # [N] a foot whose FSRs carry this much is on the ground
 MAX_QUEUED_COMMANDS = 10_000  # lockstep backlog bound (a runaway sender is dropped, counted)
 RENDER_TIMEOUT_S = 60.0  # [s] lockstep: longest wait for one frame
 DEPTH_SHM_FRAMES = 8  # depth frames in shared memory at once (subscribers hold 1-2 each)
+# where the main loop's time goes, reported in the heartbeat as time_us.<section>
+LOOP_SECTIONS = ("wait", "apply", "physics", "estimate", "publish_state", "judge", "camera")
 
 
 @dataclass
@@ -162,6 +165,7 @@ class SimDaemon(BusDaemon):
         self.worker: RenderWorker | None = None
         self._frame_id = 0
         self._pending: dict[int, tuple[CameraPose, int]] = {}
+        self.clock = SectionClock(LOOP_SECTIONS)
 
     # -- set-up -------------------------------------------------------------------------
 
@@ -185,6 +189,7 @@ class SimDaemon(BusDaemon):
         self.odometry.update(self.state.q, self.state.imu_quaternion, self.state.foot_force)
         self._publish_state()
         self.pacer.start(time.monotonic())
+        self.clock.restart()  # the loop's thread (set-up runs in it too): count from here
         self.state_word = f"running ({self.config.clock})"
         self.log.info("scenario %s, clock %s, camera %s", self.scenario.name, self.config.clock,
                       f"{cam.resolution} at {cam.rate_hz} Hz" if cam.enabled else "off")
@@ -223,6 +228,7 @@ class SimDaemon(BusDaemon):
         out = super().counters()
         out.update(self._count)
         out["ticks"] = self.tick
+        out.update(self.clock.totals_us())
         if self.config.clock == "live":
             c = self.pacer.counters
             out.update({"commands_late": c.late, "periods_missing": c.missing,
@@ -284,8 +290,10 @@ class SimDaemon(BusDaemon):
                 # a frame in the renderer: wake up soon to publish it
                 self._command_lock.wait(0.005 if rendering else self.config.lockstep_resend_s)
             command = self._commands.popleft() if self._commands else None
+        self.clock.lap("wait")
         if rendering:
             self._collect_frame(0.0)
+            self.clock.lap("camera")
         if command is None:
             idle = time.monotonic() - self._last_sent
             wait = (self.config.lockstep_resend_s if self._count["commands"] == 0
@@ -294,6 +302,7 @@ class SimDaemon(BusDaemon):
                 self._publish_state()  # nobody drives the clock: repeat the present
             return
         self._apply(command)
+        self.clock.lap("apply")
         self._advance()
 
     def _step_live(self) -> None:
@@ -311,8 +320,10 @@ class SimDaemon(BusDaemon):
             command, self._latest_command = self._latest_command, None
             arrival, self._latest_arrival = self._latest_arrival, None
             start = self.pacer.begin(time.monotonic(), arrival)
+        self.clock.lap("wait")
         if command is not None:
             self._apply(command)
+        self.clock.lap("apply")
         if start.kind == PeriodKind.MISSING and self.pacer.counters.missing == 1:
             self.log.warning("no JointCommand within %.0f ms of a period's due time: "
                              "holding the last targets (counted: periods_missing)",
@@ -321,16 +332,24 @@ class SimDaemon(BusDaemon):
 
     def _advance(self) -> None:
         assert self.sim is not None
+        clock = self.clock
         self.state = self.sim.step_control(self._targets)
         self.tick += 1
+        clock.lap("physics")
+        self.odometry.update(self.state.q, self.state.imu_quaternion, self.state.foot_force)
+        clock.lap("estimate")
+        # the state first: the controller computes the next command while the referee
+        # and the camera below take their turn
+        self._publish_state()
+        clock.lap("publish_state")
         if self.judge is not None:
             self.judge.update(self.sim.ground_truth())
-        self.odometry.update(self.state.q, self.state.imu_quaternion, self.state.foot_force)
-        self._publish_state()
+            clock.lap("judge")
         if self.sim.fall is not None:
             self._report_fall()
             return
         self._maybe_capture()
+        clock.lap("camera")
 
     def _report_fall(self) -> None:
         assert self.sim is not None and self.sim.fall is not None
