@@ -29,6 +29,7 @@ TOPICS: dict[str, str] = {
     "plan_ack": "PlanAck",
     "execution_status": "ExecutionStatus",
     "gait_state": "GaitState",
+    "base_pose": "BasePose",
     "map": "ElevationMap",
     "planner_tree": "PlannerTree",
     "goal": "Goal",
@@ -66,6 +67,7 @@ TOPIC_QOS: dict[str, TopicQos] = {
     "execution_status": TopicQos("interactive_low", "drop", False),
     "heartbeat": TopicQos("data_high", "drop", False),
     "gait_state": TopicQos("data", "drop", False),
+    "base_pose": TopicQos("data", "drop", False),
     "depth": TopicQos("data_low", "drop", True),
     "map": TopicQos("data_low", "drop", False),
     "planner_tree": TopicQos("data_low", "drop", False),
@@ -142,6 +144,11 @@ class Keys:
     def gait_state(self) -> str:
         """GaitState, gait -> viz, up to 100 Hz."""
         return self._topic("gait_state")
+
+    @property
+    def base_pose(self) -> str:
+        """BasePose, gait (on-board state estimator) -> planner (mapping), viz, 100 Hz."""
+        return self._topic("base_pose")
 
     @property
     def map(self) -> str:

@@ -492,6 +492,50 @@ class RobotState(Message):
 
 @_message
 @dataclass(kw_only=True, eq=False)
+class BasePose(Message):
+    """The robot's own estimate of its base (torso) pose, with its covariance (100 Hz).
+
+    Computed on board (the gait daemon's state estimator, ``runtime.estimation``)
+    from what RobotState carries: joint encoders, IMU, FSR contacts; never from
+    simulator ground truth. One per RobotState, for the same ``tick``.
+
+    Rules, checked in this order: ``orientation`` is a unit quaternion (the error
+    names it); ``covariance`` is symmetric within 1e-9 of its largest entry and
+    its diagonal is not negative (names ``covariance``).
+
+    Attributes:
+        tick: The RobotState tick the estimate is for.
+        position: Torso (base link) origin [3] [m], world.
+        orientation: Torso orientation, quaternion (x, y, z, w) [4].
+        linear_velocity: Velocity of the inertial unit [3] [m/s], world.
+        covariance: Pose covariance [6, 6] over (x, y, z [m], rotation about
+            world x, y, z [rad]) (ROS PoseWithCovariance order); the rotation
+            error e is a world-frame rotation vector: R_true = Exp(e) R_estimated.
+        left_contact: The left foot stands and anchors the estimate.
+        right_contact: The right foot stands and anchors the estimate.
+    """
+
+    tick: int = wire(TICK)
+    position: F64 = wire(VEC3)
+    orientation: F64 = wire(QUAT)
+    linear_velocity: F64 = wire(VEC3, default_factory=lambda: np.zeros(3))
+    covariance: F64 = wire(Array("float64", (6, 6), max_size=36))
+    left_contact: bool = wire(Bool(), default=False)
+    right_contact: bool = wire(Bool(), default=False)
+
+    def validate(self, where: str) -> None:
+        """The orientation is a unit quaternion; the covariance is symmetric, diagonal >= 0."""
+        _check_quaternion(self.orientation, f"{where}.orientation")
+        cov = np.asarray(self.covariance, dtype=np.float64)
+        scale = max(1.0, float(np.max(np.abs(cov))))
+        if float(np.max(np.abs(cov - cov.T))) > 1e-9 * scale:
+            raise ProtocolError("must be symmetric", field=f"{where}.covariance")
+        if bool((np.diag(cov) < 0.0).any()):
+            raise ProtocolError("diagonal must not be negative", field=f"{where}.covariance")
+
+
+@_message
+@dataclass(kw_only=True, eq=False)
 class JointCommand(Message):
     """Joint position targets from the gait (100 Hz).
 
@@ -683,6 +727,7 @@ class Heartbeat(Message):
 
 __all__ = [
     "MESSAGE_TYPES",
+    "BasePose",
     "Cancel",
     "DepthFrame",
     "ElevationMap",

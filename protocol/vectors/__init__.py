@@ -22,6 +22,7 @@ import numpy as np
 from protocol.codec import MAX_NESTING, encode
 from protocol.messages import (
     MAX_JOINTS,
+    BasePose,
     Cancel,
     DepthFrame,
     ElevationMap,
@@ -136,9 +137,23 @@ def examples() -> dict[str, tuple[Message, dict[str, Any]]]:
         # at a limit: 64 code points of two-byte characters (128 bytes) is a valid id
         "limit_goal_id_64_code_points": (Goal(goal_id="\u00e9" * 64, x=0.5, y=0.25),
                                          "client"),
+        # added after the others: their seq and stamp stay as committed
+        "base_pose": (BasePose(tick=4320, position=np.array([0.52, -0.01, 0.335]),
+                               orientation=np.array([0.0, 0.0, 0.0087265, 0.9999619]),
+                               linear_velocity=np.array([0.15, 0.0, 0.0]),
+                               covariance=_pose_covariance(), left_contact=True,
+                               right_contact=False), "gait"),
     }
     return {name: (message, {"seq": i, "stamp_ns": BASE_STAMP_NS + i, "sender": sender})
             for i, (name, (message, sender)) in enumerate(messages.items())}
+
+
+def _pose_covariance() -> np.ndarray:
+    """A 6x6 pose covariance: 2 mm, 1 mm, 3 mm; 0.05, 0.05, 0.3 deg; x-yaw correlated."""
+    sigma = np.array([2e-3, 1e-3, 3e-3, 8.7e-4, 8.7e-4, 5.2e-3])
+    correlation = np.eye(6)
+    correlation[0, 5] = correlation[5, 0] = 0.5
+    return np.outer(sigma, sigma) * correlation
 
 
 def _raw(name: str) -> dict[str, Any]:
@@ -255,6 +270,13 @@ def refused_examples() -> dict[str, tuple[bytes, str, str]]:
     raw["body"]["parents"] = _array_raw(np.array([-1, 0, 2], dtype=np.int32))
     out["refused_rule_tree_parents"] = (msgpack.packb(raw), "ProtocolError",
                                         "PlannerTree.parents")
+
+    cov = _pose_covariance()
+    cov[0, 5] += 1e-6  # no longer symmetric
+    raw = _raw("base_pose")
+    raw["body"]["covariance"] = _array_raw(cov)
+    out["refused_rule_covariance_symmetric"] = (msgpack.packb(raw), "ProtocolError",
+                                                "BasePose.covariance")
 
     raw = _raw("elevation_map_layers")
     raw["body"]["variance"] = _array_raw(np.zeros((3, 3), dtype=np.float32))

@@ -97,6 +97,14 @@ class EstimatorParams:
     foot_yaw_density_dps: float = param(
         0.02, unit="deg/sqrt(s)", ge=0.0,
         doc="random walk of a standing foot's yaw: the heading is carried from foot to foot")
+    bounce_slip_density: float = param(
+        0.005, unit="m/sqrt(s)", ge=0.0,
+        doc="random walk of a standing foot while it is unloaded for a moment (a bounce): "
+            "nothing holds it then")
+    bounce_yaw_density_dps: float = param(
+        3.0, unit="deg/sqrt(s)", ge=0.0,
+        doc="random walk of its yaw then (measured: both feet spun 0.8 deg in 0.7 s of "
+            "load flipping between them, the gyro saw it)")
     contact_force_n: float = param(
         10.0, unit="N", ge=0.0,
         doc="a foot carrying this much (its four FSRs summed) stands (NAO weighs ~52 N)")
@@ -387,10 +395,13 @@ class BaseEstimator:
         q[BIAS, BIAS] = np.eye(3) * (p.gyro_bias_walk_dps * DEG) ** 2 * dt
         tilt, yaw = p.foot_tilt_density_dps * DEG, p.foot_yaw_density_dps * DEG
         for side in SIDES:
-            if self.contact[side]:
-                q[FOOT_POS[side], FOOT_POS[side]] = np.eye(3) * p.foot_slip_density ** 2 * dt
-                q[FOOT_ROT[side], FOOT_ROT[side]] = np.diag([tilt ** 2, tilt ** 2,
-                                                             yaw ** 2]) * dt
+            if not self.contact[side]:
+                continue
+            held = self.loaded[side]  # a foot bouncing off the ground may slip
+            slip = p.foot_slip_density if held else p.bounce_slip_density
+            spin = yaw if held else p.bounce_yaw_density_dps * DEG
+            q[FOOT_POS[side], FOOT_POS[side]] = np.eye(3) * slip ** 2 * dt
+            q[FOOT_ROT[side], FOOT_ROT[side]] = np.diag([tilt ** 2, tilt ** 2, spin ** 2]) * dt
         t_after_inv = self._t_inverse()
         phi = t_after_inv @ f @ t_before
         self.P = phi @ self.P @ phi.T + t_after_inv @ q @ t_after_inv.T

@@ -89,6 +89,17 @@ def robot_state(draw: st.DrawFn) -> p.RobotState:
 
 
 @st.composite
+def base_pose(draw: st.DrawFn) -> m.BasePose:
+    a = draw(hnp.arrays(np.float64, (6, 6), elements=floats(-1.0, 1.0)))
+    covariance = 0.5 * (a + a.T)  # exactly symmetric
+    np.fill_diagonal(covariance, np.abs(np.diag(covariance)))
+    return m.BasePose(tick=draw(st.integers(0, 2**64 - 1)), position=draw(vec(3)),
+                      orientation=draw(quaternion()), linear_velocity=draw(vec(3)),
+                      covariance=covariance, left_contact=draw(st.booleans()),
+                      right_contact=draw(st.booleans()))
+
+
+@st.composite
 def joint_command(draw: st.DrawFn) -> p.JointCommand:
     n = draw(st.integers(0, 30))
     return p.JointCommand(tick=draw(st.integers(0, 2**64 - 1)), joint_names=draw(joint_names(n)),
@@ -146,6 +157,7 @@ MESSAGES: dict[type[m.Message], st.SearchStrategy[m.Message]] = {
                            right_foot=vec(4)),
     p.DepthFrame: depth_frame(),
     p.RobotState: robot_state(),
+    m.BasePose: base_pose(),
     p.JointCommand: joint_command(),
     p.ElevationMap: elevation_map(),
     p.PlannerTree: planner_tree(),
