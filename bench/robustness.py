@@ -77,7 +77,12 @@ from protocol import FootstepPlan, GaitState, Heartbeat, Keys
 from protocol.errors import InputError
 from protocol.plan_json import plan_to_document
 from protocol.scenario import load_scenario
-from robot_sim.commands.scenario import check_config, generate_scenario, write_generated
+from robot_sim.commands.scenario import (
+    check_capability,
+    check_config,
+    generate_scenario,
+    write_generated,
+)
 from runtime.bus import Bus
 from runtime.launch import DaemonSpec, LaunchError, Stack
 from runtime.service import BusConfig, open_session
@@ -414,6 +419,7 @@ def generated_runs(seeds: range, out: Path, extra: tuple[str, ...], map_source: 
                    notes: list[str]) -> list[Run]:
     """Write the scenarios of ``seeds`` (family by seed) and the runs that walk them."""
     check = check_config()
+    capability = check_capability()  # generated goals are reachable within it
     runs = []
     for seed in seeds:
         family = FAMILIES[seed % len(FAMILIES)]
@@ -423,14 +429,15 @@ def generated_runs(seeds: range, out: Path, extra: tuple[str, ...], map_source: 
         scenario = directory / "scenario.toml"
         run = Run("generated", name, directory, scenario, family, seed, extra)
         try:
-            generated = generate_scenario(family, seed, check, map_source)
+            generated = generate_scenario(family, seed, check, map_source, capability)
             if generated.scenario is None and family in TILED:
                 note = (f"{family}: the scenario contract refuses overlapping patches "
                         f"({generated.info['refused']}); ran {TILED[family]}, the same worlds "
                         f"without overlaps")
                 if not any(n.startswith(f"{family}:") for n in notes):
                     notes.append(note)
-                generated = generate_scenario(TILED[family], seed, check, map_source)
+                generated = generate_scenario(TILED[family], seed, check, map_source,
+                                              capability)
                 run.info["written_as"] = TILED[family]
         except InputError as exc:
             run.summary = {"reason": f"generation failed: {exc}"}

@@ -45,6 +45,7 @@ import numpy as np
 
 from protocol.errors import InputError, ScenarioError
 from protocol.scenario import Scenario, parse_scenario
+from runtime.capability import Capability
 from runtime.planning.config import PlannerConfig
 from runtime.planning.model import Goal
 from runtime.planning.planner import Planner
@@ -456,9 +457,14 @@ def _stand_ok(scenario: Scenario) -> bool:
     return bool(np.all(scenario.ground_height(sx + su[disc], sy + sv[disc]) == 0.0))
 
 
-def plan_steps(scenario: Scenario, config: PlannerConfig) -> int | None:
-    """Footsteps of a plan to the scenario's goal on its ground-truth map, or None."""
-    planner = Planner(scenario.rasterise(), config)
+def plan_steps(scenario: Scenario, config: PlannerConfig,
+               capability: Capability | None = None) -> int | None:
+    """Footsteps of a plan to the scenario's goal on its ground-truth map, or None.
+
+    ``capability``: what the robot walks (the planner daemon's contract); a plan
+    must keep to it, as the daemon's do.
+    """
+    planner = Planner(scenario.rasterise(), config, capability)
     try:
         start = planner.start_stance(*scenario.start)
     except ValueError:
@@ -469,7 +475,8 @@ def plan_steps(scenario: Scenario, config: PlannerConfig) -> int | None:
 
 
 def generate(family: str, rng: np.random.Generator, check: PlannerConfig | None, *,
-             name: str = "", map_source: str = "ground-truth") -> Generated:
+             name: str = "", map_source: str = "ground-truth",
+             capability: Capability | None = None) -> Generated:
     """Draw one scenario of ``family`` from ``rng``; redraw until every rule holds.
 
     Args:
@@ -479,6 +486,8 @@ def generate(family: str, rng: np.random.Generator, check: PlannerConfig | None,
             :func:`reachability_config`); None skips the check (tests of the layout).
         name: The scenario's name (default ``generated-FAMILY``).
         map_source: ``ground-truth`` or ``depth`` (the planner's map in a run).
+        capability: The robot's capability contract the check's plan keeps to
+            (None: R1-R3 alone).
 
     Raises:
         InputError: An unknown family or map source.
@@ -506,7 +515,7 @@ def generate(family: str, rng: np.random.Generator, check: PlannerConfig | None,
             continue
         if check is not None:
             checks += 1
-            steps = plan_steps(terrain, check)
+            steps = plan_steps(terrain, check, capability)
             if steps is None:
                 if checks >= MAX_CHECKS:
                     break

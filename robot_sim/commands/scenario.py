@@ -26,6 +26,7 @@ from protocol.errors import InputError
 from protocol.mapfile import save_map
 from protocol.scenario import load_scenario
 from robot_sim import scenario_gen
+from runtime.capability import Capability
 from runtime.planning.config import PlannerConfig
 
 PLANNER_CONFIG = Path(__file__).resolve().parents[2] / "config" / "planner.toml"
@@ -94,13 +95,27 @@ def check_config(planner_config: str | os.PathLike[str] = PLANNER_CONFIG,
     return scenario_gen.reachability_config(daemon.planner, catalogue)
 
 
+def check_capability(planner_config: str | os.PathLike[str] = PLANNER_CONFIG
+                     ) -> Capability | None:
+    """The capability contract the planner daemon of ``planner_config`` plans within."""
+    from runtime.planning.config import load_planning
+
+    return load_planning(os.fspath(planner_config)).capability
+
+
 def generate_scenario(family: str, seed: int, check: PlannerConfig,
-                      map_source: str = "ground-truth") -> scenario_gen.Generated:
-    """The scenario of ``family`` for ``seed``, named ``FAMILY-SEED``."""
+                      map_source: str = "ground-truth",
+                      capability: Capability | None = None) -> scenario_gen.Generated:
+    """The scenario of ``family`` for ``seed``, named ``FAMILY-SEED``.
+
+    ``capability``: the reachability check's plan keeps to it (as the planner
+    daemon's plans do: :func:`check_capability`).
+    """
     if seed < 0:
         raise InputError(f"must be >= 0, got {seed}", field="--seed")
     return scenario_gen.generate(family, np.random.default_rng(seed), check,
-                                 name=f"{family}-{seed}", map_source=map_source)
+                                 name=f"{family}-{seed}", map_source=map_source,
+                                 capability=capability)
 
 
 def write_generated(path: str | os.PathLike[str], generated: scenario_gen.Generated,
@@ -127,7 +142,8 @@ def _generate(args: argparse.Namespace) -> int:
     if not os.path.isdir(out_dir):
         raise InputError(f"no such directory: {out_dir}", field="--out")
     check = check_config(args.planner_config, args.catalogue)
-    generated = generate_scenario(args.family, args.seed, check, args.map_source)
+    generated = generate_scenario(args.family, args.seed, check, args.map_source,
+                                  check_capability(args.planner_config))
     if generated.scenario is None:
         raise scenario_gen.refusal_error(generated)
     write_generated(args.out, generated, args.seed, args.catalogue)

@@ -20,7 +20,7 @@ import pytest
 from protocol.errors import InputError
 from protocol.scenario import Patch, Scenario, load_scenario, parse_scenario
 from robot_sim import scenario_gen
-from robot_sim.commands.scenario import check_config, generate_scenario
+from robot_sim.commands.scenario import check_capability, check_config, generate_scenario
 from runtime.cli import main
 from runtime.planning.cli import document
 from runtime.planning.model import Goal
@@ -47,9 +47,16 @@ def check():
 
 
 @pytest.fixture(scope="module")
-def generated(check):
-    """{(family, seed): Generated} for the families and seeds under test."""
-    return {(f, s): generate_scenario(f, s, check) for f in FAMILIES for s in SEEDS}
+def capability():
+    """The shipped planner's capability contract: generated goals are reachable within it."""
+    return check_capability()
+
+
+@pytest.fixture(scope="module")
+def generated(check, capability):
+    """{(family, seed): Generated} for the families and seeds under test, as the CLI makes them."""
+    return {(f, s): generate_scenario(f, s, check, capability=capability)
+            for f in FAMILIES for s in SEEDS}
 
 
 def _profile(scenario: Scenario, step: float = 0.001) -> tuple[np.ndarray, np.ndarray]:
@@ -194,11 +201,12 @@ def test_mixed_has_boxes_standing_on_steps(generated):
         assert any(abs(r) > 0 for r in g.info["risers_m"])
 
 
-def test_mixed_is_the_same_world_with_boxes_overlapping_their_steps(check, tmp_path, capsys):
+def test_mixed_is_the_same_world_with_boxes_overlapping_their_steps(check, capability, tmp_path,
+                                                                   capsys):
     """`mixed` writes boxes on steps as DESIGN 4.2 allows; `mixed-tiled` the same without overlaps."""
     for seed in (1, 2):
-        mixed = generate_scenario("mixed", seed, check)
-        tiled = generate_scenario("mixed-tiled", seed, check)
+        mixed = generate_scenario("mixed", seed, check, capability=capability)
+        tiled = generate_scenario("mixed-tiled", seed, check, capability=capability)
         patches = tuple(Patch(tuple(p["center"]), tuple(p["size"]), p["height"], p["yaw"])
                         for p in mixed.document["patch"])
         union = replace(tiled.scenario, patches=patches)  # each point: the highest top over it
