@@ -333,6 +333,8 @@ class NaoSim:
         self._velocity_gains = [p.velocity_gain] * len(self.joint_ids)
         self._zero_velocities = [0.0] * len(self.joint_ids)  # [rad/s] target velocity
         self._mimic_slaves = [slave for slave, _ in self._mimic]
+        self._sample_links = [self.link_index[name] for name in (
+            model.IMU_LINK, ANKLE_LINKS["left"], ANKLE_LINKS["right"])]
         self._mimic_masters = [master for _, master in self._mimic]
         self._last_imu_velocity = np.zeros(3)
         self.sensors = SensorModel(p.sensors, len(model.JOINT_NAMES), p.control_period)
@@ -502,16 +504,17 @@ class NaoSim:
         q = self.sensors.encoders(np.array([s[0] for s in states]))
         dq = np.zeros_like(q) if self._last_q is None else (q - self._last_q) / dt
         self._last_q = q
-        imu = pb.getLinkState(self.body, self.link_index[model.IMU_LINK],
-                              computeLinkVelocity=1, computeForwardKinematics=1,
-                              physicsClientId=self.client)
+        # the IMU (with its velocity) and both ankles (for the FSRs) in one query
+        imu, *ankles = pb.getLinkStates(
+            self.body, self._sample_links, computeLinkVelocity=1, computeForwardKinematics=1,
+            physicsClientId=self.client)
         rot = _rotation(imu[5])
         velocity = np.array(imu[6])
         accel_world = (velocity - self._last_imu_velocity) / dt
         self._last_imu_velocity = velocity
         specific_force = rot.T @ (accel_world + np.array([0.0, 0.0, GRAVITY]))
         reading = self.sensors.imu(rot, rot.T @ np.array(imu[7]), specific_force)
-        left, right = self._link_poses((ANKLE_LINKS["left"], ANKLE_LINKS["right"]))
+        left, right = (Pose(np.array(state[4]), _rotation(state[5])) for state in ankles)
         self._reading = RobotState(
             t=self.t, q=q, dq=dq, imu_quaternion=reading.quaternion, gyro=reading.gyro,
             accelerometer=reading.accelerometer,
@@ -539,11 +542,13 @@ class NaoSim:
         fsr = FSR_POSITIONS[side]
         x_front, x_rear = fsr[0, 0], fsr[2, 0]
         y_left, y_right = fsr[0, 1], fsr[1, 1]
+        rotation_t, origin = ankle.rotation.T, ankle.position
         for contact in contacts:
             force = contact[9]
-            local = ankle.rotation.T @ (np.array(contact[5]) - ankle.position)
-            u = float(np.clip((local[0] - x_rear) / (x_front - x_rear), 0.0, 1.0))
-            v = float(np.clip((local[1] - y_right) / (y_left - y_right), 0.0, 1.0))
+            local = rotation_t @ (np.array(contact[5]) - origin)
+            # plain floats: min/max give np.clip's value without its call overhead
+            u = min(max((float(local[0]) - x_rear) / (x_front - x_rear), 0.0), 1.0)
+            v = min(max((float(local[1]) - y_right) / (y_left - y_right), 0.0), 1.0)
             out += force * np.array([u * v, u * (1 - v), (1 - u) * v, (1 - u) * (1 - v)])
         return out
 
@@ -590,11 +595,12 @@ class NaoSim:
         base = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.client)[0]
         links = iter(pb.getLinkStates(self.body, [k for k, _ in self._link_masses if k >= 0],
                                       physicsClientId=self.client))
-        total, acc = 0.0, np.zeros(3)
+        total = x = y = z = 0.0  # plain floats: numpy's arithmetic, without its overhead
         for link, mass in self._link_masses:
+            px, py, pz = base if link == -1 else next(links)[0]
             total += mass
-            acc += mass * np.array(base if link == -1 else next(links)[0])
-        return acc / total
+            x, y, z = x + mass * px, y + mass * py, z + mass * pz
+        return np.array([x, y, z]) / total
 
     def _judge_fall(self) -> None:
         if self.fall is not None:
