@@ -45,9 +45,11 @@ class TimingParams:
             "speed is 3.75 d / t_SS: a 20 cm swing in 0.30 s needs 3.4x NAO's hip pitch speed")
 
     max_level_swing_speed: float = param(
-        0.0, unit="m/s", ge=0.0,
+        0.7, unit="m/s", ge=0.0,
         doc="(ours) the same limit for a swing that stays on one level (0 = "
-            "max_swing_speed); a swing across a riser keeps max_swing_speed")
+            "max_swing_speed); a swing across a riser keeps max_swing_speed. 0.7 measured "
+            "(robot_sim.gait_trials, 2 start delays): every flat trial within 2.7 mm; at 0.7 "
+            "for every swing, 4 cm crossings fell 3 of 3")
 
     max_zmp_shift_speed: float = param(
         0.0, unit="m/s", ge=0.0,

@@ -10,7 +10,7 @@ import pytest
 from runtime.gait.params import GaitParams, TimingParams
 from runtime.gait.plan import PlanError, plan_from_dict
 from runtime.gait.schedule import DOUBLE, LEFT, RIGHT, GaitSchedule
-from runtime.swing import swing_path
+from runtime.swing import LEVEL_TOLERANCE, swing_path
 from tests.gait.conftest import stairs_plan
 
 PLAN = {
@@ -63,7 +63,9 @@ def test_long_swings_get_a_longer_single_support_within_the_speed_limit():
         s = np.linspace(0, 1, 201)
         path = swing_path(swing.start, swing.end, swing.apex, s)
         speed = np.linalg.norm(np.diff(path[:, :3], axis=0), axis=1) / (duration / 200)
-        assert speed.max() <= timing.max_swing_speed * 1.02
+        level = abs(float(swing.end[2] - swing.start[2])) < LEVEL_TOLERANCE
+        limit = timing.max_level_swing_speed if level else timing.max_swing_speed
+        assert speed.max() <= limit * 1.02
         assert round(duration / timing.control_period, 9).is_integer()
 
 
@@ -121,3 +123,15 @@ def test_cli_bad_input_is_one_line_exit_2(tmp_path, content, needle):
 def test_cli_missing_plan_file(tmp_path):
     result = run_cli("--plan", str(tmp_path / "nope.json"), "--out", str(tmp_path / "t.npz"))
     assert result.returncode == 2 and "no such file" in result.stderr
+
+
+def test_a_level_swing_may_be_faster_than_one_across_a_riser():
+    """max_level_swing_speed: the same 20 cm swing takes longer up a riser than on one level."""
+    timing = TimingParams()
+    level = GaitSchedule(stairs_plan(step=0.10, riser=0.0), timing)
+    rising = GaitSchedule(stairs_plan(step=0.10, riser=0.03), timing)
+    longest = {name: max(s.t_land - s.t_lift for s in sched.swings
+                         if float(np.hypot(*(s.end[:2] - s.start[:2]))) > 0.15)
+               for name, sched in (("level", level), ("rising", rising))}
+    assert timing.max_level_swing_speed > timing.max_swing_speed
+    assert longest["level"] < longest["rising"]
