@@ -123,9 +123,13 @@ class WalkLog:
     touchdowns: int
     refused: int
 
-    def path_length(self) -> float:
-        """Horizontal distance the true torso travelled [m]."""
-        return float(np.sum(np.linalg.norm(np.diff(self.true_position[:, :2], axis=0), axis=1)))
+    def distance(self) -> float:
+        """Horizontal distance [m] from the torso's start to its end (ground truth).
+
+        Not the path length: the torso sways 2-3 cm to each side every step, which
+        would nearly double the distance of a straight walk.
+        """
+        return float(np.linalg.norm(self.true_position[-1, :2] - self.true_position[0, :2]))
 
     def position_error(self, estimated: np.ndarray) -> np.ndarray:
         """[T] torso position error [m]."""
@@ -149,18 +153,26 @@ class WalkLog:
 
 
 def walk(scenario: Scenario, distance: float, seed: int = 0, start_delay: float = 0.5,
-         params: EstimatorParams | None = None) -> WalkLog:
-    """Walk the course in closed loop; estimate the base pose from each RobotState."""
+         params: EstimatorParams | None = None,
+         gyro_bias_z_dps: float | None = None) -> WalkLog:
+    """Walk the course in closed loop; estimate the base pose from each RobotState.
+
+    ``gyro_bias_z_dps`` [deg/s] replaces the gyro's drawn z bias (the inertial
+    unit's yaw then drifts by that much per second).
+    """
     controller_params = simulated_nao_params()
     sim_params = SimParams(sensors=SensorParams(seed=seed))
     mid = np.array(scenario.start_midpoint())
     with NaoSim(scenario, sim_params) as sim:
+        if gyro_bias_z_dps is not None:
+            sim.sensors.gyro_bias[2] = math.radians(gyro_bias_z_dps)
         dt = sim.params.control_period
         state = sim.read_state()
         ik = WholeBodyIk(controller_params.kinematics, state.q, mid, dt)
         left, right = ik.sole_pose("left"), ik.sole_pose("right")
         estimator = BaseEstimator(LegKinematics(ik.model, ik.joint_q_index), params)
-        estimator.start(state.q, state.imu_quaternion, left, right)
+        estimator.start(state.q, state.imu_quaternion, left, right, state.fsr_left,
+                        state.fsr_right)
         odometry = LegOdometry.at_start(scenario, state.q)
         odometry.update(state.q, state.imu_quaternion, state.foot_force)
         plan = course_plan(scenario, distance, left, right)
@@ -207,7 +219,7 @@ def walk(scenario: Scenario, distance: float, seed: int = 0, start_delay: float 
 
 def figures(log: WalkLog) -> dict[str, float]:
     """The scores of one walk."""
-    distance = log.path_length()
+    distance = log.distance()
     nees = log.nees()
     true_yaw = np.array([yaw_of(r) for r in log.true_rotation])
     return {
@@ -233,6 +245,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="one seed, 1.5 m")
     parser.add_argument("--seeds", default="0,1,2", help="sensor seeds (comma-separated)")
     parser.add_argument("--distance", type=float, default=3.0, help="[m] course length")
+    parser.add_argument("--gyro-bias-z", type=float, default=0.5, metavar="DEG_S",
+                        help="gyro z bias [deg/s] (default 0.5: 2.5 sigma of the sensor model)")
     args = parser.parse_args(argv)
     seeds = [0] if args.quick else [int(s) for s in args.seeds.split(",")]
     distance = 1.5 if args.quick else args.distance
@@ -243,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{'upd_us':>7s} {'wall_s':>7s}")
     for seed in seeds:
         started = time.perf_counter()
-        log = walk(scenario, distance, seed)
+        log = walk(scenario, distance, seed, gyro_bias_z_dps=args.gyro_bias_z)
         row = figures(log)
         row["fell"] = float(log.fell)
         rows.append(row)

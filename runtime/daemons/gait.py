@@ -50,11 +50,14 @@ from protocol import (
     Support,
     decode_envelope,
 )
+from protocol.messages import BasePose
 from runtime.capability import Capability, check_plan, load_capability, resolve
 from runtime.config import param
 from runtime.daemons.base import BusDaemon
 from runtime.daemons.counters import SharedCounters
 from runtime.daemons.queues import DropOldestQueue
+from runtime.estimation import BaseEstimator, EstimatorInputError, EstimatorParams, LegKinematics
+from runtime.estimation.lie import quaternion_of
 from runtime.gait.balance import HeadingDrift
 from runtime.gait.controller import ControllerParams, WalkingController
 from runtime.gait.plan import Footstep as GaitStep
@@ -116,6 +119,9 @@ class GaitDaemonConfig:
                                    doc="no RobotState this long while walking: stop, failed")
     status_rate_hz: float = param(5.0, unit="Hz", gt=0.0)
     gait_state_rate_hz: float = param(50.0, unit="Hz", gt=0.0)
+    estimator: EstimatorParams = param(
+        default_factory=EstimatorParams,
+        doc="the on-board base pose estimate published on base_pose (runtime.estimation)")
     stop_when_planner_lost: bool = param(
         True, doc="the planner's liveliness token gone mid-walk (planner dead, link cut): "
                   "finish the step in progress and stop in double support")
@@ -237,7 +243,9 @@ class GaitDaemon(BusDaemon):
         self.stats = SharedCounters(("ticks", "overruns", "skipped_states", "plans_accepted",
                                      "plans_refused", "plans_superseded", "tick_us_max",
                                      "state_timeouts", "states_refused", "cancels_dropped",
-                                     "planner_lost_stops"))
+                                     "planner_lost_stops", "estimates_refused"))
+        self.estimator: BaseEstimator | None = None  # from the first robot state on
+        self._estimated_tick = -1
         self._validation_thread: threading.Thread | None = None
         self._planner_alive = False
         self._liveliness_sub: Any = None
@@ -255,6 +263,7 @@ class GaitDaemon(BusDaemon):
         self.command_pub = b.publisher(self.keys.joint_command, JointCommand, express=True)
         self.status_pub = b.publisher(self.keys.execution_status, ExecutionStatus)
         self.gait_pub = b.publisher(self.keys.gait_state, GaitState)
+        self.base_pose_pub = b.publisher(self.keys.base_pose, BasePose)
         self.ack_pub = b.publisher(self.keys.plan_ack, PlanAck)
         self.robot_state = b.latest(self.keys.robot_state, RobotState)
         # plans are decoded here, not by the bus: an undecodable one is still answered
@@ -405,6 +414,12 @@ class GaitDaemon(BusDaemon):
         with self._feet_lock:
             self.left, self.right = ik.sole_pose("left"), ik.sole_pose("right")
         self.hold = np.asarray(state.joint_positions, dtype=np.float64).copy()
+        # the base pose estimate starts on the same stance, from the same kinematics
+        self.estimator = BaseEstimator(LegKinematics(ik.model, ik.joint_q_index),
+                                       self.config.estimator)
+        self.estimator.start(state.joint_positions, state.imu_orientation, self.left,
+                             self.right, state.left_fsr, state.right_fsr)
+        self._estimated_tick = state.tick
         self.log.info("standing at left %s right %s", np.round(self.left, 3),
                       np.round(self.right, 3))
 
@@ -441,6 +456,7 @@ class GaitDaemon(BusDaemon):
         if self.exec_state != ExecutionState.FALLEN:
             self.command_pub.put(JointCommand(tick=self.stats["ticks"],
                                               joint_names=self.joint_names, positions=targets))
+        self._estimate_base(state)
         self._publish_gait_state(state, reference)
         self._publish_status()
 
@@ -516,6 +532,33 @@ class GaitDaemon(BusDaemon):
             plan_id=plan.plan_id if plan is not None else "", state=self.exec_state,
             step_index=index, steps_total=len(plan.footsteps) if plan is not None else 0,
             detail=self.detail))
+
+    def _estimate_base(self, state: RobotState) -> None:
+        """Advance the base pose estimate by this robot state and publish it (after the command)."""
+        estimator = self.estimator
+        if estimator is None:
+            return
+        if state.tick != self._estimated_tick:
+            if state.tick < self._estimated_tick:
+                return  # an older state: the estimate is already past it
+            dt = (state.tick - self._estimated_tick) * self.dt  # [s] skipped states included
+            try:
+                estimator.update(state.joint_positions, state.imu_orientation,
+                                 state.imu_angular_velocity, state.imu_linear_acceleration,
+                                 state.left_fsr, state.right_fsr, dt)
+            except (EstimatorInputError, np.linalg.LinAlgError) as exc:
+                count = self.stats.add("estimates_refused")
+                if count == 1 or count % LOG_EVERY == 0:
+                    self.log.warning("base pose estimate: state %d refused (%d so far): %s",
+                                     state.tick, count, exc)
+                return
+            self._estimated_tick = state.tick
+        estimate = estimator.estimate()
+        self.base_pose_pub.put(BasePose(
+            tick=state.tick, position=estimate.position,
+            orientation=quaternion_of(estimate.rotation), linear_velocity=estimate.velocity,
+            covariance=estimate.covariance, left_contact="left" in estimate.contacts,
+            right_contact="right" in estimate.contacts))
 
     def _publish_gait_state(self, state: RobotState, reference: Any) -> None:
         sim_time = state.tick * self.dt

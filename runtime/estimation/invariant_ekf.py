@@ -74,10 +74,10 @@ class EstimatorParams:
     gyro_bias_walk_dps: float = param(
         0.002, unit="deg/s/sqrt(s)", ge=0.0, doc="random walk of the gyro bias")
     accel_noise_density: float = param(
-        0.02, unit="m/s^2/sqrt(Hz)", gt=0.0,
-        doc="accelerometer noise: twice the sensor's 1 % of g per 100 Hz sample, for the "
-            "vibration of foot impacts (at 1x the tilt is overconfident: NEES 2.4x, measured "
-            "with bench/estimation.py)")
+        0.025, unit="m/s^2/sqrt(Hz)", gt=0.0,
+        doc="accelerometer noise: 2.5x the sensor's 1 % of g per 100 Hz sample, for the "
+            "vibration of foot impacts (at 1x the tilt is overconfident, its NEES 2.4x what "
+            "it should be; measured with bench/estimation.py)")
     encoder_bits: int = param(12, ge=0, le=24,
                               doc="joint encoder resolution, bits per turn (NAO: 12); 0 = exact")
     kinematics_position_floor_m: float = param(
@@ -137,8 +137,9 @@ class EstimatorParams:
         doc="a foot measurement whose squared Mahalanobis distance exceeds this (6 dof; "
             "chi2 p = 1e-6 is 35.9) is refused (the foot slipped or rocked)")
     reanchor_after: int = param(
-        5, ge=1, doc="refused measurements in a row after which the foot is re-anchored "
-                     "where the kinematics put it")
+        2, ge=1, doc="refused measurements in a row after which the foot is re-anchored "
+                     "where the kinematics put it (a standing foot slipped: measured, a "
+                     "loaded foot turned 0.27 deg in 30 ms; the gyro saw it)")
     initial_position_sigma_m: float = param(
         0.002, unit="m", gt=0.0,
         doc="the start stance against the world it defines (the robot settles after it is "
