@@ -91,8 +91,12 @@ class PlannerDaemonConfig:
     seed: int = param(0, ge=0, doc="planner seed (deterministic plans per goal)")
     ack_timeout_s: float = param(5.0, unit="s", gt=0.0, doc="wait for the robot's PlanAck")
     gait_state_wait_s: float = param(3.0, unit="s", ge=0.0,
-                                     doc="a goal before any GaitState (a planner just "
-                                         "started or restarted) waits this long for one")
+                                     doc="a goal without a recent GaitState (a planner just "
+                                         "started, a link just restored) waits this long "
+                                         "for one")
+    gait_state_max_age_s: float = param(
+        0.5, unit="s", gt=0.0, doc="a GaitState older than this is stale: the robot may have "
+                                   "moved since (the gait daemon sends them at 50 Hz)")
     plan_stall_s: float = param(15.0, unit="s", gt=0.0,
                                 doc="a plan running longer than this counts as hung: the "
                                     "watchdog is no longer fed (anytime plans stop at "
@@ -405,14 +409,23 @@ class PlannerDaemon(BusDaemon):
             self._reply(query, reply)
 
     def _wait_for_gait_state(self) -> GaitState | None:
-        """The robot's newest GaitState, waiting ``gait_state_wait_s`` for a first one."""
+        """The robot's GaitState if one is recent, waiting ``gait_state_wait_s`` for it.
+
+        A state from before a cut link or a restart says where the feet were, not where
+        they are: planned from it, the plan's start would be refused by the robot.
+        """
         deadline = time.monotonic() + self.config.gait_state_wait_s
-        gait = self.gait_state.get()
-        while gait is None and time.monotonic() < deadline and not self.stop_event.is_set():
-            self.alive("planning")
-            self.gait_state.wait(0.05)
+        while not self.stop_event.is_set():
             gait = self.gait_state.get()
-        return gait
+            fresh = time.monotonic() - self.gait_state.received_at <= \
+                self.config.gait_state_max_age_s
+            if gait is not None and fresh:
+                return gait
+            if time.monotonic() >= deadline:
+                break
+            self.alive("planning")
+            self.stop_event.wait(0.02)
+        return None
 
     def _wait_for_map(self) -> str:
         if self.file_map is not None:
@@ -435,7 +448,7 @@ class PlannerDaemon(BusDaemon):
         gait = self._wait_for_gait_state()
         if gait is None:
             return GoalReply(goal_id=goal_id, accepted=False,
-                             reason="no GaitState: where the robot stands is unknown")
+                             reason="no recent GaitState: where the robot stands is unknown")
         problem = self._wait_for_map()
         if problem:
             return GoalReply(goal_id=goal_id, accepted=False, reason=problem)

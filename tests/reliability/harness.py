@@ -59,10 +59,14 @@ class DaemonProcess:
 
     def __init__(self, name: str, args: Sequence[str], port: int, log_dir: Path,
                  peers: Sequence[int] = (), watchdog_usec: int | None = None,
-                 env: dict[str, str] | None = None) -> None:
+                 env: dict[str, str] | None = None, prefix: Sequence[str] = (),
+                 bus_args: Sequence[str] | None = None) -> None:
+        """``prefix`` runs the command under another (``ip netns exec NS``); ``bus_args``
+        replace the loopback mesh's ``--set bus.*`` arguments."""
         self.name = name
         self.port = port
-        self.args = list(args) + bus_overrides(port, peers)
+        self.args = list(args) + (list(bus_args) if bus_args is not None
+                                  else bus_overrides(port, peers))
         self._tmp = tempfile.TemporaryDirectory(prefix=f"stairs-{name}-")
         self.notify_path = os.path.join(self._tmp.name, "notify.sock")
         self.notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
@@ -79,7 +83,7 @@ class DaemonProcess:
             environ["WATCHDOG_USEC"] = str(watchdog_usec)
         self.messages: list[tuple[float, str]] = []  # (monotonic arrival, line)
         self._lock = threading.Lock()
-        self.proc = subprocess.Popen([*STAIRS, *self.args], cwd=ROOT, env=environ,
+        self.proc = subprocess.Popen([*prefix, *STAIRS, *self.args], cwd=ROOT, env=environ,
                                      stdout=self._log, stderr=subprocess.STDOUT,
                                      start_new_session=True)
         self._reading = True

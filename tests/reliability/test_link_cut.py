@@ -1,0 +1,40 @@
+"""The cable between the PC and the robot pulled mid-walk: the robot stops safely.
+
+Two network namespaces (``tests/reliability/link_cut.py``): the planner on
+the PC's side, the simulator, gait daemon and the operator's client on the
+robot's, TCP over a veth pair with the shipped two-host configs' 3 s lease.
+The link goes down at a random moment of a walk; when the lease expires the
+gait daemon loses the planner's liveliness token, finishes the step in
+progress and stops in double support. The link back up, a new goal completes.
+
+Deselected by default (``-m robustness`` runs it): it fails in 4 of 5 runs.
+When the gait daemon's lease to the planner expires, the gait stops hearing
+the simulator's RobotState on its own loopback link ("robot state stopped
+arriving") and never hears it again, and its Zenoh session no longer closes
+on SIGTERM. The same happens with plain Zenoh 1.10.2 sessions (no daemon
+code): see docs/reliability.md, "The link cut".
+"""
+
+import numpy as np
+import pytest
+
+from .link_cut import TwoHosts, TwoHostStack, link_cut_trial, namespaces_available
+
+
+@pytest.mark.robustness
+def test_link_cut_mid_walk_robot_stops_then_a_new_goal_completes(tmp_path):
+    why = namespaces_available()
+    if why:
+        pytest.skip(why)
+    with TwoHosts() as hosts:
+        stack = TwoHostStack(hosts, tmp_path)
+        try:
+            stack.start()
+            trial = link_cut_trial(stack, goal=(0.9, 0.0), next_goal=(0.3, 0.0),
+                                   rng=np.random.default_rng(3))
+            print(trial)
+        finally:
+            findings = stack.close()
+    assert trial.ok, trial.problems
+    assert trial.new_goal_done
+    assert findings and not findings.get("fell", True), findings
