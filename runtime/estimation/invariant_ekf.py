@@ -86,8 +86,12 @@ class EstimatorParams:
             "tolerances")
     kinematics_rotation_floor_deg: float = param(
         0.15, unit="deg", gt=0.0,
-        doc="sole orientation error beyond the encoders' (the sole's rocking, modelled from "
-            "its FSR loads, is ~0.1 deg off)")
+        doc="sole roll and pitch error beyond the encoders' (the sole's rocking, modelled "
+            "from its FSR loads, is ~0.1 deg off)")
+    kinematics_yaw_floor_deg: float = param(
+        0.05, unit="deg", gt=0.0,
+        doc="sole yaw error beyond the encoders' (nothing rocks about the vertical; small, "
+            "so that a slipping foot is told from a turning torso)")
     foot_slip_density: float = param(
         0.0005, unit="m/sqrt(s)", ge=0.0,
         doc="random walk of a foot in contact (small slips)")
@@ -133,9 +137,10 @@ class EstimatorParams:
     tilt_period_s: float = param(0.5, unit="s", gt=0.0,
                                  doc="the inertial unit's roll and pitch used once per this")
     gate_chi2: float = param(
-        40.0, gt=0.0,
-        doc="a foot measurement whose squared Mahalanobis distance exceeds this (6 dof; "
-            "chi2 p = 1e-6 is 35.9) is refused (the foot slipped or rocked)")
+        25.0, gt=0.0,
+        doc="a foot measurement whose position or orientation part has a squared "
+            "Mahalanobis distance beyond this (3 dof each; chi2 p = 1e-5 is 25.9) is "
+            "refused (the foot slipped or rocked)")
     reanchor_after: int = param(
         2, ge=1, doc="refused measurements in a row after which the foot is re-anchored "
                      "where the kinematics put it (a standing foot slipped: measured, a "
@@ -413,7 +418,8 @@ class BaseEstimator:
         jac = sole.jacobian
         noise = self._encoder_variance * (jac @ jac.T)
         noise[:3, :3] += np.eye(3) * p.kinematics_position_floor_m ** 2
-        noise[3:, 3:] += np.eye(3) * (p.kinematics_rotation_floor_deg * DEG) ** 2
+        tilt, yaw = p.kinematics_rotation_floor_deg * DEG, p.kinematics_yaw_floor_deg * DEG
+        noise[3:, 3:] += np.diag([tilt * tilt, tilt * tilt, yaw * yaw])  # IMU axes: upright
         return noise
 
     def _compression(self, fsr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -500,8 +506,11 @@ class BaseEstimator:
         ph = self.P @ h.T
         s = h @ ph + noise
         s_inv = np.linalg.inv(s)
-        if gate and float(residual @ s_inv @ residual) > self.params.gate_chi2:
-            return False
+        if gate:
+            for part in (slice(0, 3), slice(3, 6)):
+                r = residual[part]
+                if float(r @ np.linalg.solve(s[part, part], r)) > self.params.gate_chi2:
+                    return False
         gain = ph @ s_inv
         xi = gain @ residual
         ikh = np.eye(N_STATE) - gain @ h
