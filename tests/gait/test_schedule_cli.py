@@ -64,7 +64,8 @@ def test_long_swings_get_a_longer_single_support_within_the_speed_limit():
         path = swing_path(swing.start, swing.end, swing.apex, s)
         speed = np.linalg.norm(np.diff(path[:, :3], axis=0), axis=1) / (duration / 200)
         level = abs(float(swing.end[2] - swing.start[2])) < LEVEL_TOLERANCE
-        limit = timing.max_level_swing_speed if level else timing.max_swing_speed
+        limit = (timing.max_level_swing_speed if level and timing.max_level_swing_speed > 0.0
+                 else timing.max_swing_speed)
         assert speed.max() <= limit * 1.02
         assert round(duration / timing.control_period, 9).is_integer()
 
@@ -127,7 +128,7 @@ def test_cli_missing_plan_file(tmp_path):
 
 def test_a_level_swing_may_be_faster_than_one_across_a_riser():
     """max_level_swing_speed: the same 20 cm swing takes longer up a riser than on one level."""
-    timing = TimingParams()
+    timing = TimingParams(max_level_swing_speed=0.7)  # the simulated NAO's
     level = GaitSchedule(stairs_plan(step=0.10, riser=0.0), timing)
     rising = GaitSchedule(stairs_plan(step=0.10, riser=0.03), timing)
     longest = {name: max(s.t_land - s.t_lift for s in sched.swings
