@@ -26,7 +26,11 @@ would run it; the simulator's referee (ground truth) judges falls. Phases:
 5. access control (``bench/_access_trials.py``, the secured configs): three
    intruders send goals, plans, cancels and joint commands; what got through.
 
-Two-host link cuts are not measured here (see docs/reliability.md).
+6. link cut: the planner in one network namespace, the simulator and gait
+   daemon in another (the shipped two-host lease, 3 s), the veth taken down
+   mid-walk: the robot must stop in double support; back up, a new goal must
+   complete (needs root and iproute2; skipped with the reason otherwise).
+
 Usage: python bench/faults.py [--quick] [--out DIR]
 """
 
@@ -253,6 +257,46 @@ def kill_phase(stack: WalkingStack, trials: int, rng: np.random.Generator) -> di
     }
 
 
+# -- 3b. link cut between two hosts -------------------------------------------------------
+
+
+def link_cut_phase(out: Path, trials: int, rng: np.random.Generator) -> dict[str, Any]:
+    """``trials`` cable pulls mid-walk between two network namespaces (a fresh stack each)."""
+    from tests.reliability.link_cut import (
+        TwoHosts,
+        TwoHostStack,
+        link_cut_trial,
+        namespaces_available,
+    )
+
+    why = namespaces_available()
+    if why:
+        log(f"link cut: not measured ({why})")
+        return {}
+    results, falls = [], 0
+    for i in range(trials):
+        with TwoHosts() as hosts:
+            stack = TwoHostStack(hosts, out / f"cut-{i}")
+            try:
+                stack.start()
+                trial = link_cut_trial(stack, goal=(0.9, 0.0), next_goal=(0.3, 0.0), rng=rng)
+            finally:
+                findings = stack.close()
+        fell = trial.fallen or bool(findings.get("fell", False))
+        falls += fell
+        results.append(trial)
+        log(f"link cut {i + 1}/{trials}: cut {trial.cut_after_s:.2f} s into the walk during "
+            f"step {trial.step_at_cut} of {trial.steps_planned}; {trial.final_state or '-'} "
+            f"{trial.stopped_after_cut_s:.1f} s after the cut ({trial.detail}); "
+            f"{'ok' if trial.ok else trial.problems}")
+    return {
+        "link_cut_trials": len(results),
+        "link_cut_falls": falls,
+        "link_cut_ok": sum(1 for t in results if t.ok),
+        "link_cut_problems": [p for t in results for p in t.problems],
+    }
+
+
 # -- 4. load -----------------------------------------------------------------------------
 
 
@@ -408,6 +452,8 @@ def main() -> int:
     figures["referee_fell"] = bool(findings.get("fell", False)) if findings else None
     if findings.get("fell"):
         figures["planner_kill_falls"] = max(1, figures.get("planner_kill_falls", 0))
+    log("link cuts between two network namespaces")
+    figures.update(link_cut_phase(out / "cuts", 3 if args.quick else 5, rng))
     log("load: depth 30 fps, viz, walks")
     figures.update(load_phase(out / "load", walks=2 if args.quick else 4))
     log("access control: intruders against the secured stack")
@@ -434,6 +480,9 @@ def main() -> int:
             ("planner kills / falls / ok", f"{figures['planner_kill_trials']} / "
                                            f"{figures['planner_kill_falls']} / "
                                            f"{figures['planner_kill_ok']}"),
+            ("link cuts / falls / ok", f"{figures.get('link_cut_trials')} / "
+                                       f"{figures.get('link_cut_falls')} / "
+                                       f"{figures.get('link_cut_ok')}"),
             ("gait deadline misses under load", figures["gait_deadline_misses_under_load"]),
             ("gait tick p99 / max under load [ms]",
              f"{figures['gait_tick_p99_under_load_ms']} / "
@@ -446,11 +495,12 @@ def main() -> int:
     width = max(len(r[0]) for r in rows)
     for name, value in rows:
         print(f"{name:<{width}}  {value}")
-    keys = ("planner_kill_trials", "planner_kill_falls", "unauthorized_goals_sent",
+    keys = ("planner_kill_trials", "planner_kill_falls", "link_cut_trials", "link_cut_falls",
+            "unauthorized_goals_sent",
             "unauthorized_goals_accepted", "unauthorized_commands_accepted", "fuzzed_messages",
             "daemon_crashes", "infeasible_plans_sent", "infeasible_plans_accepted",
             "gait_deadline_misses_under_load", "gait_tick_p99_under_load_ms")
-    last = {k: figures[k] for k in keys}
+    last = {k: figures[k] for k in keys if k in figures}
     last.update({k: v for k, v in figures.items() if k not in last and not isinstance(
         v, (list, dict))})
     print(json.dumps(last))
