@@ -59,6 +59,10 @@ ROT, VEL, POS, BIAS = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
 FOOT_POS = {"left": slice(12, 15), "right": slice(18, 21)}
 FOOT_ROT = {"left": slice(15, 18), "right": slice(21, 24)}
 VECTOR_BLOCKS = (VEL, POS, FOOT_POS["left"], FOOT_POS["right"])  # coupled to xi_R
+I3 = np.eye(3)
+I3.flags.writeable = False
+I_STATE = np.eye(N_STATE)
+I_STATE.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -285,12 +289,12 @@ class BaseEstimator:
         p_add = np.zeros((N_STATE, N_STATE))
         tilt, yaw = p.initial_tilt_sigma_deg * DEG, p.initial_yaw_sigma_deg * DEG
         p_add[ROT, ROT] = np.diag([tilt ** 2, tilt ** 2, yaw ** 2])
-        p_add[VEL, VEL] = np.eye(3) * p.initial_velocity_sigma ** 2
-        p_add[POS, POS] = np.eye(3) * p.initial_position_sigma_m ** 2
-        p_add[BIAS, BIAS] = np.eye(3) * (p.gyro_bias_sigma_dps * DEG) ** 2
+        p_add[VEL, VEL] = I3 * p.initial_velocity_sigma ** 2
+        p_add[POS, POS] = I3 * p.initial_position_sigma_m ** 2
+        p_add[BIAS, BIAS] = I3 * (p.gyro_bias_sigma_dps * DEG) ** 2
         for side in SIDES:  # placeholders until the feet are anchored below
-            p_add[FOOT_POS[side], FOOT_POS[side]] = np.eye(3)
-            p_add[FOOT_ROT[side], FOOT_ROT[side]] = np.eye(3)
+            p_add[FOOT_POS[side], FOOT_POS[side]] = I3
+            p_add[FOOT_ROT[side], FOOT_ROT[side]] = I3
         t_inv = self._t_inverse()
         self.P = t_inv @ p_add @ t_inv.T
         for side in SIDES:
@@ -391,14 +395,14 @@ class BaseEstimator:
         f[VEL, BIAS] = -specific @ f[ROT, BIAS] * dt
         f[POS, ROT] = -0.5 * specific * dt * dt
         f[POS, BIAS] = 0.5 * f[VEL, BIAS] * dt
-        f[POS, VEL] = np.eye(3) * dt
+        f[POS, VEL] = I3 * dt
         q = np.zeros((N_STATE, N_STATE))
-        q[ROT, ROT] = np.eye(3) * (p.gyro_noise_density_dps * DEG) ** 2 * dt
+        q[ROT, ROT] = I3 * (p.gyro_noise_density_dps * DEG) ** 2 * dt
         acc = p.accel_noise_density ** 2
-        q[VEL, VEL] = np.eye(3) * acc * dt
-        q[POS, POS] = np.eye(3) * acc * dt ** 3 / 4.0
-        q[POS, VEL] = q[VEL, POS] = np.eye(3) * acc * dt * dt / 2.0
-        q[BIAS, BIAS] = np.eye(3) * (p.gyro_bias_walk_dps * DEG) ** 2 * dt
+        q[VEL, VEL] = I3 * acc * dt
+        q[POS, POS] = I3 * acc * dt ** 3 / 4.0
+        q[POS, VEL] = q[VEL, POS] = I3 * acc * dt * dt / 2.0
+        q[BIAS, BIAS] = I3 * (p.gyro_bias_walk_dps * DEG) ** 2 * dt
         tilt, yaw = p.foot_tilt_density_dps * DEG, p.foot_yaw_density_dps * DEG
         for side in SIDES:
             if not self.contact[side]:
@@ -406,7 +410,7 @@ class BaseEstimator:
             held = self.loaded[side]  # a foot bouncing off the ground may slip
             slip = p.foot_slip_density if held else p.bounce_slip_density
             spin = yaw if held else p.bounce_yaw_density_dps * DEG
-            q[FOOT_POS[side], FOOT_POS[side]] = np.eye(3) * slip ** 2 * dt
+            q[FOOT_POS[side], FOOT_POS[side]] = I3 * slip ** 2 * dt
             q[FOOT_ROT[side], FOOT_ROT[side]] = np.diag([tilt ** 2, tilt ** 2, spin ** 2]) * dt
         t_after_inv = self._t_inverse()
         phi = t_after_inv @ f @ t_before
@@ -417,7 +421,7 @@ class BaseEstimator:
         p = self.params
         jac = sole.jacobian
         noise = self._encoder_variance * (jac @ jac.T)
-        noise[:3, :3] += np.eye(3) * p.kinematics_position_floor_m ** 2
+        noise[:3, :3] += I3 * p.kinematics_position_floor_m ** 2
         tilt, yaw = p.kinematics_rotation_floor_deg * DEG, p.kinematics_yaw_floor_deg * DEG
         noise[3:, 3:] += np.diag([tilt * tilt, tilt * tilt, yaw * yaw])  # IMU axes: upright
         return noise
@@ -452,8 +456,8 @@ class BaseEstimator:
                            ground_rotation)
         # xi_d = xi_p - R n_pos, xi_Z = xi_R - R n_rot (n: the kinematics' error)
         a = np.zeros((6, N_STATE))
-        a[:3, POS] = np.eye(3)
-        a[3:, ROT] = np.eye(3)
+        a[:3, POS] = I3
+        a[3:, ROT] = I3
         b = np.zeros((6, 6))
         b[:3, :3] = b[3:, 3:] = -self.R
         rows = np.r_[np.arange(N_STATE)[FOOT_POS[side]], np.arange(N_STATE)[FOOT_ROT[side]]]
@@ -497,7 +501,7 @@ class BaseEstimator:
         h_add = np.zeros((3, N_STATE))
         h_add[:, ROT] = self.R.T @ skew(UP)
         sigma = self.params.tilt_sigma_deg * DEG
-        if self._kalman(h_add @ self._t(), residual, np.eye(3) * sigma * sigma, gate=False):
+        if self._kalman(h_add @ self._t(), residual, I3 * sigma * sigma, gate=False):
             self.stats.tilt_updates += 1
 
     def _kalman(self, h: np.ndarray, residual: np.ndarray, noise: np.ndarray,
@@ -513,7 +517,7 @@ class BaseEstimator:
                     return False
         gain = ph @ s_inv
         xi = gain @ residual
-        ikh = np.eye(N_STATE) - gain @ h
+        ikh = I_STATE - gain @ h
         self.P = ikh @ self.P @ ikh.T + gain @ noise @ gain.T  # Joseph form
         self.P = 0.5 * (self.P + self.P.T)
         self._inject(xi)
@@ -542,9 +546,9 @@ class BaseEstimator:
         torso_position = self.p - torso_rotation @ self.kin.imu_in_torso_position
         # delta p_torso = xi_p - [p_torso]x xi_R, delta theta = xi_R
         out = np.zeros((6, N_STATE))
-        out[:3, POS] = np.eye(3)
+        out[:3, POS] = I3
         out[:3, ROT] = -skew(torso_position)
-        out[3:, ROT] = np.eye(3)
+        out[3:, ROT] = I3
         covariance = out @ self.P @ out.T
         return BasePoseEstimate(
             position=torso_position, rotation=torso_rotation, velocity=self.v.copy(),

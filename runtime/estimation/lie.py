@@ -13,8 +13,8 @@ import pinocchio as pin
 
 def skew(v: np.ndarray) -> np.ndarray:
     """[v]x: the matrix of the cross product v x ."""
-    x, y, z = (float(a) for a in v)
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    x, y, z = v
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]], dtype=np.float64)
 
 
 def exp_so3(phi: np.ndarray) -> np.ndarray:
