@@ -17,7 +17,9 @@ inertial unit's own heading error at the end, for scale),
 legodometry_drift_percent and legodometry_yaw_drift_deg (the driver-side
 estimate on the same runs), nees_mean (6-dof pose NEES averaged over the
 walk; 6 if consistent), nees_above_99_fraction (samples above the chi-square
-99 % bound; 0.01 if consistent), update_median_us and update_p99_us.
+99 % bound; 0.01 if consistent), update_median_us, update_p99_us (wall time of
+one estimator update) and update_cpu_p99_us (its CPU time: what is left of the
+p99 without the other processes of a shared machine).
 """
 
 from __future__ import annotations
@@ -118,6 +120,7 @@ class WalkLog:
     true_position: np.ndarray  # [T, 3] ground truth torso
     true_rotation: np.ndarray  # [T, 3, 3]
     update_s: np.ndarray  # [T] wall time of each estimator update
+    update_cpu_s: np.ndarray  # [T] CPU time of the same (this thread's: no preemption)
     fell: bool
     finished: bool
     touchdowns: int
@@ -177,7 +180,7 @@ def walk(scenario: Scenario, distance: float, seed: int = 0, start_delay: float 
         odometry.update(state.q, state.imu_quaternion, state.foot_force)
         plan = course_plan(scenario, distance, left, right)
         rows: dict[str, list[np.ndarray]] = {k: [] for k in (
-            "t", "ep", "er", "ec", "op", "or", "iy", "tp", "tr", "us")}
+            "t", "ep", "er", "ec", "op", "or", "iy", "tp", "tr", "us", "cpu")}
         hold = sim.joint_targets
         controller: WalkingController | None = None
         limit = start_delay + 60.0 + 0.6 * len(plan.footsteps)
@@ -190,11 +193,12 @@ def walk(scenario: Scenario, distance: float, seed: int = 0, start_delay: float 
             else:
                 targets = hold
             state = sim.step_control(targets)
-            started = time.perf_counter()
+            started, cpu_started = time.perf_counter(), time.thread_time()
             estimate = estimator.update(state.q, state.imu_quaternion, state.gyro,
                                         state.accelerometer, state.fsr_left, state.fsr_right,
                                         dt)
             rows["us"].append(np.array(time.perf_counter() - started))
+            rows["cpu"].append(np.array(time.thread_time() - cpu_started))
             odometry.update(state.q, state.imu_quaternion, state.foot_force)
             truth = sim._link_pose(model.TORSO_LINK)  # ground truth: scoring only
             rows["t"].append(np.array(sim.t))
@@ -212,7 +216,8 @@ def walk(scenario: Scenario, distance: float, seed: int = 0, start_delay: float 
         return WalkLog(t=a["t"], ekf_position=a["ep"], ekf_rotation=a["er"],
                        ekf_covariance=a["ec"], odometry_position=a["op"],
                        odometry_rotation=a["or"], imu_yaw=a["iy"], true_position=a["tp"],
-                       true_rotation=a["tr"], update_s=a["us"], fell=bool(state.fallen),
+                       true_rotation=a["tr"], update_s=a["us"],
+                       update_cpu_s=a["cpu"], fell=bool(state.fallen),
                        finished=controller is not None and controller.finished,
                        touchdowns=estimator.stats.touchdowns, refused=estimator.stats.refused)
 
@@ -236,6 +241,7 @@ def figures(log: WalkLog) -> dict[str, float]:
         "nees_below_1_fraction": float(np.mean(nees < CHI2_6_001)),
         "update_median_us": float(np.median(log.update_s) * 1e6),
         "update_p99_us": float(np.percentile(log.update_s, 99) * 1e6),
+        "update_cpu_p99_us": float(np.percentile(log.update_cpu_s, 99) * 1e6),
     }
 
 
@@ -270,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
     worst = {key: max(r[key] for r in rows) for key in (
         "drift_percent", "yaw_drift_deg", "legodometry_drift_percent",
         "legodometry_yaw_drift_deg", "imu_yaw_drift_deg", "nees_mean",
-        "nees_above_99_fraction", "update_p99_us")}
+        "nees_above_99_fraction", "update_p99_us", "update_cpu_p99_us")}
     out = {**{k: round(v, 4) for k, v in worst.items()},
            "distance_m": round(min(r["distance_m"] for r in rows), 3),
            "update_median_us": round(float(np.median([r["update_median_us"] for r in rows])), 1),
