@@ -86,6 +86,18 @@ from tests.reliability.walking_stack import (  # noqa: E402
 )
 
 
+def crashed(children: dict[str, DaemonProcess]) -> list[str]:
+    """Children that died on their own: a non-zero exit (0 is a clean stop, asked by a signal)."""
+    out = []
+    for name, child in children.items():
+        code = child.proc.poll()
+        if code is not None and code != 0:
+            out.append(f"{name} (exit {code})")
+        elif code == 0:
+            log(f"{name} was stopped from outside (exit 0)")
+    return out
+
+
 def log(text: str) -> None:
     """One progress line on stderr (the table and the JSON go to stdout)."""
     print(f"[faults {time.strftime('%H:%M:%S')}] {text}", file=sys.stderr, flush=True)
@@ -150,9 +162,9 @@ def fuzz_phase(out: Path, count: int, seed: int) -> dict[str, Any]:
         except AssertionError as exc:
             log(str(exc))
         time.sleep(1.2)
-        crashed = [name for name, child in children.items() if child.proc.poll() is not None]
+        dead = crashed(children)
         answer = None
-        if "planner" not in crashed:
+        if children["planner"].proc.poll() is None:
             from runtime.client import send_goal
 
             answer = send_goal(session, keys, GoalMessage(x=50.0, y=0.0), 30.0)
@@ -168,7 +180,7 @@ def fuzz_phase(out: Path, count: int, seed: int) -> dict[str, Any]:
             "fuzz_goal_replies": goal_replies,
             "fuzz_rate_msg_per_s": round(count / sending_s),
             "fuzz_callback_errors": callback_errors,
-            "fuzz_crashed": crashed,
+            "fuzz_crashed": dead,
             "fuzz_planner_answers_after": isinstance(answer, GoalReply),
         }
     finally:
@@ -243,7 +255,10 @@ def kill_phase(stack: WalkingStack, trials: int, rng: np.random.Generator) -> di
             f"step {trial.step_at_kill} of {trial.steps_planned}; {trial.final_state} "
             f"({trial.detail}); planner back in {trial.restart_s:.1f} s; "
             f"{'ok' if trial.ok else trial.problems}")
-        if trial.fallen or stack.children["sim"].proc.poll() is not None:
+        if trial.fallen:
+            break
+        if any(c.proc.poll() is not None for n, c in stack.children.items()):
+            log("a daemon of the walking stack is gone: the trials end here")
             break
     return {
         "planner_kill_trials": len(results),
@@ -408,7 +423,7 @@ def load_phase(out: Path, walks: int) -> dict[str, Any]:
             "load_planner_frames_skipped": beats["planner"].counters.get("frames_skipped", 0),
             "load_back_to_back_plans": plans_after - plans_before,
             "load_seconds": round(elapsed, 1),
-            "load_crashed": [n for n, c in children.items() if c.proc.poll() is not None],
+            "load_crashed": crashed(children),
         }
     finally:
         stop.set()
@@ -446,7 +461,7 @@ def main() -> int:
         figures.update(infeasible_phase(stack, repeats=2 if args.quick else 10))
         log(f"planner kills: {trials} trials")
         figures.update(kill_phase(stack, trials, rng))
-        walk_crashed = [n for n, c in stack.children.items() if c.proc.poll() is not None]
+        walk_crashed = crashed(stack.children)
     finally:
         findings = stack.close()
     figures["referee_fell"] = bool(findings.get("fell", False)) if findings else None
@@ -464,8 +479,8 @@ def main() -> int:
     figures.update({k: v for k, v in access.items() if k.startswith("unauthorized_")})
     if not access.get("daemons_alive", True):
         figures["access_daemons_dead"] = 1
-    crashed = figures["fuzz_crashed"] + walk_crashed + figures["load_crashed"]
-    figures["daemon_crashes"] = len(crashed) + figures.pop("access_daemons_dead", 0)
+    dead = figures["fuzz_crashed"] + walk_crashed + figures["load_crashed"]
+    figures["daemon_crashes"] = len(dead) + figures.pop("access_daemons_dead", 0)
     figures["wall_time_s"] = round(time.monotonic() - started, 1)
 
     rows = [("fuzzed messages (all keys + goal queryable)", figures["fuzzed_messages"]),

@@ -71,6 +71,7 @@ from runtime.planning.warmup import JitWatch, compiled_signatures, warm_up_plann
 from runtime.service import BusConfig
 
 IDLE_BEAT_S = 0.1  # [s] longest a waiting worker goes without reporting progress
+STATUS_MAX_AGE_S = 1.0  # [s] an ExecutionStatus older than this is not the robot's present
 CLEANUP_STALL_S = 5.0  # [s] one visibility clean-up (tens of ms on a 4 m map) past this: hung
 
 
@@ -442,13 +443,16 @@ class PlannerDaemon(BusDaemon):
     def handle_goal(self, goal: Goal) -> GoalReply:
         """Plan to ``goal`` from where the robot stands, send the plan, await the ack."""
         goal_id = goal.goal_id or uuid.uuid4().hex[:12]
-        status = self.status.get()
-        if status is not None and str(status.state) == "executing":
-            return GoalReply(goal_id=goal_id, accepted=False, reason="busy: a plan is executing")
         gait = self._wait_for_gait_state()
         if gait is None:
             return GoalReply(goal_id=goal_id, accepted=False,
                              reason="no recent GaitState: where the robot stands is unknown")
+        status = self.status.get()
+        # the gait sends its status at >= 2 Hz: one older than a second predates a cut link
+        # or a restart and says nothing about now
+        if status is not None and str(status.state) == "executing" and \
+                time.monotonic() - self.status.received_at <= STATUS_MAX_AGE_S:
+            return GoalReply(goal_id=goal_id, accepted=False, reason="busy: a plan is executing")
         problem = self._wait_for_map()
         if problem:
             return GoalReply(goal_id=goal_id, accepted=False, reason=problem)
