@@ -46,6 +46,7 @@ from runtime.service import BusConfig, open_session
 from runtime.swing import swing_path
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
+LOCKSTEP_STATE_TIMEOUT_S = 5.0  # [s] wall time without a RobotState before the gait stops
 # [m] the plan ends with the feet midpoint inside the goal circle (thesis Algorithm 1);
 # the executed stance may differ by the gait's landing tolerance (1 cm per foot).
 GOAL_TOLERANCE = 0.01
@@ -104,8 +105,13 @@ def daemon_specs(scenario: Scenario, options: RunOptions, out: Path) -> list[Dae
     extra = daemon_overrides(options.extra)
     return [
         DaemonSpec("sim", [*sim, *extra["sim"]]),
+        # lockstep: robot time stands still while the host is busy, so a wall-time gap in
+        # the RobotStates is no fault of the robot (a loaded 2-core host stalled the
+        # simulator 0.5 s and the gait stopped mid-walk); a real robot keeps 0.5 s
         DaemonSpec("gait", ["daemon", "gait", "--config", str(CONFIG_DIR / "gait.toml"),
-                            "--set", f"start={start_text}", *extra["gait"]]),
+                            "--set", f"start={start_text}",
+                            "--set", f"state_timeout_s={LOCKSTEP_STATE_TIMEOUT_S}",
+                            *extra["gait"]]),
         DaemonSpec("planner", ["daemon", "planner", "--config",
                                str(CONFIG_DIR / "planner.toml"), *planner_sets,
                                *extra["planner"]]),
