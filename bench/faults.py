@@ -80,6 +80,7 @@ from tests.reliability.harness import (  # noqa: E402
 )
 from tests.reliability.walking_stack import (  # noqa: E402
     FLAT_WALK,
+    KillTrial,
     WalkingStack,
     planner_kill_trial,
     wait,
@@ -245,13 +246,18 @@ def infeasible_phase(stack: WalkingStack, repeats: int) -> dict[str, Any]:
 # -- 3. planner killed mid-walk ----------------------------------------------------------
 
 
-def kill_phase(stack: WalkingStack, trials: int, rng: np.random.Generator) -> dict[str, Any]:
-    """``trials`` planner kills at random moments of walks between x = 0.3 and x = 0.9."""
+def kill_trials(stack: WalkingStack, trials: int, rng: np.random.Generator,
+                first: int = 0) -> list[KillTrial]:
+    """Up to ``trials`` planner kills at random moments of walks between x = 0.3 and 0.9.
+
+    They end early when the robot fell (the simulator stops stepping) or a daemon of
+    the stack is gone.
+    """
     results = []
-    for i in range(trials):
+    for i in range(first, first + trials):
         trial = planner_kill_trial(stack, goal=(0.9, 0.0), next_goal=(0.3, 0.0), rng=rng)
         results.append(trial)
-        log(f"kill {i + 1}/{trials}: killed {trial.kill_after_s:.2f} s into the walk during "
+        log(f"kill {i + 1}: killed {trial.kill_after_s:.2f} s into the walk during "
             f"step {trial.step_at_kill} of {trial.steps_planned}; {trial.final_state} "
             f"({trial.detail}); planner back in {trial.restart_s:.1f} s; "
             f"{'ok' if trial.ok else trial.problems}")
@@ -260,9 +266,16 @@ def kill_phase(stack: WalkingStack, trials: int, rng: np.random.Generator) -> di
         if any(c.proc.poll() is not None for n, c in stack.children.items()):
             log("a daemon of the walking stack is gone: the trials end here")
             break
+    return results
+
+
+def kill_figures(results: list[KillTrial]) -> dict[str, Any]:
+    """The planner-kill figures of all trials."""
     return {
         "planner_kill_trials": len(results),
         "planner_kill_falls": sum(1 for t in results if t.fallen),
+        "planner_kill_falls_in_the_stop": sum(1 for t in results
+                                              if t.fallen and not t.fell_after_restart),
         "planner_kill_ok": sum(1 for t in results if t.ok),
         "planner_kill_stopped_mid_walk": sum(1 for t in results if t.final_state == "stopped"),
         "planner_kill_restart_median_s": round(float(np.median([t.restart_s for t in results
@@ -436,6 +449,9 @@ def load_phase(out: Path, walks: int) -> dict[str, Any]:
             child.close()
 
 
+PHASES = ("fuzz", "infeasible", "kills", "cuts", "load", "access")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true",
@@ -443,7 +459,12 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--fuzz", type=int, default=100_000, help="fuzzed messages")
     parser.add_argument("--out", default="", help="logs here (default: a temporary folder)")
+    parser.add_argument("--phases", default=",".join(PHASES),
+                        help=f"comma-separated, of {','.join(PHASES)} (default: all)")
     args = parser.parse_args()
+    phases = set(args.phases.split(","))
+    if not phases <= set(PHASES):
+        parser.error(f"unknown phase in --phases: {sorted(phases - set(PHASES))}")
     out = Path(args.out or tempfile.mkdtemp(prefix="stairs-bench-faults-"))
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(args.seed)
@@ -452,57 +473,71 @@ def main() -> int:
     started = time.monotonic()
 
     log(f"logs in {out}")
-    log(f"fuzz: {args.fuzz} messages")
-    figures.update(fuzz_phase(out / "fuzz", args.fuzz, args.seed))
-    stack = WalkingStack(out / "walk")
-    try:
-        stack.start()
-        log("infeasible plans to the standing robot")
-        figures.update(infeasible_phase(stack, repeats=2 if args.quick else 10))
-        log(f"planner kills: {trials} trials")
-        figures.update(kill_phase(stack, trials, rng))
-        walk_crashed = crashed(stack.children)
-    finally:
-        findings = stack.close()
-    figures["referee_fell"] = bool(findings.get("fell", False)) if findings else None
-    if findings.get("fell"):
-        figures["planner_kill_falls"] = max(1, figures.get("planner_kill_falls", 0))
-    log("link cuts between two network namespaces")
-    figures.update(link_cut_phase(out / "cuts", 3 if args.quick else 5, rng))
-    log("load: depth 30 fps, viz, walks")
-    figures.update(load_phase(out / "load", walks=2 if args.quick else 4))
-    log("access control: intruders against the secured stack")
-    from bench._access_trials import run_access_trials
+    if "fuzz" in phases:
+        log(f"fuzz: {args.fuzz} messages")
+        figures.update(fuzz_phase(out / "fuzz", args.fuzz, args.seed))
+    walk_crashed: list[str] = []
+    results: list[KillTrial] = []
+    referee_falls = 0
+    for attempt in range(3 if phases & {"infeasible", "kills"} else 0):
+        # a fall stops the simulator: a new robot for the rest of the trials
+        stack = WalkingStack(out / f"walk-{attempt}")
+        try:
+            stack.start()
+            if attempt == 0 and "infeasible" in phases:
+                log("infeasible plans to the standing robot")
+                figures.update(infeasible_phase(stack, repeats=2 if args.quick else 10))
+            if "kills" in phases:
+                log(f"planner kills: {trials - len(results)} trials (stack {attempt + 1})")
+                results += kill_trials(stack, trials - len(results), rng, first=len(results))
+            walk_crashed += crashed(stack.children)
+        finally:
+            findings = stack.close()
+        referee_falls += bool(findings.get("fell", False))
+        if len(results) >= trials or walk_crashed or "kills" not in phases:
+            break
+    if "kills" in phases:
+        figures.update(kill_figures(results))
+        figures["referee_falls"] = referee_falls
+    if "cuts" in phases:
+        log("link cuts between two network namespaces")
+        figures.update(link_cut_phase(out / "cuts", 3 if args.quick else 5, rng))
+    if "load" in phases:
+        log("load: depth 30 fps, viz, walks")
+        figures.update(load_phase(out / "load", walks=2 if args.quick else 4))
+    if "access" in phases:
+        log("access control: intruders against the secured stack")
+        from bench._access_trials import run_access_trials
 
-    access = run_access_trials(n=20 if args.quick else 100, work_dir=str(out / "access"),
-                               progress=log)
-    figures.update({k: v for k, v in access.items() if k.startswith("unauthorized_")})
-    if not access.get("daemons_alive", True):
-        figures["access_daemons_dead"] = 1
-    dead = figures["fuzz_crashed"] + walk_crashed + figures["load_crashed"]
+        access = run_access_trials(n=20 if args.quick else 100, work_dir=str(out / "access"),
+                                   progress=log)
+        figures.update({k: v for k, v in access.items() if k.startswith("unauthorized_")})
+        if not access.get("daemons_alive", True):
+            figures["access_daemons_dead"] = 1
+    dead = figures.get("fuzz_crashed", []) + walk_crashed + figures.get("load_crashed", [])
     figures["daemon_crashes"] = len(dead) + figures.pop("access_daemons_dead", 0)
     figures["wall_time_s"] = round(time.monotonic() - started, 1)
 
-    rows = [("fuzzed messages (all keys + goal queryable)", figures["fuzzed_messages"]),
+    rows = [("fuzzed messages (all keys + goal queryable)", figures.get("fuzzed_messages")),
             ("  refusals expected / counted",
-             f"{figures['fuzz_refusals_expected']} / {figures['fuzz_refusals_counted']}"),
-            ("  goal queries answered", f"{figures['fuzz_goal_replies']} of "
-                                        f"{figures['fuzz_goal_queries']}"),
-            ("daemon crashes", figures["daemon_crashes"]),
-            ("infeasible plans sent / accepted", f"{figures['infeasible_plans_sent']} / "
-                                                 f"{figures['infeasible_plans_accepted']}"),
-            ("  robot base moved [mm]", figures["infeasible_base_moved_mm"]),
-            ("planner kills / falls / ok", f"{figures['planner_kill_trials']} / "
-                                           f"{figures['planner_kill_falls']} / "
-                                           f"{figures['planner_kill_ok']}"),
+             f"{figures.get('fuzz_refusals_expected')} / {figures.get('fuzz_refusals_counted')}"),
+            ("  goal queries answered", f"{figures.get('fuzz_goal_replies')} of "
+                                        f"{figures.get('fuzz_goal_queries')}"),
+            ("daemon crashes", figures.get("daemon_crashes")),
+            ("infeasible plans sent / accepted", f"{figures.get('infeasible_plans_sent')} / "
+                                                 f"{figures.get('infeasible_plans_accepted')}"),
+            ("  robot base moved [mm]", figures.get("infeasible_base_moved_mm")),
+            ("planner kills / falls / ok", f"{figures.get('planner_kill_trials')} / "
+                                           f"{figures.get('planner_kill_falls')} / "
+                                           f"{figures.get('planner_kill_ok')}"),
             ("link cuts / falls / ok", f"{figures.get('link_cut_trials')} / "
                                        f"{figures.get('link_cut_falls')} / "
                                        f"{figures.get('link_cut_ok')}"),
-            ("gait deadline misses under load", figures["gait_deadline_misses_under_load"]),
+            ("gait deadline misses under load", figures.get("gait_deadline_misses_under_load")),
             ("gait tick p99 / max under load [ms]",
-             f"{figures['gait_tick_p99_under_load_ms']} / "
-             f"{figures['gait_tick_max_under_load_ms']}"),
-            ("depth under load [fps]", figures["load_depth_fps"]),
+             f"{figures.get('gait_tick_p99_under_load_ms')} / "
+             f"{figures.get('gait_tick_max_under_load_ms')}"),
+            ("depth under load [fps]", figures.get("load_depth_fps")),
             ("unauthorized goals sent / accepted",
              f"{figures.get('unauthorized_goals_sent')} / "
              f"{figures.get('unauthorized_goals_accepted')}"),

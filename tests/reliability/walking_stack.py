@@ -192,6 +192,7 @@ class KillTrial:
     detail: str = ""
     double_support_after: bool = False
     fallen: bool = False
+    fell_after_restart: bool = False  # in the walk to the new goal, not in the stop
     restart_s: float = 0.0  # [s] planner restart to READY
     new_goal_done: bool = False
     problems: list[str] = field(default_factory=list)
@@ -255,7 +256,7 @@ def planner_kill_trial(stack: WalkingStack, goal: tuple[float, float], next_goal
     trial.new_goal_done = done is not None and done.state == ExecutionState.DONE
     if not trial.new_goal_done:
         trial.problems.append(f"after the restart the goal ended {done}")
-    trial.fallen = stack.robot_fallen
+    trial.fallen = trial.fell_after_restart = stack.robot_fallen
     if trial.fallen:
-        trial.problems.append("fell")
+        trial.problems.append("fell in the walk after the restart")
     return trial
