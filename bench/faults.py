@@ -400,7 +400,7 @@ def load_phase(out: Path, walks: int) -> dict[str, Any]:
         time.sleep(0.3)  # the gait hears of the new publisher
         started = time.monotonic()
         p99s: list[int] = []
-        done = 0
+        done = falls = 0
         for i in range(walks):
             state = gait_states[-1]
             target = (0.5, 0.0) if i % 2 == 0 else (0.05, 0.0)
@@ -419,6 +419,9 @@ def load_phase(out: Path, walks: int) -> dict[str, Any]:
             done += end is not None and end.state == ExecutionState.DONE
             log(f"load walk {i + 1}/{walks} to x = {target[0]}: {len(plan.footsteps)} steps, "
                 f"{end.state.value if end else 'no end'}")
+            if end is not None and end.state == ExecutionState.FALLEN:
+                falls += 1
+                break  # the simulator stops stepping after a fall
         elapsed = time.monotonic() - started
         time.sleep(1.2)
         after = beats["gait"].counters
@@ -430,6 +433,7 @@ def load_phase(out: Path, walks: int) -> dict[str, Any]:
             "gait_tick_p99_under_load_ms": round(max(p99s or [0]) / 1e3, 2),
             "gait_tick_max_under_load_ms": round(after.get("tick_us_max", 0) / 1e3, 2),
             "load_walks_done": done,
+            "load_falls": falls,
             "load_walks": walks,
             "load_depth_fps": round(len(recent) / elapsed, 1),
             "load_frames_fused": beats["planner"].counters.get("frames_fused", 0),
