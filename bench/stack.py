@@ -20,8 +20,12 @@ measures from a client process on the bus:
   rendering at 30 Hz, RobotState, gait tick, JointCommand), and
   ``lockstep_realtime_factor_under_load`` with the hog running; beside them
   the simulator's main loop per control period by section (its heartbeat's
-  ``time_us.*``: ``sim_<section>_ms``; ``wait`` is the bus round trip and the
-  gait's tick), see docs/performance.md;
+  ``time_us.*`` and ``cpu_us.*``: ``sim_<section>_ms`` wall,
+  ``sim_cpu_<section>_ms`` its CPU; ``wait`` is the bus round trip and the
+  gait's tick), the CPU every process used per control period
+  (``cpu_<process>_ms``) and ``realtime_factor_cpu_bound``, the factor those
+  CPU figures allow on two free cores (the sim-gait chain runs one after the
+  other; all processes share the cores); see docs/performance.md;
 - ``gait_tick_p99_under_load_ms``: the gait daemon's own tick time p99
   (its heartbeat), with the hog running and the planner fusing depth.
 
@@ -200,6 +204,7 @@ def main() -> int:
         alone_s, loaded_s = (3.0, 2.0) if args.quick else (6.0, 54.0)  # [s] sim time
         phases: dict[str, tuple[tuple[float, int], tuple[float, int]]] = {}
         cpu: dict[str, dict[str, float]] = {}  # phase -> process -> CPU seconds in it
+        load: dict[str, float] = {}  # phase -> the host's 1-minute load average at its end
         for phase, limit in (("alone", alone_s), ("loaded", loaded_s)):
             if phase == "loaded":
                 hog = multiprocessing.Process(target=_hog, args=(time.time() + 600.0,),
@@ -216,6 +221,7 @@ def main() -> int:
                     break
                 time.sleep(0.05)
             phases[phase] = (begin, ticks[-1])
+            load[phase] = os.getloadavg()[0]
             cpu[phase] = {name: used - cpu_begin.get(name, 0.0)
                           for name, used in _cpu_snapshot(stack).items()}
             if done:
@@ -261,12 +267,20 @@ def main() -> int:
         "gait_tick_p99_under_load_ms": round(tick_p99_ms, 3),
         "gait_overruns": overruns,
         "walk_sim_s": round((walk[1][1] - walk[0][1]) * 0.01, 2),
+        "load_average": round(load.get("alone", 0.0), 2),  # others' work shares the 2 cores
     }
     (wall0, tick0), (wall1, tick1) = phases["alone"]
     for section, ms in _per_period_ms(sim_beats, wall0, wall1).items():
         figures[f"sim_{section}_ms"] = round(ms, 3)  # per control period, walking alone
-    for name, used in sorted(cpu.get("alone", {}).items()):  # CPU per control period
-        figures[f"cpu_{name}_ms"] = round(used / max(1, tick1 - tick0) * 1e3, 3)
+    per_period = {name: used / max(1, tick1 - tick0) * 1e3  # [ms] CPU per control period
+                  for name, used in sorted(cpu.get("alone", {}).items())}
+    for name, ms in per_period.items():
+        figures[f"cpu_{name}_ms"] = round(ms, 3)
+    if {"sim", "gait"} <= per_period.keys():
+        # what these CPU figures allow on 2 free cores: the lockstep chain (sim, then gait)
+        # runs one after the other, and all processes share 2 cores
+        bound = max(per_period["sim"] + per_period["gait"], sum(per_period.values()) / 2)
+        figures["realtime_factor_cpu_bound"] = round(10.0 / bound, 3)
     print(f"stack benchmark on {scenario.name} (lockstep, camera 30 Hz; walking alone, "
           "then beside a CPU hog)")
     print(f"{'figure':38s} value")
