@@ -261,7 +261,7 @@ def kill_trials(stack: WalkingStack, trials: int, rng: np.random.Generator,
             f"step {trial.step_at_kill} of {trial.steps_planned}; {trial.final_state} "
             f"({trial.detail}); planner back in {trial.restart_s:.1f} s; "
             f"{'ok' if trial.ok else trial.problems}")
-        if trial.fallen:
+        if trial.fallen or stack.robot_fallen:
             break
         if any(c.proc.poll() is not None for n, c in stack.children.items()):
             log("a daemon of the walking stack is gone: the trials end here")
@@ -273,7 +273,7 @@ def kill_figures(results: list[KillTrial]) -> dict[str, Any]:
     """The planner-kill figures of all trials."""
     return {
         "planner_kill_trials": len(results),
-        "planner_kill_falls": sum(1 for t in results if t.fallen),
+        "planner_kill_falls": sum(1 for t in results if t.fallen),  # stop or after restart
         "planner_kill_falls_in_the_stop": sum(1 for t in results
                                               if t.fallen and not t.fell_after_restart),
         "planner_kill_ok": sum(1 for t in results if t.ok),

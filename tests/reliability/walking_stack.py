@@ -241,6 +241,7 @@ def planner_kill_trial(stack: WalkingStack, goal: tuple[float, float], next_goal
     time.sleep(0.3)
     trial.double_support_after = stack.gait is not None and \
         stack.gait.support == Support.DOUBLE
+    time.sleep(1.2)  # standing still: a stop that ends off balance falls within this
     if not trial.double_support_after:
         trial.problems.append("not in double support after the stop")
     trial.fallen = stack.robot_fallen
