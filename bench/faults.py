@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import tempfile
 import threading
@@ -494,7 +495,9 @@ def main() -> int:
             if "kills" in phases:
                 log(f"planner kills: {trials - len(results)} trials (stack {attempt + 1})")
                 results += kill_trials(stack, trials - len(results), rng, first=len(results))
-            walk_crashed += crashed(stack.children)
+            # the planner a trial killed and did not restart (the robot fell) is no crash
+            walk_crashed += crashed({n: c for n, c in stack.children.items()
+                                     if c.proc.poll() != -signal.SIGKILL})
         finally:
             findings = stack.close()
         referee_falls += bool(findings.get("fell", False))
