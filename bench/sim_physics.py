@@ -1,6 +1,10 @@
 """Simulator benchmark: where one 10 ms control period of the simulated NAO goes, in one process.
 
-    python bench/sim_physics.py [--quick] [--scenario FILE]
+    python bench/sim_physics.py [--quick] [--scenario FILE] [--set KEY=VALUE ...]
+
+``--set`` changes a physics setting (``SimParams``, as ``config/sim.toml``'s
+``[physics]`` table names it: ``--set solver_iterations=25``), to see what a
+change of the physics would buy; the defaults are the physics the stack runs.
 
 Walks a scenario's hand-written footsteps in closed loop (robot_sim.closed_loop:
 the walking controller and the simulator in one process, no bus) and charges
@@ -34,9 +38,11 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
+from protocol.errors import ConfigError, ScenarioError  # noqa: E402
 from protocol.scenario import load_scenario  # noqa: E402
 from robot_sim import nao  # noqa: E402
 from robot_sim.closed_loop import run_closed_loop  # noqa: E402
+from runtime.config import load_config  # noqa: E402
 from runtime.gait.controller import WalkingController  # noqa: E402
 
 CONTROL_PERIOD_MS = 10.0
@@ -67,8 +73,15 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="3 s of simulated walking")
     parser.add_argument("--scenario", default="config/scenarios/simple-staircase-4cm.toml")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a physics setting (SimParams), repeatable")
     args = parser.parse_args()
-    scenario = load_scenario(args.scenario)
+    try:
+        scenario = load_scenario(args.scenario)
+        params = load_config(nao.SimParams, None, args.set)
+    except (ConfigError, ScenarioError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     meter = CpuMeter()
     step_simulation = nao.pb.stepSimulation
     step_control = nao.NaoSim.step_control
@@ -80,7 +93,8 @@ def main() -> int:
     WalkingController.tick = meter.wrap("controller", controller_tick)  # type: ignore[method-assign]
     try:
         started = time.perf_counter()
-        result = run_closed_loop(scenario, max_time=3.0 if args.quick else None)
+        result = run_closed_loop(scenario, sim_params=params,
+                                 max_time=3.0 if args.quick else None)
         wall_s = time.perf_counter() - started
     finally:
         nao.pb.stepSimulation = step_simulation  # type: ignore[attr-defined]
@@ -103,6 +117,7 @@ def main() -> int:
         "fell": result.fell,
         "wall_s": round(wall_s, 1),
         "load_average": round(os.getloadavg()[0], 2),
+        "settings": " ".join(args.set) or "defaults",
     }
     print(f"simulator per 10 ms control period, CPU of this thread ({scenario.name}, "
           f"closed loop in one process)")

@@ -29,7 +29,7 @@ measures from a client process on the bus:
 - ``gait_tick_p99_under_load_ms``: the gait daemon's own tick time p99
   (its heartbeat), with the hog running and the planner fusing depth.
 
-Usage: python bench/stack.py [--quick] [--scenario FILE]
+Usage: python bench/stack.py [--quick] [--scenario FILE] [--set DAEMON.KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -59,6 +59,7 @@ from protocol import (
     RobotState,
 )
 from protocol.codec import decode_envelope
+from protocol.errors import ConfigError, ScenarioError
 from protocol.scenario import load_scenario
 from runtime.bus import Bus
 from runtime.client import TERMINAL_STATES, send_goal
@@ -144,10 +145,17 @@ def main() -> int:
     parser.add_argument("--quick", action="store_true",
                         help="walk 3 s (sim time) alone, then 2 s beside the hog")
     parser.add_argument("--scenario", default="config/scenarios/stair-climbing-unknown.toml")
+    parser.add_argument("--set", action="append", default=[], metavar="DAEMON.KEY=VALUE",
+                        help="a daemon setting, as `stairs sim run --set` takes it (repeatable)")
     args = parser.parse_args()
-    scenario = load_scenario(args.scenario)
-    out = Path(tempfile.mkdtemp(prefix="stairs-bench-stack-"))
-    specs = daemon_specs(scenario, RunOptions(scenario=args.scenario, out=str(out)), out)
+    try:
+        scenario = load_scenario(args.scenario)
+        out = Path(tempfile.mkdtemp(prefix="stairs-bench-stack-"))
+        specs = daemon_specs(scenario, RunOptions(scenario=args.scenario, out=str(out),
+                                                  extra=tuple(args.set)), out)
+    except (ConfigError, ScenarioError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     stack = Stack(specs, out / "logs")
     depth_latency_ms: list[float] = []
     depth_shared: list[bool] = []  # came as a shared-memory buffer

@@ -21,8 +21,9 @@ Clocks:
 * ``lockstep``: exactly one control period per JointCommand, in arrival order;
   deterministic, as fast as the CPU allows. Camera frames fall due on the
   simulated clock; each is rendered (in the child process, while physics
-  goes on) from the state at its due time, and published before the next one
-  is asked for. Until the first command
+  goes on, at a lower priority: ``camera.lockstep_render_nice``) from the
+  state at its due time, and published before the next one is asked for.
+  Until the first command
   arrives the current state is re-sent every ``lockstep_resend_s`` so a
   controller that joins late can start; once commands flow, only after
   ``lockstep_idle_resend_s`` of silence (a re-sent state may draw a second
@@ -33,6 +34,10 @@ The published base pose and camera pose come from the robot's own estimate
 is rendered from where the simulated head really is: that is the world, not a
 measurement. After a fall the daemon publishes ``fallen`` and stops stepping
 (it keeps re-sending the final state until stopped).
+
+The heartbeat says where the main loop's time went, per section
+(:data:`LOOP_SECTIONS`: ``time_us.<section>`` wall, ``cpu_us.<section>`` the
+loop's CPU; docs/performance.md).
 """
 
 from __future__ import annotations
@@ -69,7 +74,7 @@ CONTACT_FORCE = 5.0  # [N] a foot whose FSRs carry this much is on the ground
 MAX_QUEUED_COMMANDS = 10_000  # lockstep backlog bound (a runaway sender is dropped, counted)
 RENDER_TIMEOUT_S = 60.0  # [s] lockstep: longest wait for one frame
 DEPTH_SHM_FRAMES = 8  # depth frames in shared memory at once (subscribers hold 1-2 each)
-# where the main loop's time goes, reported in the heartbeat as time_us.<section>
+# where the main loop's time goes: the heartbeat's time_us.<section> (wall), cpu_us.<section>
 LOOP_SECTIONS = ("wait", "apply", "physics", "estimate", "publish_state", "judge", "camera")
 
 
