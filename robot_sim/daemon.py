@@ -21,9 +21,8 @@ Clocks:
 * ``lockstep``: exactly one control period per JointCommand, in arrival order;
   deterministic, as fast as the CPU allows. Camera frames fall due on the
   simulated clock; each is rendered (in the child process, while physics
-  goes on, at a lower priority: ``camera.lockstep_render_nice``) from the
-  state at its due time, and published before the next one is asked for.
-  Until the first command
+  goes on) from the state at its due time, and published before the next one
+  is asked for. Until the first command
   arrives the current state is re-sent every ``lockstep_resend_s`` so a
   controller that joins late can start; once commands flow, only after
   ``lockstep_idle_resend_s`` of silence (a re-sent state may draw a second
@@ -44,7 +43,6 @@ from __future__ import annotations
 
 import collections
 import json
-import logging
 import math
 import os
 import threading
@@ -94,11 +92,6 @@ class CameraConfig:
                                              "(0 = all cores; 1: the daemons share the "
                                              "cores, and idle threads would spin)")
     only_when_subscribed: bool = param(True, doc="skip rendering while nobody listens")
-    lockstep_render_nice: int = param(
-        10, ge=0, le=19,
-        doc="lockstep: niceness added to the render worker, so that on a busy machine it "
-            "does not preempt the physics-bus-gait chain (its frame is due 3 periods later; "
-            "every frame is still rendered: see docs/performance.md)")
 
 
 @dataclass
@@ -140,25 +133,6 @@ def resolve_scenario(path: str, base_dir: str = "") -> Scenario:
         if os.path.exists(candidate):
             path = candidate
     return load_scenario(path)
-
-
-def lower_priority(pid: int, increment: int, log: logging.Logger) -> None:
-    """Add ``increment`` to the niceness of every thread of process ``pid``.
-
-    Linux keeps a niceness per thread (a worker's threads exist already), so each
-    thread of ``/proc/<pid>/task`` is changed; elsewhere the process'. Raising
-    niceness needs no privilege; a failure is logged, never fatal.
-    """
-    try:
-        threads = [int(tid) for tid in os.listdir(f"/proc/{pid}/task")]
-    except OSError:
-        threads = [pid]
-    for tid in threads:
-        try:
-            os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + increment)
-        except OSError as exc:  # the thread ended, or no such call here
-            log.debug("niceness of thread %d unchanged: %s", tid, exc)
-    log.info("render worker %d at niceness +%d (lockstep)", pid, increment)
 
 
 def _unit(quat: np.ndarray) -> np.ndarray:
@@ -208,9 +182,6 @@ class SimDaemon(BusDaemon):
                                   renderer=cam.renderer, threads=cam.render_threads)
         if cam.enabled:
             self.worker = RenderWorker(self.scenario, self.camera)
-            pid = self.worker.process.pid
-            if self.config.clock == "lockstep" and cam.lockstep_render_nice > 0 and pid:
-                lower_priority(pid, cam.lockstep_render_nice, self.log)
         b = self.b
         self.state_pub = b.publisher(self.keys.robot_state, RobotState, express=True)
         self.depth_pub = b.publisher(  # shared memory to local subscribers, bytes to remote ones
