@@ -86,7 +86,7 @@ from robot_sim.commands.scenario import (
 from runtime.bus import Bus
 from runtime.launch import DaemonSpec, LaunchError, Stack
 from runtime.service import BusConfig, open_session
-from runtime.stack import GOAL_TOLERANCE, daemon_overrides, footstep_errors
+from runtime.stack import GOAL_TOLERANCE, daemon_overrides, footstep_errors, match_landings
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config"
@@ -160,26 +160,18 @@ def landing_details(plan_doc: dict[str, Any] | None, landings: list[dict[str, An
                     ) -> tuple[list[float], list[float]]:
     """Landing error [m] of each matched step, and the times [s] between those landings.
 
-    Matching as ``runtime.stack.footstep_errors``: the k-th planned step of a
-    foot with that foot's k-th landing, in plan order, up to the first step
-    without a landing.
+    Matching as ``runtime.stack.footstep_errors`` (``runtime.stack.match_landings``).
     """
     if not plan_doc:
         return [], []
-    by_side: dict[str, list[dict[str, Any]]] = {"left": [], "right": []}
-    for landing in landings:
-        by_side.setdefault(str(landing["side"]), []).append(landing)
-    count = {"left": 0, "right": 0}
-    errors, times = [], []
-    for step in plan_doc.get("footsteps", []):
-        side = str(step["side"])
-        if count[side] >= len(by_side[side]):
-            break
-        got = by_side[side][count[side]]
-        count[side] += 1
-        errors.append(math.dist((step["x"], step["y"], step["z"]),
-                                (got["x"], got["y"], got["z"])))
-        times.append(float(got["t"]))
+    steps = [(str(s["side"]), float(s["x"]), float(s["y"]), float(s["z"]), float(s["yaw"]))
+             for s in plan_doc.get("footsteps", [])]
+    start = {side: tuple(float(plan_doc["start"][side][k]) for k in ("x", "y", "z", "yaw"))
+             for side in ("left", "right")}
+    matched = match_landings(start, steps, landings).landings
+    errors = [math.dist(step[1:4], (got["x"], got["y"], got["z"]))
+              for step, got in zip(steps, matched, strict=False)]
+    times = [float(got["t"]) for got in matched]
     return errors, [b - a for a, b in itertools.pairwise(times)]
 
 
