@@ -50,7 +50,8 @@ def planner_stack(tmp_path, run_service):
     session = open_session(BusConfig(connect=(f"tcp/127.0.0.1:{port}",)))
     keys = Keys("nao")
     bus = Bus(session, keys, "test")
-    wait_until(lambda: daemon.state_word == "ready", 20, "planner ready")
+    # a cold numba cache compiles every kernel first: 74-86 s measured at load 8-12
+    wait_until(lambda: daemon.state_word == "ready", 120, "planner ready")
     yield scenario, daemon, session, keys, bus
     session.close()
 

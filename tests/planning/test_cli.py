@@ -168,12 +168,15 @@ def test_the_daemon_file_plans_exactly_as_the_daemon(capsys, obstacle_map):
     from runtime.planning import Goal, Planner
 
     exact = "feasibility.flatness_tolerance=0.0"
+    uncut = "anytime.time_cap=120.0"  # the iteration budget decides, not a loaded machine's clock
     code, out, err = _run(capsys, "--map", obstacle_map, "--start", "0,0,0", "--goal", "1.2,0",
-                          "--config", "config/planner.toml", "--set", exact, "--json")
+                          "--config", "config/planner.toml", "--set", exact, "--set", uncut,
+                          "--json")
     assert code == 0, err
     doc = json.loads(out)
     config = load_config(PlannerDaemonConfig, "config/planner.toml",
-                         ["map_source=file", f"map_file={obstacle_map}", f"planner.{exact}"])
+                         ["map_source=file", f"map_file={obstacle_map}", f"planner.{exact}",
+                          f"planner.{uncut}"])
     daemon = PlannerDaemon(config, base_dir="config")
     assert daemon.capability is not None
     grid = load("obstacle-avoidance").rasterise()
