@@ -43,6 +43,10 @@ class ReachLimits:
     """Where the moving foot may land, relative to the support foot."""
 
     forward_max: float = param(0.10, unit="m", ge=0.0, doc="ahead of the support foot")
+    level_forward_max: float = param(
+        0.0, unit="m", ge=0.0,
+        doc="ahead of the support foot for a step that stays on its level (both the support "
+            "and the lift-off foothold within height.level_tolerance); 0 = forward_max")
     backward_max: float = param(0.06, unit="m", ge=0.0, doc="behind the support foot")
     lateral_min: float = param(0.105, unit="m", gt=0.0, doc="beside it (feet centres), least")
     lateral_max: float = param(0.125, unit="m", gt=0.0, doc="beside it, most")
@@ -126,6 +130,9 @@ class Capability:
         out[R_BACKWARD_AFTER_FORWARD_MAX] = self.sequence.backward_after_forward_max
         out[R_TURN_REVERSAL] = 1.0 if self.sequence.turn_reversal else 0.0
         out[R_ENABLED] = 1.0
+        out[R_LEVEL_FORWARD_MAX] = (self.reach.level_forward_max
+                                    if self.reach.level_forward_max > 0.0
+                                    else self.reach.forward_max)
         return out
 
 
@@ -133,13 +140,13 @@ class Capability:
 (R_FORWARD_MAX, R_BACKWARD_MAX, R_LATERAL_MIN, R_LATERAL_MAX, R_TURN_OUT_MAX, R_TURN_IN_MAX,
  R_SWING_LENGTH_MAX, R_SWING_TURN_MAX, R_RISE_MAX, R_DROP_MAX, R_TURN_RISING_MAX,
  R_TURN_DROPPING_MAX, R_LEVEL_TOLERANCE, R_BACKWARD_AFTER_FORWARD_MAX, R_TURN_REVERSAL,
- R_ENABLED) = range(16)
-R_SIZE = 16
+ R_ENABLED, R_LEVEL_FORWARD_MAX) = range(17)
+R_SIZE = 17
 NO_RULES = np.zeros(R_SIZE)  # R_ENABLED 0: every step passes
 
 OK = 0
 (FORWARD, BACKWARD, NARROW, WIDE, TURN_OUT, TURN_IN, SWING_LENGTH, SWING_TURN, RISE, DROP,
- TURN_RISING, TURN_DROPPING, BACKWARD_AFTER_LONG, TURN_REVERSAL, APEX) = range(1, 16)
+ TURN_RISING, TURN_DROPPING, BACKWARD_AFTER_LONG, TURN_REVERSAL, APEX, LEVEL_FORWARD) = range(1, 17)
 _TOLERANCE = 1e-6  # [m, rad] round-off (map heights are float32)
 
 
@@ -223,6 +230,10 @@ def step_violation(support: np.ndarray, swing: np.ndarray, support_left: bool, x
             return TURN_RISING
         if -rise > rules[R_LEVEL_TOLERANCE] and rotation > rules[R_TURN_DROPPING_MAX] + tol:
             return TURN_DROPPING
+        level = (abs(rise) <= rules[R_LEVEL_TOLERANCE]
+                 and abs(z - swing[2]) <= rules[R_LEVEL_TOLERANCE])
+        if level and forward > rules[R_LEVEL_FORWARD_MAX] + tol:
+            return LEVEL_FORWARD
     return OK
 
 
@@ -249,6 +260,8 @@ REASONS = {
     TURN_DROPPING: "turns {rotation_deg:.1f} deg while stepping down "
                    "(height.turn_dropping_max {tdrop_deg:.1f} deg)",
     APEX: "swings {apex:.3f} m high (swing.apex_max {amax} m)",
+    LEVEL_FORWARD: "{forward:.3f} m along the other foot on one level is out of reach "
+                   "(reach.level_forward_max {lfmax} m)",
 }
 
 
@@ -289,7 +302,8 @@ def _reason(code: int, cap: Capability, support: np.ndarray, swing: np.ndarray,
         tout_deg=math.degrees(r.turn_out_max), tin_deg=math.degrees(r.turn_in_max),
         smax=s.length_max, srot_deg=math.degrees(s.turn_max), bafm=q.backward_after_forward_max,
         rmax=h.rise_max, dmax=h.drop_max, trise_deg=math.degrees(h.turn_rising_max),
-        tdrop_deg=math.degrees(h.turn_dropping_max), apex=apex, amax=s.apex_max)
+        tdrop_deg=math.degrees(h.turn_dropping_max), apex=apex, amax=s.apex_max,
+        lfmax=r.level_forward_max or r.forward_max)
 
 
 def check_plan(capability: Capability, start_left: npt.ArrayLike, start_right: npt.ArrayLike,

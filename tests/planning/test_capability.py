@@ -88,16 +88,20 @@ def test_check_plan_names_the_step_and_the_rule():
     walkable = [Step("left", 0.10, 0.055), Step("right", 0.20, -0.055),
                 Step("left", 0.30, 0.055), Step("right", 0.30, -0.055)]
     assert check_plan(cap, LEFT0, RIGHT0, walkable) == []
+    # the same 17 cm straight step is walkable where it crosses a riser
+    assert check_plan(cap, LEFT0, RIGHT0, [Step("left", 0.17, 0.055, z=0.03)]) == []
     cases = {
         "forward_max": [Step("left", 0.25, 0.055)],
         "lateral_min": [Step("left", 0.05, -0.02)],  # crossing under the other foot
         "length_max": [Step("left", 0.10, 0.055), Step("right", 0.27, -0.055)],
-        "backward_after_forward_max": [Step("left", 0.17, 0.055), Step("right", 0.12, -0.055)],
+        "backward_after_forward_max": [Step("left", 0.17, 0.055, z=0.03),  # up a riser
+                                       Step("right", 0.12, -0.055, z=0.03)],
         "turn_reversal": [Step("left", 0.0, 0.055, yaw=math.radians(15)),
                           Step("right", 0.0285, -0.051, yaw=0.0)],
         "rise_max": [Step("left", 0.10, 0.055, z=0.06)],
         "turn_rising_max": [Step("left", 0.10, 0.055, z=0.02, yaw=math.radians(15))],
         "apex_max": [Step("left", 0.08, 0.055, swing_height=0.07)],
+        "level_forward_max": [Step("left", 0.17, 0.055)],  # 17 cm on one level
     }
     for rule, steps in cases.items():
         found = check_plan(cap, LEFT0, RIGHT0, steps)
@@ -160,9 +164,9 @@ def test_the_gait_refuses_a_step_pair_it_cannot_walk():
            "foot": {"length": 0.15, "width": 0.075},
            "start": {"left": dict(zip("x y z yaw".split(), LEFT0, strict=True)),
                      "right": dict(zip("x y z yaw".split(), RIGHT0, strict=True))},
-           "footsteps": [{"side": "left", "x": 0.17, "y": 0.055, "z": 0.0, "yaw": 0.0,
+           "footsteps": [{"side": "left", "x": 0.17, "y": 0.055, "z": 0.03, "yaw": 0.0,
                           "swing_height": 0.02, "swing": []},
-                         {"side": "right", "x": 0.11, "y": -0.055, "z": 0.0, "yaw": 0.0,
+                         {"side": "right", "x": 0.11, "y": -0.055, "z": 0.03, "yaw": 0.0,
                           "swing_height": 0.02, "swing": []}],
            "tree_size": 3, "iterations": 0, "time_ms": 0.0}
     plan = plan_from_document(doc, plan_id="pair")
