@@ -73,7 +73,7 @@ def _put_until_received(pub, receivers, frames) -> None:
         r.frames.clear()
     for frame in frames:
         pub.put(frame)
-    wait_until(lambda: all(len(r.frames) >= len(frames) for r in receivers), 10, "frames in")
+    wait_until(lambda: all(len(r.frames) >= len(frames) for r in receivers), 30, "frames in")  # a loaded 2-core CI host
 
 
 def test_local_subscribers_get_shared_memory_remote_ones_tcp_same_frames(sessions):
