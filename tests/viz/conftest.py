@@ -1,13 +1,5 @@
-import time
-from collections.abc import Callable
-from typing import Any
+"""Shared helpers of the viewer tests: the daemons' own polling helper."""
 
+from tests.daemons.conftest import wait_until
 
-def wait_until(predicate: Callable[[], Any], timeout: float, what: str) -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.02)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+__all__ = ["wait_until"]
