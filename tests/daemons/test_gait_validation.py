@@ -8,7 +8,7 @@ import pytest
 from protocol import FootstepPlan
 from protocol.plan_json import plan_from_document
 from protocol.scenario import parse_scenario
-from runtime.daemons.gait import PlanLimits, PlanRefused, validate_plan
+from runtime.gait.acceptance import PlanLimits, PlanRefused, validate_plan
 from runtime.gait.params import TimingParams
 from runtime.planning.cli import document
 from runtime.planning.config import load_planning

@@ -135,7 +135,7 @@ def test_the_shipped_planner_plans_only_what_the_gait_walks(name):
     """One shipped configuration: the thesis' lane staircases and full-width stairs, each plan
     within the capability (the gait daemon's own check accepts it)."""
     from protocol.plan_json import plan_from_document
-    from runtime.daemons.gait import PlanLimits, validate_plan
+    from runtime.gait.acceptance import PlanLimits, validate_plan
     from runtime.gait.params import TimingParams
     from runtime.planning.cli import document
 
@@ -157,7 +157,7 @@ def test_the_shipped_planner_plans_only_what_the_gait_walks(name):
 
 def test_the_gait_refuses_a_step_pair_it_cannot_walk():
     from protocol.plan_json import plan_from_document
-    from runtime.daemons.gait import PlanLimits, PlanRefused, validate_plan
+    from runtime.gait.acceptance import PlanLimits, PlanRefused, validate_plan
     from runtime.gait.params import TimingParams
 
     doc = {"protocol": "1.0", "status": "ok", "reason": None,

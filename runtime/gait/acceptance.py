@@ -1,0 +1,123 @@
+"""Whether the robot accepts a received footstep plan, and the plan as the gait executes it.
+
+A robot never executes an unvalidated plan. :func:`validate_plan` is the
+robot's own check of a protocol plan against where its feet are and what it
+can walk: the start stance, the step timing the gait runs, the capability
+contract (``runtime.capability``, the same file the planner plans with), the
+swing apex, and that the swing samples are those of the shared swing function
+(``runtime.swing.swing_path``) the gait will execute. It is pure: the gait
+daemon calls it off its control loop and answers a refusal with its reason.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from protocol import FootstepPlan
+from runtime.capability import Capability, check_plan, load_capability, resolve
+from runtime.config import param
+from runtime.gait.plan import Footstep as GaitStep
+from runtime.gait.plan import FootstepPlan as GaitPlan
+from runtime.gait.plan import plan_from_steps
+from runtime.swing import swing_path
+
+
+@dataclass
+class PlanLimits:
+    """What the robot accepts in a plan: its start, its swing, and the capability contract.
+
+    Where a foot may land, how far one swing goes, steps up and down and the
+    pairs of steps it cannot walk are the capability file's
+    (``runtime.capability``, the same file the planner plans with).
+    """
+
+    start_tolerance: float = param(0.03, unit="m", gt=0.0,
+                                   doc="plan start stance vs the robot's own feet")
+    start_yaw_tolerance: float = param(0.10, unit="rad", gt=0.0)
+    max_swing_height: float = param(0.12, unit="m", gt=0.0)
+    swing_tolerance: float = param(0.002, unit="m", gt=0.0,
+                                   doc="plan swing samples vs runtime.swing.swing_path")
+    capability: str = param("capability.toml",
+                            doc="the capability contract, relative to the project's config/ "
+                                "folder (where the shipped gait.toml and planner.toml are)")
+
+    def __post_init__(self) -> None:
+        # read once, when the configuration is loaded: a bad file stops the daemon at
+        # start (one-line error naming it), never inside the control loop
+        self._capability = load_capability(resolve(self.capability))
+
+    @property
+    def contract(self) -> Capability:
+        """The capability contract in force."""
+        return self._capability
+
+
+class PlanRefused(Exception):
+    """A plan the robot will not execute; the message is the PlanAck reason."""
+
+
+def _wrap(angle: float) -> float:
+    return math.remainder(angle, 2.0 * math.pi)
+
+
+def validate_plan(plan: FootstepPlan, left: np.ndarray, right: np.ndarray,
+                  limits: PlanLimits, timing: Any) -> GaitPlan:
+    """Check a received plan against the robot's state and limits; return it for the gait.
+
+    Args:
+        plan: The plan as received (protocol message).
+        left: Where the robot's left sole centre is, (x, y, z, yaw) [m, m, m, rad].
+        right: Likewise for the right foot.
+        limits: What the robot accepts.
+        timing: The gait's step timing (``single_support``, ``double_support`` [s]).
+
+    Raises:
+        PlanRefused: With a one-line reason naming the step and the check.
+    """
+    feet = {"left": np.array([plan.start.left.x, plan.start.left.y, plan.start.left.z,
+                              plan.start.left.yaw]),
+            "right": np.array([plan.start.right.x, plan.start.right.y, plan.start.right.z,
+                               plan.start.right.yaw])}
+    for side, own in (("left", left), ("right", right)):
+        offset = float(np.linalg.norm(feet[side][:3] - own[:3]))
+        if offset > limits.start_tolerance:
+            raise PlanRefused(f"start.{side}: {offset * 100:.1f} cm from where the foot is")
+        if abs(_wrap(float(feet[side][3] - own[3]))) > limits.start_yaw_tolerance:
+            raise PlanRefused(f"start.{side}: yaw differs from the foot's")
+    for name, value in (("t_ss", plan.t_ss), ("t_ds", plan.t_ds)):
+        ours = timing.single_support if name == "t_ss" else timing.double_support
+        if abs(value - ours) > 1e-6:
+            raise PlanRefused(f"{name}: {value} s, the gait runs {ours} s")
+    violations = check_plan(limits.contract, feet["left"], feet["right"], plan.footsteps)
+    if violations:
+        raise PlanRefused(str(violations[0]))
+    for i, step in enumerate(plan.footsteps):
+        side = str(step.side)
+        target = np.array([step.x, step.y, step.z, step.yaw])
+        where = f"footsteps[{i}]"
+        if step.swing_height > limits.max_swing_height:
+            raise PlanRefused(f"{where}: swing apex {step.swing_height:.3f} m too high")
+        if len(step.swing) >= 2:
+            expected = swing_path(feet[side], target, step.swing_height,
+                                  np.linspace(0.0, 1.0, len(step.swing)))[:, :3]
+            error = float(np.max(np.linalg.norm(expected - step.swing, axis=1)))
+            if error > limits.swing_tolerance:
+                raise PlanRefused(f"{where}: swing samples are {error * 1000:.1f} mm off the "
+                                  "swing the gait executes")
+        feet[side] = target
+    return gait_plan_from(plan)
+
+
+def gait_plan_from(plan: FootstepPlan) -> GaitPlan:
+    """Convert a protocol plan to the gait's plan (footsteps with their own apex)."""
+    left = (plan.start.left.x, plan.start.left.y, plan.start.left.z, plan.start.left.yaw)
+    right = (plan.start.right.x, plan.start.right.y, plan.start.right.z, plan.start.right.yaw)
+    gait = plan_from_steps(left, right, [(str(f.side), (f.x, f.y, f.z, f.yaw))
+                                         for f in plan.footsteps], apex=0.0)
+    steps = tuple(GaitStep(side=g.side, pose=g.pose, swing_height=float(f.swing_height))
+                  for g, f in zip(gait.footsteps, plan.footsteps, strict=True))
+    return GaitPlan(start_left=gait.start_left, start_right=gait.start_right, footsteps=steps)
