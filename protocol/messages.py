@@ -407,7 +407,9 @@ class DepthFrame(Message):
             robot's state estimate (not ground truth).
         camera_orientation: Optical frame orientation in the world,
             quaternion (x, y, z, w) [4].
-        capture_stamp_ns: Capture time [ns] (same clock as the envelope stamp).
+        capture_stamp_ns: Capture time [ns] on the robot's clock: ``RobotState.tick``
+            x the control period (0.01 s), the clock of ``BasePose.tick``, so the
+            frame pairs with the pose estimated at that tick.
     """
 
     width: int = wire(Int(ge=1, le=MAX_IMAGE_SIDE))

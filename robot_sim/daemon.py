@@ -29,7 +29,10 @@ Clocks:
   command for the same tick, so this is kept rare).
 
 The published base pose and camera pose come from the robot's own estimate
-(:mod:`robot_sim.estimator`: kinematics, IMU, leg odometry). The image itself
+(:mod:`robot_sim.estimator`: kinematics, IMU, leg odometry). A frame's
+``capture_stamp_ns`` is the robot's clock at capture (``tick`` x control period,
+the clock of ``RobotState.tick`` and the gait's ``BasePose.tick``), never the
+host's wall clock: a consumer pairs it with the pose at that tick. The image itself
 is rendered from where the simulated head really is: that is the world, not a
 measurement. After a fall the daemon publishes ``fallen`` and stops stepping
 (it keeps re-sending the final state until stopped).
@@ -389,7 +392,10 @@ class SimDaemon(BusDaemon):
             self._collect_frame(RENDER_TIMEOUT_S)  # lockstep: every due frame is rendered
         truth = self.sim.ground_truth()  # where the robot really is: what the lens sees
         self._frame_id += 1
-        self._pending[self._frame_id] = (self.odometry.camera, time.time_ns())
+        # the capture stamp is on the robot's clock (RobotState.tick x control period), in
+        # lockstep and live alike: the mapping looks the robot's pose up at it, as tf2 does
+        stamp_ns = round(self.tick * self.config.physics.control_period * 1e9)
+        self._pending[self._frame_id] = (self.odometry.camera, stamp_ns)
         self.worker.request(RenderRequest(
             frame_id=self._frame_id, base_position=truth.torso.position,
             base_quaternion=matrix_quaternion(truth.torso.rotation), q=self.state_q(),

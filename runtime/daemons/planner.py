@@ -46,26 +46,29 @@ from protocol import (
     PlanAck,
     PlannerTree,
     ProtocolError,
+    RobotState,
     decode,
     encode,
 )
 from protocol.mapfile import GridMap, load_map
-from protocol.messages import MAX_TREE_VERTICES
-from protocol.plan_json import plan_from_document
+from protocol.messages import MAX_TREE_VERTICES, BasePose
 from runtime.capability import load_capability, resolve
 from runtime.config import param
 from runtime.daemons.base import BusDaemon
 from runtime.daemons.counters import SharedCounters
 from runtime.daemons.queues import DropOldestQueue
+from runtime.estimation.body_frames import BodyFrames, Placement, in_world, quaternion_matrix
+from runtime.estimation.pose_buffer import ExtrapolationError, PoseBuffer, StampedPose
 from runtime.mapping.config import MappingConfig
 from runtime.mapping.mapper import ElevationMapper, grid_map_of
+from runtime.mapping.motion import MotionUncertainty
 from runtime.mapping.projection import CameraIntrinsics, CameraPose
 from runtime.mapping.safe_zone import apply_safe_zone
 from runtime.mapping.visibility import visibility_cleanup
-from runtime.planning.cli import document
 from runtime.planning.config import PlannerConfig
 from runtime.planning.model import FootPose, PlanResult, Stance
 from runtime.planning.model import Goal as PlanGoal
+from runtime.planning.plan_message import plan_message
 from runtime.planning.planner import Planner
 from runtime.planning.warmup import JitWatch, compiled_signatures, warm_up_planner
 from runtime.service import BusConfig
@@ -104,6 +107,18 @@ class PlannerDaemonConfig:
                                     "planner.anytime.time_cap)")
     goal_queue: int = param(8, ge=1, le=1024, doc="goals waiting to be planned; a newer one "
                                                   "pushes the oldest out (refused, counted)")
+    camera_pose: str = param(
+        "base_pose", choices=("base_pose", "frame"),
+        doc="where a depth frame was seen from: base_pose: the robot's estimate (the gait's "
+            "BasePose) at the frame's capture stamp, through the head joints of the "
+            "RobotState of that tick; frame: the pose the frame carries (synthetic frames)")
+    robot_tick_s: float = param(0.01, unit="s", gt=0.0,
+                                doc="the robot clock: BasePose.tick and RobotState.tick x this "
+                                    "= the capture_stamp_ns of depth frames")
+    pose_history_s: float = param(2.0, unit="s", gt=0.0, doc="base poses kept for look-up")
+    pose_wait_s: float = param(0.2, unit="s", ge=0.0,
+                               doc="a frame newer than the newest pose waits this long for it "
+                                   "(then dropped, counted: frames_unposed)")
 
     def validate(self) -> None:
         """A file map needs a file."""
@@ -140,10 +155,15 @@ class PlannerDaemon(BusDaemon):
         self.stats = SharedCounters(("frames_fused", "frames_dropped", "frames_skipped",
                                      "cells_cleared", "plans", "plans_failed", "goals_refused",
                                      "goals_superseded", "plans_capped", "jit_after_ready",
-                                     "acks_unexpected"))
+                                     "acks_unexpected", "frames_unposed", "poses_refused"))
         self._threads: list[threading.Thread] = []
         self._frames_seen = 0
         self.jit_watch: JitWatch | None = None  # set by warm_up
+        # the robot's recent poses and joint angles on its clock (tf2's buffer)
+        self.poses = PoseBuffer(config.pose_history_s)
+        self.pose_lock = threading.Condition()
+        self.body = BodyFrames()
+        self.motion = MotionUncertainty()
 
     # --- bus -------------------------------------------------------------
     def warm_up(self) -> None:
@@ -187,8 +207,14 @@ class PlannerDaemon(BusDaemon):
         assert isinstance(wire_frame, DepthFrame)
         if config.motion == "robot-centric":
             mapper.follow(0.0, 0.0)
+        # the live path: the pose looked up from the robot's estimate, with its rotation
+        # covariance (other array flags than the decoded frame's own pose)
+        estimated = CameraPose(pose.rotation.copy(), pose.translation.copy())
+        rotation_cov = np.eye(6)[3:, 3:] * 1e-6
         for k in range(2):
             mapper.add_depth_message(wire_frame)
+            mapper.add_motion_uncertainty(1e-9, 1e-9, 1e-9, 0.0)
+            mapper.add_depth_message(wire_frame, estimated, rotation_cov)
             if config.enable_visibility_cleanup:
                 snapshot = mapper.visibility_snapshot(1.0 + 0.1 * k)
                 mapper.apply_visibility_cleanup(visibility_cleanup(snapshot))
@@ -207,6 +233,9 @@ class PlannerDaemon(BusDaemon):
         self.depth = b.latest(self.keys.depth, DepthFrame)
         self.gait_state = b.latest(self.keys.gait_state, GaitState)
         self.status = b.latest(self.keys.execution_status, ExecutionStatus)
+        if self.config.camera_pose == "base_pose":
+            b.subscribe(self.keys.base_pose, BasePose, self._on_base_pose)
+            b.subscribe(self.keys.robot_state, RobotState, self._on_robot_state)
         b.subscribe(self.keys.plan_ack, PlanAck, self._on_ack)
         self.queryable = self.session.declare_queryable(self.keys.goal, self._on_goal_query)
         for name, target in (("mapping", self._mapping_loop), ("cleanup", self._cleanup_loop),
@@ -278,6 +307,45 @@ class PlannerDaemon(BusDaemon):
             self._ack = ack
             self.ack_event.notify_all()
 
+    def _on_base_pose(self, _envelope: Envelope, pose: BasePose) -> None:
+        with self.pose_lock:
+            kept = self.poses.add_pose(pose.tick * self.config.robot_tick_s, pose.position,
+                                       pose.orientation, pose.covariance)
+            self.pose_lock.notify_all()
+        if not kept:
+            self.stats.add("poses_refused")
+
+    def _on_robot_state(self, _envelope: Envelope, state: RobotState) -> None:
+        if len(state.joint_names) != len(self.body.joint_names):
+            self.stats.add("poses_refused")
+            return
+        with self.pose_lock:
+            self.poses.add_joints(state.tick * self.config.robot_tick_s, state.joint_positions)
+            self.pose_lock.notify_all()
+
+    def pose_at(self, stamp_s: float, wait_s: float = 0.0) -> StampedPose:
+        """The robot's estimated pose and joints at ``stamp_s``, waiting up to ``wait_s`` for it.
+
+        Raises:
+            ExtrapolationError: No pose (or no joint angles) around ``stamp_s``.
+        """
+        deadline = time.monotonic() + wait_s
+        with self.pose_lock:
+            while True:
+                try:
+                    return self.poses.lookup(stamp_s)
+                except ExtrapolationError as exc:
+                    remaining = deadline - time.monotonic()
+                    if not exc.too_new or remaining <= 0.0 or self.stop_event.is_set():
+                        raise
+                    self.pose_lock.wait(min(remaining, 0.02))
+
+    def camera_pose_of(self, pose: StampedPose) -> CameraPose:
+        """The depth camera's pose in the world at ``pose``: world -> torso -> head -> optical."""
+        torso = Placement(pose.position, quaternion_matrix(pose.quaternion))
+        camera = in_world(torso, self.body.torso_frames(pose.joints)["camera"])
+        return CameraPose(camera.rotation, camera.position)
+
     def _on_goal_query(self, query: Any) -> None:
         try:
             payload = query.payload.to_bytes() if query.payload is not None else b""
@@ -337,13 +405,38 @@ class PlannerDaemon(BusDaemon):
                 self.check_jit("mapping")
 
     def _fuse(self, frame: DepthFrame) -> None:
+        camera: CameraPose | None = None
+        rotation_cov = None
+        estimate: StampedPose | None = None
+        if self.config.camera_pose == "base_pose":
+            stamp_s = int(frame.capture_stamp_ns) * 1e-9
+            try:
+                estimate = self.pose_at(stamp_s, self.config.pose_wait_s)
+                camera = self.camera_pose_of(estimate)
+            except (ExtrapolationError, InputError) as exc:
+                count = self.stats.add("frames_unposed")
+                if count == 1 or count % 100 == 0:
+                    self.log.warning("depth frame dropped (%d so far): %s", count, exc)
+                return
+            rotation_cov = estimate.covariance[3:, 3:]
         gait = self.gait_state.get()
         with self.map_lock:
-            if gait is not None and self.config.mapping.motion == "robot-centric":
-                mid = 0.5 * (gait.left_foot[:2] + gait.right_foot[:2])
-                self.mapper.follow(float(mid[0]), float(mid[1]))
+            if self.config.mapping.motion == "robot-centric":
+                if estimate is not None:
+                    self.mapper.follow(float(estimate.position[0]), float(estimate.position[1]))
+                elif gait is not None:
+                    mid = 0.5 * (gait.left_foot[:2] + gait.right_foot[:2])
+                    self.mapper.follow(float(mid[0]), float(mid[1]))
             try:
-                report = self.mapper.add_depth_message(frame)
+                if estimate is not None:
+                    # the cells seen before drift away from the robot by as much as its pose
+                    # became less certain since the last frame (elevation_mapping)
+                    grown = self.motion.increment(estimate.covariance)
+                    if not grown.is_zero:
+                        self.mapper.add_motion_uncertainty(
+                            grown.height, grown.horizontal_x, grown.horizontal_y,
+                            grown.horizontal_xy)
+                report = self.mapper.add_depth_message(frame, camera, rotation_cov)
             except InputError as exc:
                 self.stats.add("frames_dropped")
                 self.reject("depth_frame")
@@ -487,9 +580,8 @@ class PlannerDaemon(BusDaemon):
                              planning_time_ms=result.stats.time_ms)
         self.stats.add("plans")
         timing = (0.48, 0.30, 0.18)  # [s] T_s, t_ss, t_ds (thesis Ch. 4.6), as the gait runs
-        plan = plan_from_document(document(result, self.config.planner), plan_id=plan_id,
-                                  goal_id=goal_id, t_s=timing[0], t_ss=timing[1],
-                                  t_ds=timing[2])
+        plan = plan_message(result, self.config.planner.foot, plan_id=plan_id,
+                            goal_id=goal_id, t_s=timing[0], t_ss=timing[1], t_ds=timing[2])
         self.log.info("plan %s: %d steps, tree %d, %.0f ms", plan_id, len(plan.footsteps),
                       result.stats.tree_size, result.stats.time_ms)
         with self.ack_event:  # armed before the plan goes out: its ack may come at once

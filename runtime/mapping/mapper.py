@@ -206,14 +206,24 @@ class ElevationMapper:
         self.counters.points_fused += hits
         return FrameReport(True, "", len(points), hits)
 
-    def add_depth_message(self, frame: DepthFrame) -> FrameReport:
-        """Fuse a ``protocol.messages.DepthFrame`` (camera pose from the robot's estimate)."""
+    def add_depth_message(self, frame: DepthFrame, pose: CameraPose | None = None,
+                          orientation_covariance: npt.ArrayLike | None = None) -> FrameReport:
+        """Fuse a ``protocol.messages.DepthFrame``.
+
+        ``pose`` is where the camera was at the frame's capture stamp (a daemon looks
+        it up in the robot's pose history, :mod:`runtime.estimation.pose_buffer`);
+        without it, the pose the frame carries. ``orientation_covariance`` [3, 3]
+        [rad^2] is that pose's world-frame rotation uncertainty: it grows each
+        point's height variance (elevation_mapping's sensor processor).
+        """
         intrinsics = CameraIntrinsics(float(frame.fx), float(frame.fy), float(frame.cx),
                                       float(frame.cy), int(frame.width), int(frame.height))
-        pose = CameraPose.from_position_quaternion(frame.camera_position,
-                                                   frame.camera_orientation)
+        if pose is None:
+            pose = CameraPose.from_position_quaternion(frame.camera_position,
+                                                       frame.camera_orientation)
         stamp = int(frame.capture_stamp_ns) * 1e-9
-        return self.add_depth_frame(np.asarray(frame.depth), intrinsics, pose, stamp)
+        return self.add_depth_frame(np.asarray(frame.depth), intrinsics, pose, stamp,
+                                    orientation_covariance)
 
     # -- visibility clean-up ------------------------------------------------------------
     def visibility_snapshot(self, stamp: float) -> VisibilitySnapshot:

@@ -186,6 +186,7 @@ def test_cold_start_first_plan_compiles_nothing_and_is_the_warm_plan(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(copy), "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
     env.pop("NOTIFY_SOCKET", None)
     overrides = [f'bus.listen=["tcp/127.0.0.1:{port}"]', 'bus.zenoh_config=""', "min_frames=3",
+                 "camera_pose=frame",  # synthetic frames: no robot, the pose they carry
                  "ack_timeout_s=5.0"]
     argv = [sys.executable, "-c", "import sys; from runtime.cli import main; sys.exit(main())",
             "daemon", "planner", "--config", str(copy / "config" / "planner.toml")]
@@ -268,3 +269,81 @@ def test_cold_start_first_plan_compiles_nothing_and_is_the_warm_plan(tmp_path):
             daemon.kill()
             daemon.wait(5)
         log.close()
+
+
+# -- depth frames placed by the robot's own pose estimate -------------------------------------
+
+
+def test_depth_frames_are_placed_by_the_base_pose_at_their_capture_stamp(tmp_path, run_service):
+    """The frame's own camera pose is wrong by 20 cm; the planner places it by the gait's
+    BasePose at the frame's capture tick (through the head joints of that tick's RobotState):
+    the floor comes out at z = 0 where the camera really looked."""
+    from protocol import RobotState
+    from protocol.messages import BasePose
+    from robot_sim import model
+    from runtime.estimation.body_frames import BodyFrames, Placement, in_world
+    from runtime.mapping.projection import CameraIntrinsics, CameraPose
+
+    port = free_port()
+    config = load_config(PlannerDaemonConfig, "config/planner.toml", [
+        f'bus.listen=["tcp/127.0.0.1:{port}"]', 'bus.zenoh_config=""',
+        "mapping.motion=world-fixed"])
+    assert config.camera_pose == "base_pose"
+    daemon = PlannerDaemon(config)
+    run_service(daemon)
+    session = open_session(BusConfig(connect=(f"tcp/127.0.0.1:{port}",)))
+    try:
+        keys = Keys("nao")
+        bus = Bus(session, keys, "test")
+        wait_until(lambda: daemon.state_word == "ready", 120, "planner ready")
+        q = model.STAND_POSTURE.copy()
+        q[model.JOINT_NAMES.index("HeadPitch")] = 0.45  # look down at the floor ahead
+        torso = Placement(np.array([0.3, -0.2, 0.33]), np.eye(3))
+        truth = in_world(torso, BodyFrames().torso_frames(q)["camera"])
+        intr = CameraIntrinsics.xtion_vga().scaled(320, 240)
+        v, u = np.mgrid[0:intr.height, 0:intr.width]
+        rays = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones(u.shape)], -1)
+        drop = -(rays @ truth.rotation.T)[..., 2]
+        depth = np.where(drop > 1e-3, truth.position[2] / np.maximum(drop, 1e-3), 0.0)
+        depth_mm = np.where(depth < 3.0, np.round(1e3 * depth), 0).astype(np.uint16)
+        wrong = CameraPose(truth.rotation, truth.position + np.array([0.2, 0.0, 0.2]))
+        pose_pub = bus.publisher(keys.base_pose, BasePose)
+        state_pub = bus.publisher(keys.robot_state, RobotState)
+        depth_pub = bus.publisher(keys.depth, DepthFrame)
+        zero3 = np.zeros(3)
+        for tick in range(1, 60):
+            pose_pub.put(BasePose(tick=tick, position=torso.position,
+                                  orientation=np.array([0.0, 0.0, 0.0, 1.0]),
+                                  covariance=np.eye(6) * 1e-6))
+            state_pub.put(RobotState(
+                tick=tick, joint_names=list(model.JOINT_NAMES), joint_positions=q,
+                joint_velocities=np.zeros(len(q)), base_position=zero3,
+                base_orientation=np.array([0.0, 0.0, 0.0, 1.0]),
+                imu_orientation=np.array([0.0, 0.0, 0.0, 1.0]), imu_angular_velocity=zero3,
+                imu_linear_acceleration=np.array([0.0, 0.0, 9.81])))
+            if tick % 5 == 0:
+                time.sleep(0.03)  # the poses reach the planner before the frame of their tick
+                depth_pub.put(DepthFrame(
+                    width=intr.width, height=intr.height, fx=intr.fx, fy=intr.fy, cx=intr.cx,
+                    cy=intr.cy, depth=depth_mm, camera_position=wrong.translation,
+                    camera_orientation=np.array([*_quat_xyzw(wrong.rotation)]),
+                    capture_stamp_ns=tick * 10_000_000))
+            time.sleep(0.005)
+        wait_until(lambda: daemon.stats["frames_fused"] >= 5, 10, "frames fused")
+        grid = daemon.current_map()
+        assert grid is not None
+        known = np.isfinite(grid.elevation)
+        assert known.sum() > 1000
+        assert abs(float(np.nanmedian(grid.elevation))) < 0.005  # the floor, not 20 cm up
+        _ys, xs = np.nonzero(known)
+        seen_x = grid.origin[0] + grid.resolution * (float(np.median(xs)) + 0.5)
+        # the camera looks ahead of where the estimate puts it, not of the frame's pose
+        assert torso.position[0] < seen_x < torso.position[0] + 1.5
+    finally:
+        session.close()
+
+
+def _quat_xyzw(rotation):
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(rotation).as_quat()
