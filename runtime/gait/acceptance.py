@@ -1,4 +1,4 @@
-"""Whether the robot accepts a received footstep plan, and the plan as the gait executes it.
+"""Whether the robot accepts a received footstep plan (the robot's own check).
 
 A robot never executes an unvalidated plan. :func:`validate_plan` is the
 robot's own check of a protocol plan against where its feet are and what it
@@ -20,9 +20,8 @@ import numpy as np
 from protocol import FootstepPlan
 from runtime.capability import Capability, check_plan, load_capability, resolve
 from runtime.config import param
-from runtime.gait.plan import Footstep as GaitStep
 from runtime.gait.plan import FootstepPlan as GaitPlan
-from runtime.gait.plan import plan_from_steps
+from runtime.gait.plan import gait_plan_from
 from runtime.swing import swing_path
 
 
@@ -110,14 +109,3 @@ def validate_plan(plan: FootstepPlan, left: np.ndarray, right: np.ndarray,
                                   "swing the gait executes")
         feet[side] = target
     return gait_plan_from(plan)
-
-
-def gait_plan_from(plan: FootstepPlan) -> GaitPlan:
-    """Convert a protocol plan to the gait's plan (footsteps with their own apex)."""
-    left = (plan.start.left.x, plan.start.left.y, plan.start.left.z, plan.start.left.yaw)
-    right = (plan.start.right.x, plan.start.right.y, plan.start.right.z, plan.start.right.yaw)
-    gait = plan_from_steps(left, right, [(str(f.side), (f.x, f.y, f.z, f.yaw))
-                                         for f in plan.footsteps], apex=0.0)
-    steps = tuple(GaitStep(side=g.side, pose=g.pose, swing_height=float(f.swing_height))
-                  for g, f in zip(gait.footsteps, plan.footsteps, strict=True))
-    return GaitPlan(start_left=gait.start_left, start_right=gait.start_right, footsteps=steps)

@@ -8,17 +8,19 @@ A pose is the sole centre (x [m], y [m], z [m], yaw [rad]).
 from __future__ import annotations
 
 import json
-import math
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from protocol.errors import InputError
+from protocol import FootstepPlan as PlanMessage
+from protocol.errors import InputError, ProtocolError
+from protocol.plan_json import plan_from_document
 
 SIDES = ("left", "right")
+DOCUMENT_PLAN_ID = "plan-file"  # a plan document holds no plan id; its message needs one
 
 
 class PlanError(InputError):
@@ -61,62 +63,37 @@ class FootstepPlan:
         return feet["left"], feet["right"]
 
 
-def _number(value: Any, field: str, source: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise PlanError(f"must be a number, got {type(value).__name__}", field=field,
-                        source=source)
-    out = float(value)
-    if not math.isfinite(out):
-        raise PlanError(f"must be finite, got {value}", field=field, source=source)
-    return out
-
-
-def _pose(table: Any, field: str, source: str) -> np.ndarray:
-    if not isinstance(table, Mapping):
-        raise PlanError("must be an object with x, y, z, yaw", field=field, source=source)
-    for key in ("x", "y", "z"):
-        if key not in table:
-            raise PlanError("missing", field=f"{field}.{key}", source=source)
-    return np.array([_number(table["x"], f"{field}.x", source),
-                     _number(table["y"], f"{field}.y", source),
-                     _number(table["z"], f"{field}.z", source),
-                     _number(table.get("yaw", 0.0), f"{field}.yaw", source)])
-
-
 def plan_from_dict(document: Any, *, default_apex: float, source: str = "") -> FootstepPlan:
-    """Validate a DESIGN 4.3 plan document (the output of ``stairs plan --json``)."""
-    if not isinstance(document, Mapping):
-        raise PlanError("must be a JSON object", source=source)
-    status = document.get("status", "ok")
-    if status != "ok":
-        reason = document.get("reason") or "no reason given"
-        raise PlanError(f"plan status is {status!r} ({reason}): nothing to execute",
-                        field="status", source=source)
-    start = document.get("start")
-    if not isinstance(start, Mapping):
-        raise PlanError("missing or not an object", field="start", source=source)
-    left = _pose(start.get("left"), "start.left", source)
-    right = _pose(start.get("right"), "start.right", source)
-    steps_raw = document.get("footsteps")
-    if not isinstance(steps_raw, list):
-        raise PlanError("missing or not a list", field="footsteps", source=source)
-    steps = []
-    for i, raw in enumerate(steps_raw):
-        field = f"footsteps[{i}]"
-        if not isinstance(raw, Mapping):
-            raise PlanError("must be an object", field=field, source=source)
-        side = raw.get("side")
-        if side not in SIDES:
-            raise PlanError(f"must be 'left' or 'right', got {side!r}", field=f"{field}.side",
-                            source=source)
-        apex_raw = raw.get("swing_height")
-        apex = default_apex if apex_raw is None else _number(apex_raw, f"{field}.swing_height",
-                                                              source)
-        if apex <= 0.0:
-            raise PlanError(f"must be positive, got {apex}", field=f"{field}.swing_height",
-                            source=source)
-        steps.append(Footstep(side=side, pose=_pose(raw, field, source), swing_height=apex))
-    return FootstepPlan(start_left=left, start_right=right, footsteps=tuple(steps))
+    """Validate a DESIGN 4.3 plan document (the output of ``stairs plan --json``).
+
+    The document is read by its one reader, ``protocol.plan_json``; a footstep
+    without ``swing_height`` swings ``default_apex`` [m] high.
+
+    Raises:
+        PlanError: Not a plan the gait can execute; names the document's field.
+    """
+    try:
+        message = plan_from_document(document, plan_id=DOCUMENT_PLAN_ID,
+                                     default_swing_height=default_apex, source=source)
+    except ProtocolError as exc:
+        raise PlanError(exc.detail, field=exc.field, source=exc.source) from None
+    for i, step in enumerate(message.footsteps):
+        if step.swing_height <= 0.0:
+            raise PlanError(f"must be positive, got {step.swing_height}",
+                            field=f"footsteps[{i}].swing_height", source=source)
+    return gait_plan_from(message)
+
+
+def gait_plan_from(plan: PlanMessage) -> FootstepPlan:
+    """The gait's plan of a FootstepPlan message (footsteps with their own apex)."""
+    left = (plan.start.left.x, plan.start.left.y, plan.start.left.z, plan.start.left.yaw)
+    right = (plan.start.right.x, plan.start.right.y, plan.start.right.z, plan.start.right.yaw)
+    gait = plan_from_steps(left, right, [(str(f.side), (f.x, f.y, f.z, f.yaw))
+                                         for f in plan.footsteps], apex=0.0)
+    steps = tuple(Footstep(side=g.side, pose=g.pose, swing_height=float(f.swing_height))
+                  for g, f in zip(gait.footsteps, plan.footsteps, strict=True))
+    return FootstepPlan(start_left=gait.start_left, start_right=gait.start_right,
+                        footsteps=steps)
 
 
 def load_plan(path: str | os.PathLike[str], *, default_apex: float) -> FootstepPlan:

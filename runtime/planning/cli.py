@@ -13,13 +13,12 @@ import argparse
 import json
 import math
 import sys
-from typing import Any
 
-from protocol.codec import PROTOCOL_VERSION
 from protocol.errors import InputError
 from protocol.mapfile import load_map
-from runtime.planning.config import PlannerConfig, load_planning
-from runtime.planning.model import Goal, PlanResult
+from runtime.planning.config import load_planning
+from runtime.planning.model import Goal
+from runtime.planning.plan_message import result_document
 from runtime.planning.planner import Planner
 
 EXIT_OK = 0
@@ -60,21 +59,6 @@ def _numbers(text: str, count: int, option: str) -> tuple[float, ...]:
     return values
 
 
-def document(result: PlanResult, config: PlannerConfig) -> dict[str, Any]:
-    """The DESIGN 4.3 JSON document of a planning result."""
-    return {
-        "protocol": PROTOCOL_VERSION,
-        "status": result.status,
-        "reason": result.reason,
-        "foot": {"length": config.foot.length, "width": config.foot.width},
-        "start": {"left": result.start.left.to_dict(), "right": result.start.right.to_dict()},
-        "footsteps": [step.to_dict() for step in result.footsteps],
-        "tree_size": int(result.stats.tree_size),
-        "iterations": int(result.stats.iterations),
-        "time_ms": float(result.stats.time_ms),
-    }
-
-
 def run(args: argparse.Namespace) -> int:
     """Plan and print; InputError (exit 2) for bad input."""
     start = _numbers(args.start, 3, "--start")
@@ -106,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"stairs plan: warning: the {config.anytime.time_cap} s wall-clock cap cut the "
               "search (the plan depends on this machine's speed)", file=sys.stderr)
     if args.json:
-        json.dump(document(result, config), sys.stdout)
+        json.dump(result_document(result, config.foot), sys.stdout)
         sys.stdout.write("\n")
     else:
         stats = result.stats

@@ -10,9 +10,9 @@ from protocol.plan_json import plan_from_document
 from protocol.scenario import parse_scenario
 from runtime.gait.acceptance import PlanLimits, PlanRefused, validate_plan
 from runtime.gait.params import TimingParams
-from runtime.planning.cli import document
 from runtime.planning.config import load_planning
 from runtime.planning.model import Goal
+from runtime.planning.plan_message import result_document
 from runtime.planning.planner import Planner
 
 FLAT = parse_scenario({"name": "flat", "robot": {"start": [0, 0, 0]},
@@ -28,7 +28,7 @@ def planned() -> FootstepPlan:
     planner = Planner(FLAT.rasterise(), config, setup.capability)
     result = planner.plan(planner.start_stance(0.0, 0.0, 0.0), Goal(0.6, 0.0, 0.1), seed=3)
     assert result.ok
-    return plan_from_document(document(result, config), plan_id="p1")
+    return plan_from_document(result_document(result, config.foot), plan_id="p1")
 
 
 def feet(plan: FootstepPlan) -> tuple[np.ndarray, np.ndarray]:

@@ -10,9 +10,9 @@ import pytest
 from protocol.scenario import load_scenario
 from robot_sim.closed_loop import flat_scenario, primitive_plan_builder, run_closed_loop
 from runtime.gait.plan import plan_from_dict
-from runtime.planning.cli import document
 from runtime.planning.config import CatalogueParams, PlannerConfig
 from runtime.planning.model import Goal
+from runtime.planning.plan_message import result_document
 from runtime.planning.planner import Planner
 
 SCENARIO = Path(__file__).resolve().parents[2] / "config" / "scenarios" / \
@@ -40,7 +40,7 @@ def test_nao_walks_an_rrt_plan_up_the_stairs(planned, seed):
     scenario, results = planned
     result, config = results[seed]
     assert result.ok, result.reason
-    plan = plan_from_dict(document(result, config), default_apex=0.02)
+    plan = plan_from_dict(result_document(result, config.foot), default_apex=0.02)
     top = float(scenario.ground_height(*scenario.goal_position))
     assert max(step.pose[2] for step in plan.footsteps) == pytest.approx(top)
     run = run_closed_loop(scenario, plan)

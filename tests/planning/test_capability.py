@@ -137,7 +137,7 @@ def test_the_shipped_planner_plans_only_what_the_gait_walks(name):
     from protocol.plan_json import plan_from_document
     from runtime.gait.acceptance import PlanLimits, validate_plan
     from runtime.gait.params import TimingParams
-    from runtime.planning.cli import document
+    from runtime.planning.plan_message import result_document
 
     sc = load(name)
     setup = load_planning("config/planner.toml", ["feasibility.flatness_tolerance=0.0"])
@@ -150,7 +150,7 @@ def test_the_shipped_planner_plans_only_what_the_gait_walks(name):
     top = float(sc.ground_height(*sc.goal_position))
     final = result.stance_after(len(result.footsteps))
     assert final.left.z == pytest.approx(top, abs=1e-6) and final.right.z == pytest.approx(top, abs=1e-6)
-    plan = plan_from_document(document(result, setup.config), plan_id="p")
+    plan = plan_from_document(result_document(result, setup.config.foot), plan_id="p")
     validate_plan(plan, start.left.as_array(), start.right.as_array(), PlanLimits(),
                   TimingParams())
 

@@ -17,8 +17,8 @@ from protocol.mapfile import GridMap
 from protocol.scenario import parse_scenario
 from runtime.config import load_config
 from runtime.planning import Goal, Planner, PlannerConfig
-from runtime.planning.cli import document
 from runtime.planning.feasibility import SwingBasis
+from runtime.planning.plan_message import result_document
 from runtime.swing import sample_phases, swing_path
 
 
@@ -32,7 +32,7 @@ def _world(patches, goal=(1.0, 0.0), radius=0.1, resolution=0.02):
 
 
 def _valid(result, grid, config, goal):
-    return violations(document(result, config), grid, limits_for(config),
+    return violations(result_document(result, config.foot), grid, limits_for(config),
                       goal=(goal.x, goal.y, goal.radius))
 
 

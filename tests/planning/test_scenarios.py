@@ -12,7 +12,7 @@ from planning_helpers import limits_for, load, noisy, scenario_paths
 from protocol.scenario import load_scenario
 from runtime.config import load_config
 from runtime.planning import Goal, Planner, PlannerConfig
-from runtime.planning.cli import document
+from runtime.planning.plan_message import result_document
 
 SEEDS = (0, 1, 2)
 
@@ -32,7 +32,7 @@ def test_every_scenario_is_planned_and_valid(path):
     for seed in SEEDS:
         result = _plan(sc, grid, config, seed)
         assert result.ok, result.reason
-        doc = document(result, config)
+        doc = result_document(result, config.foot)
         assert violations(doc, grid, limits_for(config),
                           goal=(*sc.goal_position, sc.goal_radius)) == []
 
@@ -89,7 +89,7 @@ def test_thesis_catalogue_plans_the_thesis_scenarios(name):
     config = load_config(PlannerConfig, None, ["catalogue.preset=thesis"])
     result = _plan(sc, grid, config, 0)
     assert result.ok, result.reason
-    assert violations(document(result, config), grid, limits_for(config),
+    assert violations(result_document(result, config.foot), grid, limits_for(config),
                       goal=(*sc.goal_position, sc.goal_radius)) == []
 
 
@@ -112,7 +112,7 @@ def test_noisy_map_with_the_depth_tolerance():
         grid = noisy(truth, 0.002, seed)
         result = _plan(sc, grid, config, seed)
         assert result.ok, result.reason
-        doc = document(result, config)
+        doc = result_document(result, config.foot)
         assert violations(doc, grid, limits_for(config),
                           goal=(*sc.goal_position, sc.goal_radius)) == []
         for step in result.footsteps:  # and each sole really is on one level
@@ -206,7 +206,7 @@ def test_scenarios_with_boxes_on_steps_are_planned_around_and_onto_them(name):
     start = planner.start_stance(*sc.start)
     result = planner.plan(start, Goal(*sc.goal_position, sc.goal_radius), seed=0)
     assert result.ok, result.reason
-    doc = document(result, setup.config)
+    doc = result_document(result, setup.config.foot)
     assert violations(doc, grid, limits_for(setup.config),
                       goal=(*sc.goal_position, sc.goal_radius)) == []
     tallest = max(p.height for p in sc.patches)

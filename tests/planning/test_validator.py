@@ -9,7 +9,7 @@ from plan_validator import violations
 from planning_helpers import limits_for, load
 
 from runtime.planning import Goal, Planner, PlannerConfig
-from runtime.planning.cli import document
+from runtime.planning.plan_message import result_document
 from runtime.swing import swing_path
 
 
@@ -21,7 +21,7 @@ def _planned(name, seed=0):
     result = planner.plan(planner.start_stance(*sc.start),
                           Goal(*sc.goal_position, sc.goal_radius), seed=seed)
     assert result.ok
-    return sc, grid, limits_for(config), document(result, config)
+    return sc, grid, limits_for(config), result_document(result, config.foot)
 
 
 def test_footstep_on_the_platform_edge_is_caught():

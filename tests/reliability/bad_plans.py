@@ -17,9 +17,9 @@ import numpy as np
 from protocol import FootstepPlan, encode
 from protocol.plan_json import plan_from_document
 from protocol.scenario import parse_scenario
-from runtime.planning.cli import document
 from runtime.planning.config import load_planning
 from runtime.planning.model import FootPose, Goal, Stance
+from runtime.planning.plan_message import result_document
 from runtime.planning.planner import Planner
 
 FLAT = parse_scenario({"name": "flat", "robot": {"start": [0, 0, 0]},
@@ -36,7 +36,7 @@ def plan_from(left: np.ndarray, right: np.ndarray, target: tuple[float, float] =
     result = planner.plan(start, Goal(target[0], target[1], 0.1), seed=3)
     if not result.ok:
         raise RuntimeError(f"no plan to {target}: {result.reason}")
-    return plan_from_document(document(result, setup.config), plan_id=plan_id)
+    return plan_from_document(result_document(result, setup.config.foot), plan_id=plan_id)
 
 
 def infeasible_plans(good: FootstepPlan, tag: str = "") -> dict[str, bytes]:

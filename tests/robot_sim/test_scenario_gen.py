@@ -22,8 +22,8 @@ from protocol.scenario import Patch, Scenario, load_scenario, parse_scenario
 from robot_sim import scenario_gen
 from robot_sim.commands.scenario import check_capability, check_config, generate_scenario
 from runtime.cli import main
-from runtime.planning.cli import document
 from runtime.planning.model import Goal
+from runtime.planning.plan_message import result_document
 from runtime.planning.planner import Planner
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -246,7 +246,7 @@ def test_the_planner_reaches_every_goal(generated, check, tmp_path):
             result = planner.plan(planner.start_stance(*scenario.start),
                                   Goal(gx, gy, scenario.goal_radius), seed=0)
             assert result.ok, (family, seed, result.reason)
-            problems = validator.violations(document(result, check), grid, limits,
+            problems = validator.violations(result_document(result, check.foot), grid, limits,
                                             goal=(gx, gy, scenario.goal_radius))
             assert problems == [], (family, seed, problems[:3])
 

@@ -1,0 +1,66 @@
+"""A planning result as the protocol carries it: the FootstepPlan message and the plan document.
+
+The planner daemon sends :func:`plan_message` on the bus; ``stairs plan --json``
+prints :func:`result_document`, which ``protocol.plan_json`` (the document's
+one writer) writes from the same message, so both carry the same plan.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from protocol import FootPose, Footstep, FootstepPlan, Side, Stance, validate
+from protocol.plan_json import plan_to_document
+from runtime.planning.config import FootParams
+from runtime.planning.model import PlanResult
+from runtime.planning.model import Stance as PlanStance
+
+DOCUMENT_PLAN_ID = "stairs-plan"  # the document holds no plan id; its message needs one
+
+
+def stance_message(stance: PlanStance) -> Stance:
+    """The protocol Stance of a planner stance (sole-centre poses)."""
+    return Stance(left=FootPose(**stance.left._asdict()),
+                  right=FootPose(**stance.right._asdict()))
+
+
+def plan_message(result: PlanResult, foot: FootParams, *, plan_id: str, goal_id: str = "",
+                 t_s: float = 0.48, t_ss: float = 0.30, t_ds: float = 0.18) -> FootstepPlan:
+    """The FootstepPlan message of a successful planning result (validated).
+
+    Args:
+        result: A result with ``ok`` true.
+        foot: The sole box the plan was made for.
+        plan_id: Id of the plan (non-empty).
+        goal_id: The goal it answers.
+        t_s: Step duration [s] the gait runs.
+        t_ss: Single-support duration [s].
+        t_ds: Double-support duration [s].
+
+    Raises:
+        ValueError: ``result`` holds no plan.
+        ProtocolError: The plan does not fit the protocol (names the field).
+    """
+    if not result.ok:
+        raise ValueError(f"no plan to send: planning {result.status} ({result.reason})")
+    plan = FootstepPlan(
+        plan_id=plan_id, goal_id=goal_id, start=stance_message(result.start),
+        footsteps=[Footstep(side=Side(step.side), x=step.x, y=step.y, z=step.z, yaw=step.yaw,
+                            swing_height=step.swing_height,
+                            swing=np.ascontiguousarray(step.swing, dtype=np.float64))
+                   for step in result.footsteps],
+        t_s=t_s, t_ss=t_ss, t_ds=t_ds, foot_length=foot.length, foot_width=foot.width)
+    validate(plan)
+    return plan
+
+
+def result_document(result: PlanResult, foot: FootParams) -> dict[str, Any]:
+    """The DESIGN 4.3 document of a planning result (``stairs plan --json``)."""
+    stats = result.stats
+    plan = plan_message(result, foot, plan_id=DOCUMENT_PLAN_ID) if result.ok else None
+    return plan_to_document(plan, status=result.status, reason=result.reason,
+                            tree_size=stats.tree_size, iterations=stats.iterations,
+                            time_ms=stats.time_ms, start=stance_message(result.start),
+                            foot_length=foot.length, foot_width=foot.width)
