@@ -114,6 +114,25 @@ def straight_walk(step: float, strides: int, lateral: float = 0.0, width: float 
     return build
 
 
+def step_through_walk(step: float, strides: int, width: float = 0.11) -> PlanBuilder:
+    """Walk forward ``step`` [m] per footstep, each foot passing the other.
+
+    Every swing but the first and the last is ``2 * step`` long, as in the
+    planner's plans on open floor; step-to trials never swing that far, so
+    they cannot tell whether the level swing speed holds.
+    """
+    def build(left: np.ndarray, right: np.ndarray) -> FootstepPlan:
+        mid = _midpoint(left, right)
+        steps = []
+        for k in range(1, 2 * strides + 1):
+            side = "left" if k % 2 else "right"
+            steps.append((side, _place(mid, side, width / 2, step * k)))
+        # the last footstep (k = 2 * strides) is the right foot's: the left one closes
+        steps.append(("left", _place(mid, "left", width / 2, step * 2 * strides)))
+        return plan_from_steps(left, right, steps, apex=FLAT_APEX)
+    return build
+
+
 def walk_and_turn(step: float, turn: float, strides: int, width: float = 0.11) -> PlanBuilder:
     """Walk forward ``step`` [m] per stride while turning ``turn`` [rad] per stride."""
     def build(left: np.ndarray, right: np.ndarray) -> FootstepPlan:
@@ -210,6 +229,7 @@ def trials() -> list[Trial]:
         Trial("sideways-right-4cm", flat, straight_walk(0.0, 5, lateral=-0.04)),
         Trial("forward-10cm", flat, straight_walk(0.10, 6)),
         Trial("arc-8cm-15deg", flat, walk_and_turn(0.08, math.pi / 12, 6)),
+        Trial("step-through-10cm", flat, step_through_walk(0.10, 4)),
     ]
     for riser, tread in ((0.02, 0.20), (0.04, 0.20), (0.04, 0.30)):
         up = stairs_scenario(riser, tread, 3)
