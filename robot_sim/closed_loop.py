@@ -43,6 +43,7 @@ class Landing:
     side: str
     planned: np.ndarray  # (4,) x, y, z, yaw
     measured: np.ndarray  # (4,)
+    support: np.ndarray | None = None  # (4,) the other sole, measured at the same instant
 
     @property
     def position_error(self) -> float:
@@ -184,8 +185,10 @@ def run_closed_loop(scenario: Scenario, plan: FootstepPlan | PlanBuilder | None 
                     if correction is not None else 0.0))
                 while pending and ref.t >= pending[0].t_land + settle - 1e-9:
                     swing = pending.pop(0)
+                    other = "right" if swing.side == "left" else "left"
                     landings.append(Landing(swing.index, swing.side, swing.end.copy(),
-                                            truth.soles[swing.side].xyz_yaw()))
+                                            truth.soles[swing.side].xyz_yaw(),
+                                            truth.soles[other].xyz_yaw()))
             if state.fallen:
                 break
         fall = sim.fall

@@ -11,6 +11,10 @@ TOML (``config/sim.toml``), ``--set key=value`` overrides one setting (e.g.
 ``--set camera.resolution=qvga``); ``--scenario``, ``--clock`` and ``--gui``
 are shortcuts for the settings of the same name. Bad input is a one-line error
 (exit 2) before anything starts.
+
+``replay DIR`` (:mod:`robot_sim.commands.replay`) walks a run directory's
+plan again in one process and splits each landing's error into support-foot
+slip and step placement.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import argparse
 import json
 import os
 
+from robot_sim.commands import replay as replay_command
 from runtime.config import load_config
 from runtime.service import setup_logging
 
@@ -49,6 +54,9 @@ def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
     run.add_argument("--set", action="append", default=[], metavar="DAEMON.KEY=VALUE",
                      help="a setting of one daemon (sim, gait, planner, viz), repeatable: "
                           "e.g. --set planner.planner.algorithm=anytime")
+    replay_parser = sub.add_parser(
+        "replay", help="walk a run directory's plan again in one process, per-step drift")
+    replay_command.add_arguments(replay_parser)
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -84,7 +92,7 @@ def _run(args: argparse.Namespace) -> int:
     return 0 if summary["reached_goal"] and not summary["fell"] else 1
 
 
-COMMANDS = {"serve": _serve, "run": _run}
+COMMANDS = {"serve": _serve, "run": _run, "replay": replay_command.replay}
 
 
 def run(args: argparse.Namespace) -> int:
