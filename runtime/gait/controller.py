@@ -31,9 +31,9 @@ import numpy as np
 from runtime.config import load_config, param
 from runtime.gait.balance import BalanceEstimate, BalanceEstimator, BalanceParams
 from runtime.gait.generator import GaitGenerator, GaitReference
+from runtime.gait.mpc import MpcState
 from runtime.gait.params import SIMULATED_NAO_GAIT, GaitParams
 from runtime.gait.plan import FootstepPlan, align_heights
-from runtime.gait.schedule import GaitSchedule
 from runtime.gait.stabilizer import Stabilizer, StabilizerOutput, StabilizerParams
 from runtime.kinematics.ik import KinematicsParams, WholeBodyIk
 
@@ -92,6 +92,14 @@ class ControllerParams:
             "each period of a single support: a "
             "support foot that spins while the other swings (NAO's sole has little torsional "
             "grip) no longer turns the landing with it. 0 = only at lift-off and touch-down")
+
+
+STOP_PREVIEW_S = 0.3  # [s] MPC roll-out that tells whether a stop can be made (0.01 s: 9 of
+#   774 candidate stops of a flat walk judged wrongly near the boundary, 0.1 s: 3, 0.3 s: 0)
+STOP_EXTRA_STEPS = 2  # most footsteps past the one in progress a stop may keep
+STOP_FAILURES_TOLERATED = 3  # QP failures in a roll-out of a stop that can be made: a stop
+#   that cannot fails every tick (30 of 30); walking plans fail one now and then near a
+#   touch-down (a 6-step walk of 17 cm steps: 10 in 7.8 s), so do stops in them
 
 
 SIMULATED_NAO = tuple(f"gait.{item}" for item in SIMULATED_NAO_GAIT)
@@ -217,22 +225,58 @@ class WalkingController:
         return landed[-1] if landed and self.ticks > self._prepare_ticks else -1
 
     def stop_after(self, last: int) -> int:
-        """Keep footsteps 0..``last`` and stop there (cancel; the swing under way lands).
+        """Stop after footstep ``last``, or the fewest footsteps after it the MPC can stop on.
 
-        The ZMP preview and the swing in the air are unchanged until that foot
-        lands; the ZMP then settles over the final stance. Returns the number
-        of footsteps kept.
+        Cancel: the swing under way lands and the ZMP settles over the final
+        stance. Late in a swing, or in the double support that shifts the
+        weight onto the next support foot, the CoM already carries the
+        momentum of the next step: its capture point is past what the ZMP box
+        of the final stance can take, the MPC's QP is infeasible from the very
+        next tick and stays so for about a second while the fallback's shifted
+        inputs run out and the CoM drifts off (the robot fell). Each candidate
+        stop is therefore rolled out with the MPC alone from the current state
+        for :data:`STOP_PREVIEW_S`, and the first that the MPC can make is
+        kept: the step in progress, else one more (else two more; if none can,
+        the one whose QPs failed least). Returns the number of footsteps kept.
         """
-        keep = max(last + 1, 0)
-        if keep >= len(self.plan.footsteps):
-            return len(self.plan.footsteps)
-        self.plan = FootstepPlan(start_left=self.plan.start_left,
-                                 start_right=self.plan.start_right,
-                                 footsteps=self.plan.footsteps[:keep])
-        self.generator.schedule = GaitSchedule(self.plan, self.params.gait.timing,
-                                               self.params.gait.reach)
+        steps = self.plan.footsteps
+        first = max(last + 1, 0)
+        if first >= len(steps):
+            return len(steps)
+        best: tuple[int, int, GaitGenerator] | None = None  # (failures, keep, rolled out)
+        for keep in range(first, min(first + STOP_EXTRA_STEPS, len(steps)) + 1):
+            if keep == len(steps):  # the plan's own end: what the MPC previewed all along
+                return len(steps)
+            probe = self._stop_probe(keep)
+            failures = probe.mpc.stats.failures
+            if best is None or failures < best[0]:
+                best = (failures, keep, probe)
+            if failures <= STOP_FAILURES_TOLERATED:
+                break
+        assert best is not None
+        _, keep, probe = best
+        self.plan = probe.schedule.plan
+        self.generator.schedule = probe.schedule
         self._done_after = self.generator.schedule.duration + self.params.settle_time
         return keep
+
+    def _stop_probe(self, keep: int) -> GaitGenerator:
+        """The MPC alone on footsteps 0..keep-1, rolled out from now for STOP_PREVIEW_S.
+
+        The roll-out ends early once more QPs failed than a stop that can be
+        made fails (:data:`STOP_FAILURES_TOLERATED`): a stop that cannot be
+        made fails from its first tick on, so it costs one tick.
+        """
+        plan = FootstepPlan(start_left=self.plan.start_left, start_right=self.plan.start_right,
+                            footsteps=self.plan.footsteps[:keep])
+        probe = GaitGenerator(plan, self.params.gait)
+        probe.tick_index = self.generator.tick_index
+        probe.mpc.state = MpcState(self.generator.mpc.state.values.copy())
+        for _ in range(round(STOP_PREVIEW_S / self.dt)):
+            probe.tick()
+            if probe.mpc.stats.failures > STOP_FAILURES_TOLERATED:
+                break
+        return probe
 
     def tick(self, measured_joints: np.ndarray | None = None,
              imu_quaternion: np.ndarray | None = None,
