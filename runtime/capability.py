@@ -6,7 +6,9 @@ foot may land relative to the support foot, how far and how much turning one
 swing may cover, how high a step may rise or drop and whether it may turn
 meanwhile, and which pairs of consecutive steps are forbidden. The planner
 plans only such steps (its catalogue and edge check); the gait daemon refuses
-a plan with any other.
+a plan with any other. It also holds the step timing and the control period
+the gait runs (``[timing]``): the planner stamps its plans with it, and the
+gait refuses a plan of any other timing.
 
 Poses are sole centres (x, y, z [m], yaw [rad]). "Relative" means the landing
 foot in the frame of the support foot (the other one) for a left foot, a right
@@ -100,6 +102,34 @@ class SequenceLimits:
                                            "step before (a reversal inside one stride)")
 
 
+_TICK_TOLERANCE = 1e-9  # [s] round-off allowed when a duration is a whole number of periods
+
+
+@dataclass
+class StepTiming:
+    """The step timing the gait runs (thesis Ch. 4.6) and its control period."""
+
+    single_support: float = param(0.30, unit="s", gt=0.0, doc="t_SS")
+    double_support: float = param(0.18, unit="s", gt=0.0, doc="t_DS")
+    control_period: float = param(0.01, unit="s", gt=0.0,
+                                  doc="the robot's control tick (NAO: 100 Hz): RobotState.tick "
+                                      "x this is the robot's clock")
+
+    @property
+    def step_duration(self) -> float:
+        """T_s [s]: single plus double support."""
+        return self.single_support + self.double_support
+
+    def validate(self) -> None:
+        """Each phase must last a whole number of control periods."""
+        for name in ("single_support", "double_support"):
+            ratio = getattr(self, name) / self.control_period
+            if abs(ratio - round(ratio)) >= _TICK_TOLERANCE / self.control_period:
+                raise ConfigError(f"must be a multiple of control_period "
+                                  f"({self.control_period} s), got {getattr(self, name)} s",
+                                  field=name)
+
+
 @dataclass
 class Capability:
     """What the gait can walk (``config/capability.toml``)."""
@@ -110,6 +140,7 @@ class Capability:
     swing: SwingLimits = param(default_factory=SwingLimits)
     height: HeightLimits = param(default_factory=HeightLimits)
     sequence: SequenceLimits = param(default_factory=SequenceLimits)
+    timing: StepTiming = param(default_factory=StepTiming)
 
     def rules(self) -> np.ndarray:
         """The limits packed for :func:`step_violation` (layout ``R_*``)."""
@@ -358,5 +389,5 @@ def resolve(path: str, base_dir: str = "") -> Path:
 
 
 __all__ = ["NO_RULES", "SHIPPED", "Capability", "HeightLimits", "ReachLimits",
-           "SequenceLimits", "SwingLimits", "Violation", "check_plan", "load_capability",
-           "resolve", "step_violation"]
+           "SequenceLimits", "StepTiming", "SwingLimits", "Violation", "check_plan",
+           "load_capability", "resolve", "step_violation"]

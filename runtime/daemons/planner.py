@@ -52,7 +52,7 @@ from protocol import (
 )
 from protocol.mapfile import GridMap, load_map
 from protocol.messages import MAX_TREE_VERTICES, BasePose
-from runtime.capability import load_capability, resolve
+from runtime.capability import Capability, load_capability, resolve
 from runtime.config import param
 from runtime.daemons.base import BusDaemon
 from runtime.daemons.counters import SharedCounters
@@ -112,9 +112,6 @@ class PlannerDaemonConfig:
         doc="where a depth frame was seen from: base_pose: the robot's estimate (the gait's "
             "BasePose) at the frame's capture stamp, through the head joints of the "
             "RobotState of that tick; frame: the pose the frame carries (synthetic frames)")
-    robot_tick_s: float = param(0.01, unit="s", gt=0.0,
-                                doc="the robot clock: BasePose.tick and RobotState.tick x this "
-                                    "= the capture_stamp_ns of depth frames")
     pose_history_s: float = param(2.0, unit="s", gt=0.0, doc="base poses kept for look-up")
     pose_wait_s: float = param(0.2, unit="s", ge=0.0,
                                doc="a frame newer than the newest pose waits this long for it "
@@ -140,6 +137,8 @@ class PlannerDaemon(BusDaemon):
         # what the gait can walk: every plan satisfies it (the gait daemon checks it too)
         self.capability = (load_capability(resolve(config.planner.capability, base_dir))
                            if config.planner.capability else None)
+        # the step timing the gait runs and the robot's control tick: plans carry it
+        self.timing = (self.capability or Capability()).timing
         if config.map_source == "file":
             import os
 
@@ -309,7 +308,7 @@ class PlannerDaemon(BusDaemon):
 
     def _on_base_pose(self, _envelope: Envelope, pose: BasePose) -> None:
         with self.pose_lock:
-            kept = self.poses.add_pose(pose.tick * self.config.robot_tick_s, pose.position,
+            kept = self.poses.add_pose(pose.tick * self.timing.control_period, pose.position,
                                        pose.orientation, pose.covariance)
             self.pose_lock.notify_all()
         if not kept:
@@ -320,7 +319,7 @@ class PlannerDaemon(BusDaemon):
             self.stats.add("poses_refused")
             return
         with self.pose_lock:
-            self.poses.add_joints(state.tick * self.config.robot_tick_s, state.joint_positions)
+            self.poses.add_joints(state.tick * self.timing.control_period, state.joint_positions)
             self.pose_lock.notify_all()
 
     def pose_at(self, stamp_s: float, wait_s: float = 0.0) -> StampedPose:
@@ -579,9 +578,8 @@ class PlannerDaemon(BusDaemon):
                              iterations=result.stats.iterations,
                              planning_time_ms=result.stats.time_ms)
         self.stats.add("plans")
-        timing = (0.48, 0.30, 0.18)  # [s] T_s, t_ss, t_ds (thesis Ch. 4.6), as the gait runs
         plan = plan_message(result, self.config.planner.foot, plan_id=plan_id,
-                            goal_id=goal_id, t_s=timing[0], t_ss=timing[1], t_ds=timing[2])
+                            goal_id=goal_id, timing=self.timing)
         self.log.info("plan %s: %d steps, tree %d, %.0f ms", plan_id, len(plan.footsteps),
                       result.stats.tree_size, result.stats.time_ms)
         with self.ack_event:  # armed before the plan goes out: its ack may come at once

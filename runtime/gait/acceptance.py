@@ -87,10 +87,16 @@ def validate_plan(plan: FootstepPlan, left: np.ndarray, right: np.ndarray,
             raise PlanRefused(f"start.{side}: {offset * 100:.1f} cm from where the foot is")
         if abs(_wrap(float(feet[side][3] - own[3]))) > limits.start_yaw_tolerance:
             raise PlanRefused(f"start.{side}: yaw differs from the foot's")
-    for name, value in (("t_ss", plan.t_ss), ("t_ds", plan.t_ds)):
-        ours = timing.single_support if name == "t_ss" else timing.double_support
+    contract = limits.contract.timing
+    for name, value, ours, agreed in (
+            ("t_ss", plan.t_ss, timing.single_support, contract.single_support),
+            ("t_ds", plan.t_ds, timing.double_support, contract.double_support)):
         if abs(value - ours) > 1e-6:
-            raise PlanRefused(f"{name}: {value} s, the gait runs {ours} s")
+            # the planner stamps its plans with the capability's timing: say which file is off
+            hint = ("" if abs(agreed - ours) <= 1e-6 else
+                    f" (the capability's [timing] says {agreed} s: the gait's timing and the "
+                    "capability file disagree)")
+            raise PlanRefused(f"{name}: {value} s, the gait runs {ours} s{hint}")
     violations = check_plan(limits.contract, feet["left"], feet["right"], plan.footsteps)
     if violations:
         raise PlanRefused(str(violations[0]))

@@ -13,6 +13,7 @@ import numpy as np
 
 from protocol import FootPose, Footstep, FootstepPlan, Side, Stance, validate
 from protocol.plan_json import plan_to_document
+from runtime.capability import StepTiming
 from runtime.planning.config import FootParams
 from runtime.planning.model import PlanResult
 from runtime.planning.model import Stance as PlanStance
@@ -27,7 +28,7 @@ def stance_message(stance: PlanStance) -> Stance:
 
 
 def plan_message(result: PlanResult, foot: FootParams, *, plan_id: str, goal_id: str = "",
-                 t_s: float = 0.48, t_ss: float = 0.30, t_ds: float = 0.18) -> FootstepPlan:
+                 timing: StepTiming | None = None) -> FootstepPlan:
     """The FootstepPlan message of a successful planning result (validated).
 
     Args:
@@ -35,14 +36,14 @@ def plan_message(result: PlanResult, foot: FootParams, *, plan_id: str, goal_id:
         foot: The sole box the plan was made for.
         plan_id: Id of the plan (non-empty).
         goal_id: The goal it answers.
-        t_s: Step duration [s] the gait runs.
-        t_ss: Single-support duration [s].
-        t_ds: Double-support duration [s].
+        timing: The step timing the gait runs (the capability's ``[timing]``;
+            None: the shipped default, the thesis' 0.30 + 0.18 s).
 
     Raises:
         ValueError: ``result`` holds no plan.
         ProtocolError: The plan does not fit the protocol (names the field).
     """
+    timing = StepTiming() if timing is None else timing
     if not result.ok:
         raise ValueError(f"no plan to send: planning {result.status} ({result.reason})")
     plan = FootstepPlan(
@@ -51,7 +52,8 @@ def plan_message(result: PlanResult, foot: FootParams, *, plan_id: str, goal_id:
                             swing_height=step.swing_height,
                             swing=np.ascontiguousarray(step.swing, dtype=np.float64))
                    for step in result.footsteps],
-        t_s=t_s, t_ss=t_ss, t_ds=t_ds, foot_length=foot.length, foot_width=foot.width)
+        t_s=timing.step_duration, t_ss=timing.single_support, t_ds=timing.double_support,
+        foot_length=foot.length, foot_width=foot.width)
     validate(plan)
     return plan
 

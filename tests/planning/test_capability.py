@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+import typing
 from dataclasses import dataclass, fields, is_dataclass
 
 import numpy as np
@@ -38,12 +39,10 @@ LEFT0, RIGHT0 = (0.0, 0.055, 0.0, 0.0), (0.0, -0.055, 0.0, 0.0)
 
 def _keys(cls, prefix=""):
     out = set()
+    hints = typing.get_type_hints(cls)  # the sections' classes (annotations are strings)
     for f in fields(cls):
-        if is_dataclass(f.type) or (isinstance(f.type, str) and f.type.endswith("Limits")):
-            sub = {"reach": "ReachLimits", "swing": "SwingLimits", "height": "HeightLimits",
-                   "sequence": "SequenceLimits"}[f.name]
-            import runtime.capability as cap
-            out |= _keys(getattr(cap, sub), f"{prefix}{f.name}.")
+        if is_dataclass(hints[f.name]):
+            out |= _keys(hints[f.name], f"{prefix}{f.name}.")
         else:
             out.add(prefix + f.name)
     return out
