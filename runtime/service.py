@@ -386,14 +386,18 @@ class Service:
             self.stop_event.set()
             self.notifier.stopping()
             self._shutdown()
-        if self._abandoned and threading.current_thread() is threading.main_thread():
-            # The interpreter's exit would end a thread still inside native code (Zenoh's
-            # close, a compiled plan) with a forced unwind through native frames, which
-            # aborts the process ("FATAL: exception not rethrown", exit 134) after a further
-            # wait. Everything else is released and the peers see the sockets close: leave
-            # now, with the exit code.
-            self.log.info("exiting without finalisation (%s still running)",
-                          ", ".join(self._abandoned))
+        if threading.current_thread() is threading.main_thread():
+            # The daemon's process: everything it holds is released (teardown, the
+            # session's close, logs flushed below). The interpreter's finalisation would
+            # only free memory and unload modules, 0.5-0.9 s with numba and Zenoh loaded
+            # and over 1 s at a load average of 8 (the planner's SIGTERM-to-exit reached
+            # 2.1 s); with a thread still inside native code (Zenoh's close, a compiled
+            # plan) it would end it with a forced unwind through native frames, which
+            # aborts ("FATAL: exception not rethrown", exit 134). Leave now, with the exit
+            # code. (In-process runs, on another thread, return normally.)
+            if self._abandoned:
+                self.log.info("exiting without finalisation (%s still running)",
+                              ", ".join(self._abandoned))
             logging.shutdown()
             sys.stdout.flush()
             sys.stderr.flush()
