@@ -15,10 +15,17 @@
 - Logs go to stderr, one line per event; under journald (``JOURNAL_STREAM``)
   each line carries its syslog priority prefix instead of a timestamp.
 - The Zenoh session is opened from the daemon's ``[bus]`` configuration.
+- Scheduling, as a robot runs its control loop: ``$STAIRS_RT_PRIORITY`` (1-99, set
+  in a unit's ``Environment=``, as systemd's ``CPUSchedulingPolicy=fifo`` +
+  ``CPUSchedulingPriority=`` would) puts the daemon's threads, Zenoh's included,
+  under SCHED_FIFO before the session opens; what start-up allocated (numba,
+  pinocchio, maps) is frozen out of the garbage collector's walks
+  (``gc.freeze``) before the main loop.
 """
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import os
@@ -42,6 +49,7 @@ STOP_TIMEOUT_S = 2.0  # [s] SIGTERM to exit, systemd's TimeoutStopSec is larger
 # loaded, measured on the planner)
 TEARDOWN_BUDGET_S = 1.0
 MAIN_LOOP = "main"  # the worker name of the main loop in WorkerProgress
+RT_PRIORITY_ENV = "STAIRS_RT_PRIORITY"  # SCHED_FIFO priority of a daemon's threads (1-99)
 
 _SYSLOG_PRIORITY = {logging.DEBUG: 7, logging.INFO: 6, logging.WARNING: 4,
                     logging.ERROR: 3, logging.CRITICAL: 2}
@@ -260,6 +268,37 @@ def open_session(bus: BusConfig, base_dir: str = "") -> Any:
     return zenoh.open(zenoh_config(bus, base_dir))
 
 
+def realtime_priority(environ: Mapping[str, str]) -> int:
+    """The SCHED_FIFO priority ``$STAIRS_RT_PRIORITY`` asks for (0: not set, normal scheduling).
+
+    Raises:
+        ConfigError: Not an integer from 1 to 99.
+    """
+    text = environ.get(RT_PRIORITY_ENV, "").strip()
+    if not text:
+        return 0
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 1 <= value <= 99:
+        raise ConfigError(f"must be an integer from 1 to 99, got {text!r}", field=RT_PRIORITY_ENV)
+    return value
+
+
+def use_realtime_scheduling(priority: int) -> str:
+    """Run the calling thread, and the threads it starts from now on, under SCHED_FIFO.
+
+    Returns:
+        '' when it took effect, else why not (no permission: the daemon runs on, as before).
+    """
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:  # EPERM without CAP_SYS_NICE; not Linux
+        return str(exc)
+    return ""
+
+
 class Service:
     """Lifecycle of one daemon: start, READY, loop with watchdog, clean stop.
 
@@ -366,9 +405,21 @@ class Service:
             self.install_signal_handlers()
         exit_code = 0
         try:
+            main = threading.current_thread() is threading.main_thread()
+            priority = realtime_priority(os.environ) if main else 0
+            if priority:
+                # before the session opens: Zenoh's threads inherit the policy
+                refused = use_realtime_scheduling(priority)
+                if refused:
+                    self.log.warning("SCHED_FIFO %d refused (%s): normal scheduling", priority,
+                                     refused)
+                else:
+                    self.log.info("SCHED_FIFO priority %d", priority)
             if self._session_factory is not None:
                 self.session = self._session_factory(self.bus_config, self.base_dir)
             self.setup()
+            if main:
+                gc.freeze()  # start-up's objects: no longer walked by each collection
             interval = self.notifier.watchdog_interval_s
             if interval is not None:
                 self._watchdog_thread = threading.Thread(
@@ -379,6 +430,9 @@ class Service:
             while not self.stop_event.is_set():
                 self.step()
                 self.alive()
+        except ConfigError as exc:
+            self.log.error("%s", exc)
+            exit_code = 2
         except Exception:
             self.log.exception("fatal error")
             exit_code = 1
