@@ -329,8 +329,12 @@ def link_cut_phase(out: Path, trials: int, rng: np.random.Generator) -> dict[str
 # -- 4. load -----------------------------------------------------------------------------
 
 
-def load_phase(out: Path, walks: int) -> dict[str, Any]:
+def load_phase(out: Path, walks: int, rt_priority: int = 0) -> dict[str, Any]:
     """The gait's ticks while depth is fused at 30 fps, a planner plans back to back, viz records.
+
+    ``rt_priority`` (1-99): the gait daemon runs under SCHED_FIFO at that priority
+    (``$STAIRS_RT_PRIORITY``, runtime.service), as a robot runs its control loop; 0: normal
+    scheduling, as the other daemons.
 
     The robot walks plans sent straight to its gait daemon (the shipped planner's, on the
     flat floor, from where its feet are), back and forth. The planner daemon fuses the
@@ -353,8 +357,10 @@ def load_phase(out: Path, walks: int) -> dict[str, Any]:
             "viz": viz_args(str(out / "load.rrd")),
             "planner2": planner_args(str(out / "map.npz"), [
                 "--set", "bus.robot=load", "--set", "ack_timeout_s=0.1"])}
+    env = {"gait": {"STAIRS_RT_PRIORITY": str(rt_priority)}} if rt_priority else {}
     children = {name: DaemonProcess(name, args[name], port, out,
-                                    [p for n, p in ports.items() if n != name])
+                                    [p for n, p in ports.items() if n != name],
+                                    env=env.get(name))
                 for name, port in ports.items()}
     session = None
     loader: threading.Thread | None = None
@@ -441,6 +447,7 @@ def load_phase(out: Path, walks: int) -> dict[str, Any]:
             "load_planner_frames_skipped": beats["planner"].counters.get("frames_skipped", 0),
             "load_back_to_back_plans": plans_after - plans_before,
             "load_seconds": round(elapsed, 1),
+            "load_gait_rt_priority": rt_priority,
             "load_crashed": crashed(children),
         }
     finally:
@@ -464,12 +471,17 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--fuzz", type=int, default=100_000, help="fuzzed messages")
     parser.add_argument("--out", default="", help="logs here (default: a temporary folder)")
+    parser.add_argument("--gait-rt-priority", type=int, default=0, metavar="N",
+                        help="load phase: the gait daemon under SCHED_FIFO at priority N "
+                             "(1-99; default 0: normal scheduling)")
     parser.add_argument("--phases", default=",".join(PHASES),
                         help=f"comma-separated, of {','.join(PHASES)} (default: all)")
     args = parser.parse_args()
     phases = set(args.phases.split(","))
     if not phases <= set(PHASES):
         parser.error(f"unknown phase in --phases: {sorted(phases - set(PHASES))}")
+    if not 0 <= args.gait_rt_priority <= 99:
+        parser.error("--gait-rt-priority: from 0 (off) to 99")
     out = Path(args.out or tempfile.mkdtemp(prefix="stairs-bench-faults-"))
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(args.seed)
@@ -511,7 +523,8 @@ def main() -> int:
         figures.update(link_cut_phase(out / "cuts", 3 if args.quick else 5, rng))
     if "load" in phases:
         log("load: depth 30 fps, viz, walks")
-        figures.update(load_phase(out / "load", walks=2 if args.quick else 4))
+        figures.update(load_phase(out / "load", walks=2 if args.quick else 4,
+                                  rt_priority=args.gait_rt_priority))
     if "access" in phases:
         log("access control: intruders against the secured stack")
         from bench._access_trials import run_access_trials

@@ -40,6 +40,7 @@ from .walking_stack import FLAT_WALK
 ADDRESSES = {"pc": "192.0.2.10", "robot": "192.0.2.20"}  # as in config/zenoh/*.json5
 PC_PORT, ROBOT_PORT = 7447, 7448  # [tcp] the shipped two-host configs' ports
 GAIT_LOCAL, SIM_LOCAL = 7451, 7449  # [tcp] loopback inside the robot's namespace
+OPERATOR_PORT = 7452  # [tcp] the operator's client on the robot's side, dialled by the planner
 LEASE_MS = 3000  # the shipped two-host configs' lease
 CLIENT = Path(__file__).with_name("link_cut_client.py")
 
@@ -123,8 +124,9 @@ class Operator:
     """The client process on the robot's side: commands in, events out (JSON lines)."""
 
     def __init__(self, hosts: TwoHosts, log: IO[str]) -> None:
+        # the PC dials the robot's side, never the reverse (see TwoHostStack)
         endpoints = [f"tcp/127.0.0.1:{GAIT_LOCAL}", f"tcp/127.0.0.1:{SIM_LOCAL}",
-                     f"tcp/{ADDRESSES['pc']}:{PC_PORT}"]
+                     f"listen:tcp/{ADDRESSES['robot']}:{OPERATOR_PORT}"]
         self.process = subprocess.Popen(
             [*hosts.prefix("robot"), sys.executable, str(CLIENT), *endpoints], cwd=ROOT,
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log, text=True,
@@ -198,11 +200,14 @@ class TwoHostStack:
         scenario = load_scenario(FLAT_WALK)
         save_map(self.log_dir / "map.npz", scenario.rasterise())
         pc, robot = ADDRESSES["pc"], ADDRESSES["robot"]
+        # Only the PC dials across the cable. With the robot's side dialling the PC too
+        # (the two links of one transport), the gait stopped hearing the simulator on its
+        # own loopback link for 8-10 s once the PC's lease expired, in 3 of 5 plain-Zenoh
+        # runs (tests/reliability/zenoh_lease, MUTUAL=0: 0 of 8)
         planner_z = zenoh_file(self.log_dir / "planner.json5", [f"tcp/{pc}:{PC_PORT}"],
-                               [f"tcp/{robot}:{ROBOT_PORT}"])
+                               [f"tcp/{robot}:{ROBOT_PORT}", f"tcp/{robot}:{OPERATOR_PORT}"])
         gait_z = zenoh_file(self.log_dir / "gait.json5",
-                            [f"tcp/{robot}:{ROBOT_PORT}", f"tcp/127.0.0.1:{GAIT_LOCAL}"],
-                            [f"tcp/{pc}:{PC_PORT}"])
+                            [f"tcp/{robot}:{ROBOT_PORT}", f"tcp/127.0.0.1:{GAIT_LOCAL}"], [])
         sim_z = zenoh_file(self.log_dir / "sim.json5", [f"tcp/127.0.0.1:{SIM_LOCAL}"],
                            [f"tcp/127.0.0.1:{GAIT_LOCAL}"])
         self.judge = self.log_dir / "judge.json"

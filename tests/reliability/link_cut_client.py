@@ -1,6 +1,8 @@
 """The operator's client inside the robot's network namespace, for the link-cut trials.
 
-Run as ``ip netns exec NS python link_cut_client.py ENDPOINT...``. It reads one
+Run as ``ip netns exec NS python link_cut_client.py ENDPOINT...`` (an endpoint
+``listen:tcp/...`` is listened on instead of dialled: the planner on the PC dials it,
+as the PC dials every robot-side peer). It reads one
 JSON command a line on stdin (``{"cmd": "goal", "x": .., "y": ..}``, ``{"cmd":
 "quit"}``) and writes one JSON event a line on stdout: ``ready``, ``reply``
 (the GoalReply), ``status`` (each ExecutionStatus that differs from the last),
@@ -32,7 +34,9 @@ def emit(event: str, **fields: Any) -> None:
 
 def main(endpoints: list[str]) -> int:
     """Watch and ask until ``quit`` or the end of stdin."""
-    session = open_session(BusConfig(connect=tuple(endpoints), shared_memory=False))
+    listen = tuple(e.removeprefix("listen:") for e in endpoints if e.startswith("listen:"))
+    connect = tuple(e for e in endpoints if not e.startswith("listen:"))
+    session = open_session(BusConfig(connect=connect, listen=listen, shared_memory=False))
     keys = Keys("nao")
     bus = Bus(session, keys, "operator")
     last: dict[str, Any] = {"status": None, "support": None, "fallen": False}

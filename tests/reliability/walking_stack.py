@@ -120,6 +120,31 @@ class WalkingStack:
         with self._lock:
             return [s for s in self.status if s.plan_id == plan_id]
 
+    def status_count(self) -> int:
+        """How many ExecutionStatus messages were seen so far (a mark for :meth:`wait_walk_end`)."""
+        with self._lock:
+            return len(self.status)
+
+    def wait_walk_end(self, since: int, timeout_s: float) -> ExecutionStatus | None:
+        """The first terminal ExecutionStatus after mark ``since``, whatever its plan.
+
+        A walk may switch plans on the way (the planner replans while the robot walks;
+        the gait continues the executing plan with the new one, whose id the status
+        then carries): its end is the first terminal status after the walk's first
+        ``executing`` one (the gait repeats the previous walk's end until then).
+        """
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self._lock:
+                later = self.status[since:]
+            started = False
+            for status in later:
+                started = started or status.state == ExecutionState.EXECUTING
+                if started and status.state in TERMINAL_STATES:
+                    return status
+            time.sleep(0.02)
+        return None
+
     def midpoint(self) -> np.ndarray:
         """Where the robot's feet are (its own estimate): x, y."""
         assert self.gait is not None
@@ -207,6 +232,7 @@ def planner_kill_trial(stack: WalkingStack, goal: tuple[float, float], next_goal
         float, float], rng: np.random.Generator, step_time_s: float = 0.8) -> KillTrial:
     """One trial: walk to ``goal``, SIGKILL the planner mid-walk, restart, walk to ``next_goal``."""
     trial = KillTrial(goal=goal)
+    mark = stack.status_count()
     reply = stack.send_goal(*goal)
     if reply is None or not reply.accepted:
         trial.problems.append(f"goal not accepted: {reply}")
@@ -223,9 +249,10 @@ def planner_kill_trial(stack: WalkingStack, goal: tuple[float, float], next_goal
     current = stack.last_status()
     trial.step_at_kill = current.step_index if current is not None else -1
     stack.kill_planner()
-    end = stack.wait_end(plan_id, 3 * step_time_s + 5.0)
+    end = stack.wait_walk_end(mark, 3 * step_time_s + 5.0)
     if end is None:
         trial.problems.append("the robot did not stop")
+        trial.restart_s = stack.restart_planner()  # the next trial needs a planner
         return trial
     trial.final_state, trial.final_step, trial.detail = end.state.value, end.step_index, end.detail
     if end.state == ExecutionState.STOPPED:
@@ -234,7 +261,9 @@ def planner_kill_trial(stack: WalkingStack, goal: tuple[float, float], next_goal
         # the step in progress is finished, no further one started ("stopping after step k")
         match = re.search(r"after step (-?\d+)", end.detail)
         kept = int(match.group(1)) if match else None
-        if kept is None or kept > trial.step_at_kill + 1:
+        # step numbers compare within the goal's own plan (a switched plan counts its own)
+        same_plan = current is not None and current.plan_id == end.plan_id == plan_id
+        if kept is None or (same_plan and kept > trial.step_at_kill + 1):
             trial.problems.append(f"stopped after step {kept}, killed during {trial.step_at_kill}")
     elif end.state != ExecutionState.DONE:
         trial.problems.append(f"ended {end.state.value}: {end.detail}")
@@ -249,11 +278,12 @@ def planner_kill_trial(stack: WalkingStack, goal: tuple[float, float], next_goal
         trial.problems.append("fell")
         return trial
     trial.restart_s = stack.restart_planner()
+    mark = stack.status_count()
     reply = stack.send_goal(*next_goal)
     if reply is None or not reply.accepted:
         trial.problems.append(f"after the restart the goal was not accepted: {reply}")
         return trial
-    done = stack.wait_end(reply.plan_id, reply.steps * 2 * step_time_s + 20.0)
+    done = stack.wait_walk_end(mark, reply.steps * 2 * step_time_s + 20.0)
     trial.new_goal_done = done is not None and done.state == ExecutionState.DONE
     if not trial.new_goal_done:
         trial.problems.append(f"after the restart the goal ended {done}")

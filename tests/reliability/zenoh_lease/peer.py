@@ -6,7 +6,10 @@ starts A in one network namespace, B and C in another, and cuts the veth 4 s
 in. B prints once a second how many of C's samples it got, and A's liveliness;
 C how many of B's. ``REDECLARE=1``: B declares its subscriber again 0.5 s
 after A's token goes (``UNDECLARE=1``: and undeclares the old one);
-``BSIZE``: the payload B sends A [bytes]. Usage: ``peer.py A|B|C SECONDS``.
+``BSIZE``: the payload B sends A [bytes]; ``GOSSIP=0``: gossip scouting off (the secured
+configs' setting); ``MUTUAL=0``: B does not dial A (only A dials B); ``OPEN_TIMEOUT``,
+``ACCEPT_TIMEOUT`` [ms]: Zenoh's transport/unicast open and accept timeouts. Usage: ``peer.py A|B|C
+SECONDS``.
 """
 
 import json
@@ -28,6 +31,12 @@ def config(listen: list[str], connect: list[str]) -> Any:
                        ("listen/endpoints", json.dumps(listen)),
                        ("connect/endpoints", json.dumps(connect))):
         c.insert_json5(key, value)
+    for env, key in (("OPEN_TIMEOUT", "transport/unicast/open_timeout"),
+                     ("ACCEPT_TIMEOUT", "transport/unicast/accept_timeout")):
+        if os.environ.get(env):
+            c.insert_json5(key, os.environ[env])
+    if os.environ.get("GOSSIP") == "0":
+        c.insert_json5("scouting/gossip/enabled", "false")
     return c
 
 
@@ -45,7 +54,7 @@ def run_a() -> None:
 def run_b(seconds: float) -> None:
     """The robot's gait: hears C, watches A's token, publishes to A and C at 100 Hz."""
     s = zenoh.open(config(["tcp/192.0.2.20:7448", "tcp/127.0.0.1:7451"],
-                          ["tcp/192.0.2.10:7447"]))
+                          [] if os.environ.get("MUTUAL") == "0" else ["tcp/192.0.2.10:7447"]))
     got = [0]
 
     def count(_sample: Any) -> None:
