@@ -421,6 +421,10 @@ class GaitDaemon(BusDaemon):
             self.exec_state = new_state
         self.detail = detail
         if new_state != ExecutionState.DONE:
+            if self.controller is not None and self.controller.last is not None:
+                # hold where the walk left the joints (robot state lost, a fall): the
+                # standing targets from before the walk would pull the feet back to its start
+                self.hold = self.controller.last.joint_targets.copy()
             self.controller = None
         self.log.info("execution %s %s", new_state, detail)
         self._last_status = 0.0
