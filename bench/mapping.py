@@ -9,7 +9,8 @@ time is excluded. Beside it, in the same run: the pure-numpy path and a
 straightforward per-point Python implementation (the same kernels run
 uncompiled), whose ratio is ``speedup_vs_naive``.
 
-Usage: python bench/mapping.py [--quick]
+Usage: python bench/mapping.py [--quick] [--length METRES]  (--length 8: an 8 m x 8 m map,
+what a goal 4 m away needs)
 """
 
 from __future__ import annotations
@@ -17,14 +18,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 import time
 from pathlib import Path
-
-# `python bench/mapping.py` puts bench/ first on sys.path, where bench/protocol.py
-# would shadow the protocol package: drop it before importing the project.
-if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
-    sys.path.pop(0)
 
 import numpy as np
 
@@ -72,6 +67,8 @@ def naive_frame_ms(mapper: ElevationMapper, depth: np.ndarray, intr: CameraIntri
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short run")
+    parser.add_argument("--length", type=float, default=4.0,
+                        help="map side [m] (default 4, the shipped map)")
     args = parser.parse_args()
     repeats = 60 if args.quick else 300
     naive_rows = 60 if args.quick else 480
@@ -83,7 +80,8 @@ def main() -> None:
         frames = [world.capture(sim_pose).depth_mm for _ in range(10)]
         k = world.camera.intrinsics
     intr = CameraIntrinsics(k.fx, k.fy, k.cx, k.cy, k.width, k.height)
-    config = MappingConfig()  # 4 m x 4 m at 1 cm, robot-centric
+    # 4 m x 4 m at 1 cm (or --length), robot-centric
+    config = MappingConfig(length_x=args.length, length_y=args.length)
     points_per_frame = int(np.count_nonzero(frames[0]))
 
     results: dict[str, list[float]] = {}

@@ -238,6 +238,40 @@ def footstep_errors(plan: FootstepPlan | None, landings: list[dict[str, Any]],
     return len(matched), worst, worst_yaw
 
 
+def executed_plan(plans: dict[str, FootstepPlan], progress: list[tuple[str, int]]
+                  ) -> tuple[FootstepPlan | None, int]:
+    """The steps the robot walked, each from the plan it was executing when it walked it.
+
+    ``progress`` is the gait's (plan_id, step_index) in the order it reported them
+    (GaitState: the step in the air or last landed, in the plan being executed). A
+    replanned walk switches plans at a step boundary; its first step shows under the
+    new plan's id. Returns a plan from the first plan's start with those steps, each
+    planned step once, in order (gaps in the reports are filled: every step lasts far
+    longer than a report period), and the number of plans that walked a step.
+    """
+    steps: list[Footstep] = []
+    first: FootstepPlan | None = None
+    last_plan, last_index = "", -1
+    used = 0
+    for plan_id, index in progress:
+        plan = plans.get(plan_id)
+        if plan is None or index < 0 or index >= len(plan.footsteps):
+            continue
+        if plan_id != last_plan:
+            first = first or plan
+            used += 1
+            last_plan, last_index = plan_id, -1
+        if index <= last_index:
+            continue
+        steps.extend(plan.footsteps[last_index + 1:index + 1])
+        last_index = index
+    if first is None:
+        return None, 0
+    return FootstepPlan(plan_id=first.plan_id, goal_id=first.goal_id, start=first.start,
+                        footsteps=steps, t_s=first.t_s, t_ss=first.t_ss, t_ds=first.t_ds,
+                        foot_length=first.foot_length, foot_width=first.foot_width), used
+
+
 def send_plan(bus: Bus, keys: Keys, plan: FootstepPlan, plans: list[FootstepPlan],
               timeout_s: float = 5.0) -> GoalReply:
     """Send a hand-written plan straight to the gait (SPEC 6.2) and await its PlanAck."""
@@ -273,6 +307,7 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
                                "sim_time_s": 0.0, "wall_time_s": 0.0, "plan_status": "",
                                "reason": ""}
     plan_box: list[FootstepPlan] = []
+    progress: list[tuple[str, int]] = []  # the gait's (plan_id, step_index) as it changed
     final_state: ExecutionStatus | None = None
     try:
         stack.start()
@@ -283,6 +318,13 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
             gait = bus.latest(keys.gait_state, GaitState)
             statuses = bus.latest(keys.execution_status, ExecutionStatus)
             bus.subscribe(keys.plan, FootstepPlan, lambda _e, p: plan_box.append(p))
+
+            def on_gait(_envelope: Any, state: GaitState) -> None:
+                here = (state.plan_id, state.step_index)
+                if state.plan_id and (not progress or progress[-1] != here):
+                    progress.append(here)
+
+            bus.subscribe(keys.gait_state, GaitState, on_gait)
             deadline = wall0 + options.timeout_s
             while (gait.get() is None or gait.get().tick * 0.01 < options.settle_s):  # type: ignore[union-attr]
                 stack.check_alive()
@@ -311,10 +353,18 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
                 while time.monotonic() < deadline:
                     stack.check_alive()
                     status = statuses.get()
-                    if (status is not None and status.plan_id == reply.plan_id
+                    # a replanned walk ends under a later plan of the same goal
+                    ours = {p.plan_id for p in plan_box if p.goal_id == reply.goal_id
+                            and reply.goal_id} | {reply.plan_id}
+                    if (status is not None and status.plan_id in ours
                             and status.state in TERMINAL_STATES):
-                        final_state = status
-                        break
+                        # a walk done in stages stops where a stage ends when no replan
+                        # joined it in time: the planner's next stage follows soon
+                        if status.state != ExecutionState.DONE or _at_goal(
+                                gait.get(), scenario) or not _next_plan_comes(
+                                plan_box, ours, statuses, status, deadline):
+                            final_state = status
+                            break
                     time.sleep(0.05)
                 else:
                     summary["reason"] = "execution did not end in time"
@@ -325,10 +375,22 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
     finally:
         stack.stop()
     plan = plan_box[-1] if plan_box else None
-    if plan is not None:  # the executed plan, as `stairs plan --json` prints one
+    if plan is not None:  # the last plan, as `stairs plan --json` prints one
         (out / "plan.json").write_text(json.dumps(plan_to_document(plan)) + "\n")
+    # each landing is judged against the plan executing when the foot landed
+    walked, plans_walked = executed_plan({p.plan_id: p for p in plan_box}, progress)
+    if walked is not None and plans_walked > 1:
+        (out / "executed_plan.json").write_text(json.dumps(plan_to_document(walked)) + "\n")
     judge = _read_judge(out / "judge.json")
-    executed, error, yaw_error = footstep_errors(plan, judge.get("landings", []))
+    judged = walked if walked is not None else plan
+    executed, error, yaw_error = footstep_errors(judged, judge.get("landings", []))
+    planned = len(plan.footsteps) if plan is not None else 0
+    by_id = {p.plan_id: p for p in plan_box}
+    last = next((by_id[pid] for pid, i in reversed(progress) if pid in by_id and i >= 0), None)
+    if walked is not None and last is not None and plans_walked > 1:
+        # the steps walked under earlier plans, then the whole of the last plan walked
+        under_last = max((i + 1 for pid, i in progress if pid == last.plan_id), default=0)
+        planned = len(walked.footsteps) - under_last + len(last.footsteps)
     final = judge.get("final_midpoint")
     goal_distance = (math.dist(final[:2], scenario.goal_position) if final is not None
                      else math.inf)
@@ -337,7 +399,9 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
         "reached_goal": reached and not judge.get("fell", False),
         "fell": bool(judge.get("fell", False)),
         "fall_reason": judge.get("fall_reason", ""),
-        "steps_planned": len(plan.footsteps) if plan is not None else 0,
+        "steps_planned": planned,
+        "plans_walked": plans_walked,
+        "replans": max(0, plans_walked - 1),
         "steps_executed": executed,
         "max_torso_tilt_deg": round(float(judge.get("max_torso_tilt_deg", 0.0)), 3),
         "max_footstep_error_m": round(error, 5),
@@ -354,6 +418,32 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
     return summary
 
 
+STAGE_GRACE_S = 20.0  # [s] wall time a finished stage waits for the planner's next stage
+
+
+def _at_goal(state: GaitState | None, scenario: Scenario) -> bool:
+    """Whether the gait's feet stand in the goal circle (its own belief, no ground truth)."""
+    if state is None:
+        return False
+    mid = 0.5 * (np.asarray(state.left_foot[:2]) + np.asarray(state.right_foot[:2]))
+    return math.dist(mid.tolist(), scenario.goal_position) <= scenario.goal_radius
+
+
+def _next_plan_comes(plans: list[FootstepPlan], ours: set[str], statuses: Any,
+                     done: ExecutionStatus, deadline: float) -> bool:
+    """After a stage ended short of the goal: wait for the next plan of the goal to run."""
+    seen = len(plans)
+    until = min(deadline, time.monotonic() + STAGE_GRACE_S)
+    while time.monotonic() < until:
+        status = statuses.get()
+        if status is not None and status.plan_id != done.plan_id and \
+                status.plan_id in ({p.plan_id for p in plans[seen:]} | ours) and \
+                status.state == ExecutionState.EXECUTING:
+            return True
+        time.sleep(0.05)
+    return False
+
+
 def _read_judge(path: Path) -> dict[str, Any]:
     try:
         data = json.loads(path.read_text())
@@ -362,4 +452,5 @@ def _read_judge(path: Path) -> dict[str, Any]:
     return data if isinstance(data, dict) else {}
 
 
-__all__ = ["LandingMatch", "RunOptions", "footstep_errors", "match_landings", "run_scenario"]
+__all__ = ["LandingMatch", "RunOptions", "executed_plan", "footstep_errors", "match_landings",
+           "run_scenario"]

@@ -62,6 +62,8 @@ from runtime.gait.acceptance import PlanLimits, PlanRefused, validate_plan
 from runtime.gait.balance import HeadingDrift
 from runtime.gait.controller import ControllerParams, WalkingController
 from runtime.gait.plan import FootstepPlan as GaitPlan
+from runtime.gait.plan import align_heights
+from runtime.gait.schedule import GaitSchedule
 from runtime.kinematics.ik import WholeBodyIk, urdf_joint_order
 from runtime.kinematics.ik import preload as ik_preload
 from runtime.service import BusConfig
@@ -97,6 +99,68 @@ class GaitDaemonConfig:
 
 def _wrap(angle: float) -> float:
     return math.remainder(angle, 2.0 * math.pi)
+
+
+def plan_stances(plan: GaitPlan) -> tuple[np.ndarray, list[str]]:
+    """The stance (left, right soles: 8 values) after each count of steps, and each step's side.
+
+    ``stances[k]`` is where the feet stand once footsteps ``0 .. k-1`` are done.
+    """
+    feet = {"left": np.asarray(plan.start_left, float), "right": np.asarray(plan.start_right,
+                                                                            float)}
+    stances = [np.concatenate([feet["left"], feet["right"]])]
+    for step in plan.footsteps:
+        feet[step.side] = np.asarray(step.pose, dtype=np.float64)
+        stances.append(np.concatenate([feet["left"], feet["right"]]))
+    return np.asarray(stances), [step.side for step in plan.footsteps]
+
+
+def continuation_index(stances: np.ndarray, sides: list[str], start: np.ndarray,
+                       first_side: str | None, after: int, tolerance: float,
+                       yaw_tolerance: float) -> int:
+    """Where a new plan starting at stance ``start`` (8 values) joins the running one, or -1.
+
+    The smallest k > ``after`` (the step under way or last landed) whose stance is
+    within ``tolerance`` [m] and ``yaw_tolerance`` [rad] of ``start`` for both feet,
+    and whose next step (if the running plan has one there) moves the same foot as
+    the new plan's first step: the phases up to that step's lift-off are then the
+    same in both plans, so switching changes nothing already under way. A plan that
+    only extends the running one (k = its last stance) must come before its last
+    step lifts off: after that the final double support, which brings the CoM to
+    rest, is under way.
+    """
+    for k in range(max(after + 1, 0), len(stances)):
+        if k == len(stances) - 1 and after > k - 2:
+            break
+        here = stances[k]
+        close = all(float(np.linalg.norm(here[i:i + 3] - start[i:i + 3])) <= tolerance
+                    and abs(_wrap(float(here[i + 3] - start[i + 3]))) <= yaw_tolerance
+                    for i in (0, 4))
+        if not close:
+            continue
+        if first_side is not None and k < len(sides) and sides[k] != first_side:
+            continue
+        return k
+    return -1
+
+
+def splice_plan(controller: WalkingController, keep: int, steps: GaitPlan) -> None:
+    """Replace the running plan's footsteps from index ``keep`` on by ``steps.footsteps``.
+
+    As ``WalkingController.stop_after`` cuts a plan, this continues it: the phases up
+    to footstep ``keep``'s lift-off are unchanged (``continuation_index`` sees to it),
+    the ZMP preview and the schedule run on into the new footsteps without stopping.
+    """
+    old = controller.plan
+    joined = GaitPlan(start_left=old.start_left, start_right=old.start_right,
+                      footsteps=old.footsteps[:keep] + steps.footsteps)
+    aligned = align_heights(joined, controller.params.level_tolerance)
+    plan = GaitPlan(start_left=old.start_left, start_right=old.start_right,
+                    footsteps=old.footsteps[:keep] + aligned.footsteps[keep:])
+    params = controller.params
+    controller.plan = plan
+    controller.generator.schedule = GaitSchedule(plan, params.gait.timing, params.gait.reach)
+    controller._done_after = controller.generator.schedule.duration + params.settle_time
 
 
 def plan_id_of(payload: bytes) -> str:
@@ -142,12 +206,20 @@ class GaitDaemon(BusDaemon):
         self.controller: WalkingController | None = None
         ik_preload(config.controller.kinematics.urdf)  # no URDF parse inside the loop
         self.heading_drift = HeadingDrift()
-        self.plan: FootstepPlan | None = None
+        self.plan: FootstepPlan | None = None  # the plan whose step is under way (reported)
+        # the plans joined into the one executing: (plan, index of its first step there)
+        self._segments: list[tuple[FootstepPlan, int]] = []
+        # for the validation thread: the executing plan's stances, sides, goal, progress
+        self._running: tuple[int, str, np.ndarray, list[str]] | None = None
+        self._progress = -1
+        self._splices = 0
         self.exec_state = ExecutionState.IDLE
         self.detail = ""
         # received plans wait for the validation thread; validated ones for the loop
         self.plans: DropOldestQueue[FootstepPlan] = DropOldestQueue(4)
-        self.validated: DropOldestQueue[tuple[FootstepPlan, GaitPlan, np.ndarray]] = (
+        # (plan, its gait plan, the feet it was checked against, the step it continues
+        # the executing plan from or -1, the executing plan's version then)
+        self.validated: DropOldestQueue[tuple[FootstepPlan, GaitPlan, np.ndarray, int, int]] = (
             DropOldestQueue(1))
         self.cancels: DropOldestQueue[Cancel] = DropOldestQueue(4)
         self._feet_lock = threading.Lock()  # the loop's feet and state, read by validation
@@ -155,7 +227,8 @@ class GaitDaemon(BusDaemon):
         self.stats = SharedCounters(("ticks", "overruns", "skipped_states", "plans_accepted",
                                      "plans_refused", "plans_superseded", "tick_us_max",
                                      "state_timeouts", "states_refused", "cancels_dropped",
-                                     "planner_lost_stops", "estimates_refused"))
+                                     "planner_lost_stops", "estimates_refused",
+                                     "plan_switches"))
         self.estimator: BaseEstimator | None = None  # from the first robot state on
         self._estimated_tick = -1
         self._validation_thread: threading.Thread | None = None
@@ -255,9 +328,20 @@ class GaitDaemon(BusDaemon):
                 continue
             with self._feet_lock:
                 left, right, state = self.left, self.right, self.exec_state
+                running, progress = self._running, self._progress
+            keep, version = -1, -1
             try:
                 if state == ExecutionState.EXECUTING:
-                    raise PlanRefused("busy: executing another plan")
+                    # a plan for the goal being walked, from a stance still ahead: a replan
+                    keep = self._joins(plan, running, progress)
+                    if keep < 0:
+                        raise PlanRefused("busy: executing another plan" if plan.goal_id !=
+                                          (running[1] if running else "") else
+                                          "busy: too late, or from no stance still ahead")
+                    assert running is not None
+                    version = running[0]
+                    stance = running[2][keep]
+                    left, right = stance[:4], stance[4:]
                 if state == ExecutionState.FALLEN:
                     raise PlanRefused("the robot has fallen")
                 if left is None or right is None:
@@ -274,10 +358,32 @@ class GaitDaemon(BusDaemon):
                 self._refuse(plan.plan_id, f"invalid plan: {exc}"[:300], "infeasible")
                 continue
             feet = np.concatenate([left, right])
-            evicted = self.validated.put((plan, gait_plan, feet))
+            evicted = self.validated.put((plan, gait_plan, feet, keep, version))
             if evicted is not None:
                 self.stats.add("plans_superseded")
                 self._refuse(evicted[0].plan_id, "superseded: newer plans queued", "busy")
+
+    def _joins(self, plan: FootstepPlan, running: tuple[int, str, np.ndarray, list[str]] | None,
+               progress: int) -> int:
+        """The step from which ``plan`` continues the executing plan, or -1 (it does not)."""
+        if running is None or not plan.goal_id or plan.goal_id != running[1]:
+            return -1
+        start = np.array([plan.start.left.x, plan.start.left.y, plan.start.left.z,
+                          plan.start.left.yaw, plan.start.right.x, plan.start.right.y,
+                          plan.start.right.z, plan.start.right.yaw])
+        first = str(plan.footsteps[0].side) if plan.footsteps else None
+        limits = self.config.limits
+        return continuation_index(running[2], running[3], start, first, progress,
+                                  limits.start_tolerance, limits.start_yaw_tolerance)
+
+    def _publish_running(self) -> None:
+        """Hand the executing plan's stances to the validation thread (control loop)."""
+        assert self.controller is not None and self.plan is not None
+        stances, sides = plan_stances(self.controller.plan)
+        goal_id = self._segments[0][0].goal_id if self._segments else ""
+        with self._feet_lock:
+            version = self._running[0] + 1 if self._running is not None else 0
+            self._running = (version, goal_id, stances, sides)
 
     def counters(self) -> dict[str, int]:
         """Bus counters plus the control loop's."""
@@ -351,6 +457,7 @@ class GaitDaemon(BusDaemon):
         else:
             self.heading_drift.clear()  # the feet move: only a standing robot tells the drift
         if self.controller is not None and self.exec_state == ExecutionState.EXECUTING:
+            self._follow_segments()
             out = self.controller.tick(state.joint_positions, state.imu_orientation,
                                        state.left_fsr, state.right_fsr,
                                        state.imu_angular_velocity)
@@ -365,6 +472,8 @@ class GaitDaemon(BusDaemon):
                     self._finish(ExecutionState.STOPPED, self.detail)
                 else:
                     self._finish(ExecutionState.DONE, "")
+        if self.controller is not None and self._segments:
+            self._follow_segments()  # the step under way after this tick: the plan reported
         if self.exec_state != ExecutionState.FALLEN:
             self.command_pub.put(JointCommand(tick=self.stats["ticks"],
                                               joint_names=self.joint_names, positions=targets))
@@ -374,8 +483,8 @@ class GaitDaemon(BusDaemon):
 
     def _handle_requests(self, state: RobotState) -> None:
         for cancel in self.cancels.drain():
-            running = self.plan.plan_id if self.plan is not None else ""
-            if cancel.plan_id and cancel.plan_id != running:
+            running = {plan.plan_id for plan, _ in self._segments}
+            if cancel.plan_id and cancel.plan_id not in running:
                 continue  # a cancel for another plan (SPEC 6.2.5)
             if self.exec_state == ExecutionState.EXECUTING and self.controller is not None:
                 kept = self.controller.stop_after(self.controller.current_step())
@@ -384,8 +493,51 @@ class GaitDaemon(BusDaemon):
                 self._cancelled = True
                 if cancel.reason == "planner lost":
                     self.stats.add("planner_lost_stops")
-        for plan, gait_plan, feet in self.validated.drain():
-            self._consider(plan, gait_plan, feet, state)
+        for plan, gait_plan, feet, keep, version in self.validated.drain():
+            if keep >= 0:
+                self._switch(plan, gait_plan, keep, version)
+            else:
+                self._consider(plan, gait_plan, feet, state)
+
+    def _switch(self, plan: FootstepPlan, gait_plan: GaitPlan, keep: int, version: int) -> None:
+        """Continue the executing plan with ``plan`` from its step ``keep``, without stopping.
+
+        Refused (busy) when the plan it was checked against has changed since, when
+        step ``keep`` is already under way, or when a cancel is pending.
+        """
+        running = self._running
+        if (self.exec_state != ExecutionState.EXECUTING or self.controller is None
+                or running is None or running[0] != version or self._cancelled):
+            self._refuse(plan.plan_id, "busy: the executing plan changed while the plan "
+                         "was validated", "busy")
+            return
+        current = self.controller.current_step()
+        extends = keep == len(self.controller.plan.footsteps)
+        if current >= keep or (extends and current >= keep - 1):
+            self._refuse(plan.plan_id, f"busy: too late, step {min(keep, current)} is "
+                         "already under way", "busy")
+            return
+        splice_plan(self.controller, keep, gait_plan)
+        self._segments.append((plan, keep))
+        self._publish_running()
+        self._splices += 1
+        self.stats.add("plan_switches")
+        self.stats.add("plans_accepted")
+        self.ack_pub.put(PlanAck(plan_id=plan.plan_id, accepted=True))
+        self.log.info("plan %s accepted: continues from step %d with %d steps", plan.plan_id,
+                      keep, len(plan.footsteps))
+
+    def _follow_segments(self) -> None:
+        """Report the plan whose step is under way (a switch shows once its first step lifts)."""
+        assert self.controller is not None
+        current = self.controller.current_step()
+        self._progress = current
+        for plan, offset in reversed(self._segments):
+            if offset <= max(current, 0):
+                if plan is not self.plan:
+                    self.plan = plan
+                    self._last_status = 0.0
+                return
 
     def _consider(self, plan: FootstepPlan, gait_plan: GaitPlan, feet: np.ndarray,
                   state: RobotState) -> None:
@@ -407,6 +559,9 @@ class GaitDaemon(BusDaemon):
                                             state.joint_positions, mid,
                                             heading_rate=self.heading_drift.rate())
         self.plan = plan
+        self._segments = [(plan, 0)]
+        self._progress = -1
+        self._publish_running()
         self._cancelled = False
         with self._feet_lock:
             self.exec_state = ExecutionState.EXECUTING
@@ -419,6 +574,7 @@ class GaitDaemon(BusDaemon):
     def _finish(self, new_state: ExecutionState, detail: str) -> None:
         with self._feet_lock:
             self.exec_state = new_state
+            self._running = None
         self.detail = detail
         if new_state != ExecutionState.DONE:
             if self.controller is not None and self.controller.last is not None:
@@ -430,8 +586,12 @@ class GaitDaemon(BusDaemon):
         self._last_status = 0.0
 
     def step_index(self) -> int:
-        """Index of the footstep being executed (-1 before the first lift-off)."""
-        return -1 if self.controller is None else self.controller.current_step()
+        """Index in the reported plan of the footstep being executed (-1 before a lift-off)."""
+        if self.controller is None:
+            return -1
+        current = self.controller.current_step()
+        offset = next((o for p, o in self._segments if p is self.plan), 0)
+        return current - offset if current >= 0 else -1
 
     def _publish_status(self) -> None:
         plan = self.plan

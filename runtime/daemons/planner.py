@@ -24,6 +24,8 @@ counted); every refused message is counted in ``rejected_messages``.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import threading
 import time
 import uuid
@@ -64,8 +66,10 @@ from runtime.mapping.mapper import ElevationMapper, grid_map_of
 from runtime.mapping.motion import MotionUncertainty
 from runtime.mapping.projection import CameraIntrinsics, CameraPose
 from runtime.mapping.safe_zone import apply_safe_zone
+from runtime.mapping.self_filter import FootBox
 from runtime.mapping.visibility import visibility_cleanup
 from runtime.planning.config import PlannerConfig
+from runtime.planning.exploration import distance_to_goal, staging_point
 from runtime.planning.model import FootPose, PlanResult, Stance
 from runtime.planning.model import Goal as PlanGoal
 from runtime.planning.plan_message import plan_message
@@ -79,6 +83,37 @@ CLEANUP_STALL_S = 5.0  # [s] one visibility clean-up (tens of ms on a 4 m map) p
 
 
 @dataclass
+class ReplanConfig:
+    """Mapping and replanning while the robot walks (``[replan]``)."""
+
+    enabled: bool = param(True, doc="follow each walk: replan from a stance ahead when the "
+                                    "map, the landings or the staging call for it")
+    lead_steps: int = param(3, ge=1, le=10,
+                            doc="a new plan starts this many steps after the one under way "
+                                "(the robot walks on while it is planned and checked)")
+    landing_tolerance: float = param(0.01, unit="m", gt=0.0,
+                                     doc="a foot landed this far from its planned pose "
+                                         "(estimated: BasePose and the leg's kinematics): "
+                                         "replan from where the feet are")
+    explore: bool = param(True, doc="a goal not on the known map is walked to in stages: "
+                                    "each plans to the known place nearest to it "
+                                    "(runtime.planning.exploration) and is replanned as "
+                                    "cells come in")
+    staging_reach: float = param(1.5, unit="m", gt=0.0,
+                                 doc="a staging point lies at most this far from the robot")
+    staging_progress: float = param(0.05, unit="m", ge=0.0,
+                                    doc="a new staging plan replaces the one walked only "
+                                        "when its end is this much nearer to the goal")
+    max_replans: int = param(200, ge=0, doc="replans per goal at most")
+    staging_budget: int = param(4000, ge=100,
+                                doc="rrt.i_max and anytime.expansions of a plan to a staging "
+                                    "point (a stage is short; a failed one must fail fast: "
+                                    "the robot walks on meanwhile)")
+    staging_candidates: int = param(3, ge=1, le=10,
+                                    doc="staging points tried, nearest to the goal first")
+
+
+@dataclass
 class PlannerDaemonConfig:
     """Configuration of the planning daemon (``config/planner.toml``)."""
 
@@ -89,6 +124,7 @@ class PlannerDaemonConfig:
     map_file: str = param("", doc="DESIGN 4.1 .npz used when map_source = 'file'")
     mapping: MappingConfig = param(default_factory=MappingConfig)
     planner: PlannerConfig = param(default_factory=PlannerConfig)
+    replan: ReplanConfig = param(default_factory=ReplanConfig)
     min_frames: int = param(10, ge=0, doc="depth frames fused before a goal is planned")
     frames_timeout_s: float = param(20.0, unit="s", gt=0.0,
                                     doc="give up waiting for min_frames after this long")
@@ -125,6 +161,25 @@ class PlannerDaemonConfig:
             raise ConfigError("map_source = 'file' needs map_file", field="map_file")
 
 
+@dataclass
+class Walk:
+    """A goal being walked: the plan the robot executes now and whether it is a stage.
+
+    Attributes:
+        goal_id: The goal's id (every plan of the walk carries it).
+        goal: The goal region.
+        result: The plan executed now (its steps and tree, for replanning).
+        plan_id: That plan's id.
+        staged: The plan ends at a staging point, not in the goal region.
+    """
+
+    goal_id: str
+    goal: PlanGoal
+    result: PlanResult
+    plan_id: str
+    staged: bool
+
+
 class PlannerDaemon(BusDaemon):
     """Depth frames and goals in; maps, plans and trees out."""
 
@@ -154,7 +209,9 @@ class PlannerDaemon(BusDaemon):
         self.stats = SharedCounters(("frames_fused", "frames_dropped", "frames_skipped",
                                      "cells_cleared", "plans", "plans_failed", "goals_refused",
                                      "goals_superseded", "plans_capped", "jit_after_ready",
-                                     "acks_unexpected", "frames_unposed", "poses_refused"))
+                                     "acks_unexpected", "frames_unposed", "poses_refused",
+                                     "replans", "replans_failed", "replans_refused",
+                                     "replan_latency_ms_max", "stages"))
         self._threads: list[threading.Thread] = []
         self._frames_seen = 0
         self.jit_watch: JitWatch | None = None  # set by warm_up
@@ -163,6 +220,11 @@ class PlannerDaemon(BusDaemon):
         self.pose_lock = threading.Condition()
         self.body = BodyFrames()
         self.motion = MotionUncertainty()
+        self._walk: Walk | None = None  # the walk the planning thread follows after a goal
+        # plans to staging points: short, with a small budget (they must fail fast)
+        self._staging_config = copy.deepcopy(config.planner)
+        self._staging_config.rrt.i_max = config.replan.staging_budget
+        self._staging_config.anytime.expansions = config.replan.staging_budget
 
     # --- bus -------------------------------------------------------------
     def warm_up(self) -> None:
@@ -213,7 +275,8 @@ class PlannerDaemon(BusDaemon):
         for k in range(2):
             mapper.add_depth_message(wire_frame)
             mapper.add_motion_uncertainty(1e-9, 1e-9, 1e-9, 0.0)
-            mapper.add_depth_message(wire_frame, estimated, rotation_cov)
+            mapper.add_depth_message(wire_frame, estimated, rotation_cov,
+                                     [FootBox(0.3, 0.05, 0.0, 0.0), FootBox(0.3, -0.05, 0.0, 0.0)])
             if config.enable_visibility_cleanup:
                 snapshot = mapper.visibility_snapshot(1.0 + 0.1 * k)
                 mapper.apply_visibility_cleanup(visibility_cleanup(snapshot))
@@ -339,11 +402,20 @@ class PlannerDaemon(BusDaemon):
                         raise
                     self.pose_lock.wait(min(remaining, 0.02))
 
-    def camera_pose_of(self, pose: StampedPose) -> CameraPose:
-        """The depth camera's pose in the world at ``pose``: world -> torso -> head -> optical."""
+    def camera_pose_of(self, pose: StampedPose) -> tuple[CameraPose, list[FootBox]]:
+        """The camera's pose in the world at ``pose``, and where the feet were then.
+
+        The camera: world -> torso -> head -> optical frame; the feet: the
+        self-filter's boxes (the robot's own legs are not terrain).
+        """
         torso = Placement(pose.position, quaternion_matrix(pose.quaternion))
-        camera = in_world(torso, self.body.torso_frames(pose.joints)["camera"])
-        return CameraPose(camera.rotation, camera.position)
+        frames = self.body.torso_frames(pose.joints)
+        camera = in_world(torso, frames["camera"])
+        feet = []
+        for side in ("left", "right"):
+            x, y, z, yaw = in_world(torso, frames[side]).xyz_yaw()
+            feet.append(FootBox(float(x), float(y), float(z), float(yaw)))
+        return CameraPose(camera.rotation, camera.position), feet
 
     def _on_goal_query(self, query: Any) -> None:
         try:
@@ -407,11 +479,12 @@ class PlannerDaemon(BusDaemon):
         camera: CameraPose | None = None
         rotation_cov = None
         estimate: StampedPose | None = None
+        feet: list[FootBox] | None = None
         if self.config.camera_pose == "base_pose":
             stamp_s = int(frame.capture_stamp_ns) * 1e-9
             try:
                 estimate = self.pose_at(stamp_s, self.config.pose_wait_s)
-                camera = self.camera_pose_of(estimate)
+                camera, feet = self.camera_pose_of(estimate)
             except (ExtrapolationError, InputError) as exc:
                 count = self.stats.add("frames_unposed")
                 if count == 1 or count % 100 == 0:
@@ -435,7 +508,7 @@ class PlannerDaemon(BusDaemon):
                         self.mapper.add_motion_uncertainty(
                             grown.height, grown.horizontal_x, grown.horizontal_y,
                             grown.horizontal_xy)
-                report = self.mapper.add_depth_message(frame, camera, rotation_cov)
+                report = self.mapper.add_depth_message(frame, camera, rotation_cov, feet)
             except InputError as exc:
                 self.stats.add("frames_dropped")
                 self.reject("depth_frame")
@@ -493,6 +566,7 @@ class PlannerDaemon(BusDaemon):
             if item is None:
                 continue
             query, goal = item
+            self._walk = None
             try:
                 reply = self.handle_goal(goal)
             except Exception as exc:
@@ -500,6 +574,12 @@ class PlannerDaemon(BusDaemon):
                 reply = GoalReply(goal_id=goal.goal_id, accepted=False,
                                   reason=f"planner error: {exc}")
             self._reply(query, reply)
+            walk, self._walk = self._walk, None
+            if reply.accepted and walk is not None and self.config.replan.enabled:
+                try:
+                    self.follow(walk)
+                except Exception:
+                    self.log.exception("goal %s: following the walk failed", walk.goal_id)
 
     def _wait_for_gait_state(self) -> GaitState | None:
         """The robot's GaitState if one is recent, waiting ``gait_state_wait_s`` for it.
@@ -554,15 +634,16 @@ class PlannerDaemon(BusDaemon):
         if self.file_map is None:  # a map file is complete; a camera never sees under the feet
             grid = apply_safe_zone(grid, left.tolist(), right.tolist(),
                                    self.config.mapping.safe_zone)
-        if not grid.contains(goal.x, goal.y):
+        exploring = self.exploring
+        if not grid.contains(goal.x, goal.y) and not exploring:
             return GoalReply(goal_id=goal_id, accepted=False,
                              reason=f"goal ({goal.x:.2f}, {goal.y:.2f}) is off the map")
         planner = Planner(grid, self.config.planner, self.capability)
         start = Stance(left=FootPose(*map(float, left)), right=FootPose(*map(float, right)),
                        support=self.config.planner.rrt.first_support)
+        target = PlanGoal(goal.x, goal.y, goal.radius)
         with self.busy("planning", self.config.plan_stall_s):
-            result = planner.plan(start, PlanGoal(goal.x, goal.y, goal.radius),
-                                  seed=self.config.seed)
+            result, staged = self._plan_towards(planner, grid, start, target, None)
         self.check_jit(f"goal {goal_id}")
         if result.stats.capped:
             self.stats.add("plans_capped")
@@ -582,17 +663,248 @@ class PlannerDaemon(BusDaemon):
                             goal_id=goal_id, timing=self.timing)
         self.log.info("plan %s: %d steps, tree %d, %.0f ms", plan_id, len(plan.footsteps),
                       result.stats.tree_size, result.stats.time_ms)
-        with self.ack_event:  # armed before the plan goes out: its ack may come at once
-            self._awaited_plan, self._ack = plan_id, None
-        self.plan_pub.put(plan)
-        ack = self._await_ack(plan_id)
+        ack = self._send(plan)
         accepted = ack is not None and ack.accepted
         reason = "" if accepted else (ack.reason if ack is not None
                                       else "the robot did not acknowledge the plan")
+        if accepted:
+            self._walk = Walk(goal_id=goal_id, goal=target, result=result, plan_id=plan_id,
+                              staged=staged)
         return GoalReply(goal_id=goal_id, accepted=accepted, reason=reason, plan_id=plan_id,
                          steps=len(plan.footsteps), tree_size=result.stats.tree_size,
                          iterations=result.stats.iterations,
                          planning_time_ms=result.stats.time_ms)
+
+    def _send(self, plan: FootstepPlan) -> PlanAck | None:
+        """Publish ``plan`` and wait for the robot's PlanAck (None: none came)."""
+        with self.ack_event:  # armed before the plan goes out: its ack may come at once
+            self._awaited_plan, self._ack = plan.plan_id, None
+        self.plan_pub.put(plan)
+        return self._await_ack(plan.plan_id)
+
+    def _message(self, result: PlanResult, goal_id: str) -> FootstepPlan:
+        """A plan result as the FootstepPlan message the gait executes."""
+        return plan_message(result, self.config.planner.foot, plan_id=uuid.uuid4().hex[:12],
+                            goal_id=goal_id, timing=self.timing)
+
+    # --- walking: staging, replanning ----------------------------------------------------
+    def _plan_towards(self, planner: Planner, grid: GridMap, start: Stance, goal: PlanGoal,
+                      previous: tuple[PlanResult, int] | None) -> tuple[PlanResult, bool]:
+        """A plan to ``goal``, or (exploring) to the staging point nearest to it; staged?
+
+        ``previous`` (plan, steps done) replans from that plan's stance, keeping the
+        part of its tree that still holds (``Planner.replan``).
+        """
+        seed = self.config.seed
+        if np.isfinite(grid.height_at(goal.x, goal.y)):
+            if previous is not None:
+                result = planner.replan(previous[0], previous[1], goal, seed=seed)
+            else:
+                result = planner.plan(start, goal, seed=seed)
+            if result.ok or not self.exploring:
+                return result, False
+        elif not self.exploring:
+            return planner.plan(start, goal, seed=seed), False
+        mx, my = start.midpoint
+        field = distance_to_goal(grid, goal.x, goal.y, self.config.planner.feasibility.dz_max)
+        stager = Planner(grid, self._staging_config, self.capability)
+        tried: PlanResult | None = None
+        excluded: list[tuple[float, float]] = []
+        for _ in range(self.config.replan.staging_candidates):
+            point = staging_point(field, mx, my, self.config.replan.staging_reach,
+                                  excluded=excluded)
+            if point is None:
+                break
+            tried = stager.plan(start, PlanGoal(point[0], point[1], 0.10), seed=seed)
+            self.log.info("goal (%.2f, %.2f) not reachable on the known map: staging at "
+                          "(%.2f, %.2f), %.2f m left from there: %s", goal.x, goal.y,
+                          point[0], point[1], field.at(*point),
+                          "planned" if tried.ok else "no plan")
+            if tried.ok:
+                self.stats.add("stages")
+                return tried, True
+            excluded.append(point)
+        if tried is None:
+            tried = planner.plan(start, goal, seed=seed)  # fails: the reason says why
+        return tried, False
+
+    @property
+    def exploring(self) -> bool:
+        """Goals beyond the known map are walked to in stages.
+
+        Only on a map from depth: a map file is the whole world.
+        """
+        return (self.config.replan.enabled and self.config.replan.explore
+                and self.file_map is None)
+
+    def estimated_feet(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Where the robot's soles are now by its own estimate, (x, y, z, yaw) each."""
+        with self.pose_lock:
+            newest = self.poses.newest_pose_s
+            try:
+                pose = self.poses.lookup(newest)
+            except ExtrapolationError:
+                return None
+        torso = Placement(pose.position, quaternion_matrix(pose.quaternion))
+        frames = self.body.torso_frames(pose.joints)
+        return (in_world(torso, frames["left"]).xyz_yaw(),
+                in_world(torso, frames["right"]).xyz_yaw())
+
+    def follow(self, walk: Walk) -> None:
+        """Follow the walk to its end, replanning from a stance ahead when it is called for.
+
+        At each landing (the gait's first double support after a step): when the
+        landed foot is more than ``replan.landing_tolerance`` from its plan (by the
+        robot's estimate), when the remaining steps break R1-R3 or the capability on
+        the map as it is now, or when the plan walked is a staging plan, a plan from
+        the stance ``replan.lead_steps`` steps ahead is made, sent and (if the gait
+        switches to it) followed instead. A new goal ends the following.
+        """
+        config = self.config.replan
+        seen = -1
+        replans = 0
+        while not self.stop_event.is_set() and len(self.goals) == 0:
+            self.alive("planning")
+            self.stop_event.wait(0.02)
+            status, gait = self.status.get(), self.gait_state.get()
+            if status is None or gait is None:
+                continue
+            if status.plan_id == walk.plan_id and str(status.state) != "executing":
+                if str(status.state) == "done" and walk.staged and replans < config.max_replans:
+                    replans += 1
+                    if not self._next_stage(walk):
+                        return
+                    seen = -1
+                    continue
+                return
+            if gait.plan_id != walk.plan_id or gait.step_index < 0:
+                continue  # the switch shows once the new plan's first step lifts
+            if str(gait.support) != "double" or gait.step_index <= seen:
+                continue
+            seen = gait.step_index
+            if replans >= config.max_replans:
+                continue
+            reason, shift = self._replan_reason(walk, gait.step_index)
+            if reason:
+                replans += 1
+                if self._replan(walk, gait.step_index, reason, shift):
+                    seen = -1
+
+    def _replan_reason(self, walk: Walk, landed: int) -> tuple[str, np.ndarray | None]:
+        """Why the walk needs a new plan after step ``landed`` ('' when it does not)."""
+        steps = walk.result.footsteps
+        step = steps[landed]
+        feet = self.estimated_feet()
+        if feet is not None:
+            got = feet[0] if step.side == "left" else feet[1]
+            offset = got[:2] - np.array([step.x, step.y])
+            if float(np.linalg.norm(offset)) > self.config.replan.landing_tolerance:
+                return (f"step {landed} landed {1e3 * float(np.linalg.norm(offset)):.0f} mm "
+                        "from its plan"), offset
+        if walk.staged:
+            return "staging plan: the map has grown", None
+        keep = min(landed + self.config.replan.lead_steps, len(steps))
+        grid = self.current_map()
+        if grid is None or keep >= len(steps):
+            return "", None
+        planner = Planner(grid, self.config.planner, self.capability)
+        broken = planner.check_footsteps(walk.result.stance_after(keep), steps[keep:])
+        if broken >= 0:
+            return f"step {keep + broken} breaks R1-R3 on the new map", None
+        return "", None
+
+    def _replan(self, walk: Walk, landed: int, reason: str, shift: np.ndarray | None) -> bool:
+        """Plan from the stance ``lead_steps`` after ``landed``, send it; True if switched."""
+        started = time.monotonic()
+        keep = min(landed + self.config.replan.lead_steps, len(walk.result.footsteps))
+        grid = self.current_map()
+        gait = self.gait_state.get()
+        if grid is None or gait is None:
+            return False
+        grid = apply_safe_zone(grid, list(map(float, gait.left_foot)),
+                               list(map(float, gait.right_foot)), self.config.mapping.safe_zone)
+        start = walk.result.stance_after(keep)
+        # the feet will stand there: whatever the map shows within a sole (and 2 cm
+        # around it: the edges of the robot's own feet, seen as it walked) is the foot
+        zone = self.config.mapping.safe_zone
+        soles = dataclasses.replace(zone, sole_length=zone.sole_length + 0.04,
+                                    sole_width=zone.sole_width + 0.04, behind=0.0,
+                                    ahead=0.0, side=0.0)
+        grid = apply_safe_zone(grid, start.left.as_array().tolist(),
+                               start.right.as_array().tolist(), soles)
+        planner = Planner(grid, self.config.planner, self.capability)
+        previous: tuple[PlanResult, int] | None = (walk.result, keep)
+        if shift is not None:  # where the feet will be by the estimate, not by the plan
+            dx, dy = float(shift[0]), float(shift[1])
+            start = Stance(left=FootPose(start.left.x + dx, start.left.y + dy, start.left.z,
+                                         start.left.yaw),
+                           right=FootPose(start.right.x + dx, start.right.y + dy,
+                                          start.right.z, start.right.yaw),
+                           support=start.support)
+            previous = None
+        with self.busy("planning", self.config.plan_stall_s):
+            result, staged = self._plan_towards(planner, grid, start, walk.goal, previous)
+        if not result.ok or not result.footsteps:
+            self.stats.add("replans_failed")
+            self.log.info("goal %s: replan after step %d (%s) found no plan: %s", walk.goal_id,
+                          landed, reason, result.reason)
+            return False
+        if walk.staged and staged and not self._progresses(walk, result, grid):
+            return False
+        plan = self._message(result, walk.goal_id)
+        self.tree_pub.put(self.tree_message(result, plan.plan_id, walk.goal_id))
+        ack = self._send(plan)
+        latency_ms = 1e3 * (time.monotonic() - started)
+        if ack is None or not ack.accepted:
+            self.stats.add("replans_refused")
+            self.log.info("goal %s: replan after step %d (%s) refused: %s", walk.goal_id,
+                          landed, reason, ack.reason if ack is not None else "no answer")
+            return False
+        self.stats.add("replans")
+        self.stats.raise_to("replan_latency_ms_max", round(latency_ms))
+        self.log.info("goal %s: replan %s after step %d (%s): %d steps from step %d, "
+                      "latency %.0f ms%s", walk.goal_id, plan.plan_id, landed, reason,
+                      len(plan.footsteps), keep, latency_ms, " (staged)" if staged else "")
+        walk.result, walk.plan_id, walk.staged = result, plan.plan_id, staged
+        return True
+
+    def _progresses(self, walk: Walk, result: PlanResult, grid: GridMap) -> bool:
+        """Whether a new staging plan ends nearer to the goal than the one walked."""
+        field = distance_to_goal(grid, walk.goal.x, walk.goal.y,
+                                 self.config.planner.feasibility.dz_max)
+        old = field.at(*walk.result.stance_after(len(walk.result.footsteps)).midpoint)
+        new = field.at(*result.stance_after(len(result.footsteps)).midpoint)
+        return new < old - self.config.replan.staging_progress
+
+    def _next_stage(self, walk: Walk) -> bool:
+        """The staging plan is walked: plan again from where the robot stands; False: stop."""
+        gait = self._wait_for_gait_state()
+        grid = self.current_map()
+        if gait is None or grid is None:
+            return False
+        left, right = np.asarray(gait.left_foot), np.asarray(gait.right_foot)
+        grid = apply_safe_zone(grid, left.tolist(), right.tolist(),
+                               self.config.mapping.safe_zone)
+        planner = Planner(grid, self.config.planner, self.capability)
+        start = Stance(left=FootPose(*map(float, left)), right=FootPose(*map(float, right)),
+                       support=self.config.planner.rrt.first_support)
+        with self.busy("planning", self.config.plan_stall_s):
+            result, staged = self._plan_towards(planner, grid, start, walk.goal, None)
+        if not result.ok or not result.footsteps:
+            self.log.info("goal %s: no plan on from the staging point: %s", walk.goal_id,
+                          result.reason)
+            return False
+        plan = self._message(result, walk.goal_id)
+        self.tree_pub.put(self.tree_message(result, plan.plan_id, walk.goal_id))
+        ack = self._send(plan)
+        if ack is None or not ack.accepted:
+            self.log.info("goal %s: next stage refused: %s", walk.goal_id,
+                          ack.reason if ack is not None else "no answer")
+            return False
+        self.log.info("goal %s: next stage %s: %d steps%s", walk.goal_id, plan.plan_id,
+                      len(plan.footsteps), " (staged)" if staged else "")
+        walk.result, walk.plan_id, walk.staged = result, plan.plan_id, staged
+        return True
 
     def _await_ack(self, plan_id: str) -> PlanAck | None:
         """The robot's PlanAck for ``plan_id``; None after ``ack_timeout_s`` or on stop."""

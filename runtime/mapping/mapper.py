@@ -42,6 +42,7 @@ from runtime.mapping.projection import (
     depth_to_points,
     depth_to_points_numpy,
 )
+from runtime.mapping.self_filter import FootBox, without_robot
 from runtime.mapping.visibility import (
     SNAPSHOT_LAYERS,
     CleanupResult,
@@ -76,6 +77,7 @@ class MapperCounters:
     frames_dropped_stale: int = 0
     points_fused: int = 0
     cells_cleared_by_visibility: int = 0
+    points_on_robot: int = 0
 
 
 class ElevationMapper:
@@ -168,14 +170,21 @@ class ElevationMapper:
 
     def add_depth_frame(self, depth: np.ndarray, intrinsics: CameraIntrinsics,
                         pose: CameraPose, stamp: float,
-                        orientation_covariance: npt.ArrayLike | None = None) -> FrameReport:
-        """Fuse one depth frame (uint16 mm) seen from ``pose`` at time ``stamp`` [s]."""
+                        orientation_covariance: npt.ArrayLike | None = None,
+                        robot_feet: list[FootBox] | None = None) -> FrameReport:
+        """Fuse one depth frame (uint16 mm) seen from ``pose`` at time ``stamp`` [s].
+
+        Points on ``robot_feet`` (the robot's own feet and legs) are left out.
+        """
         stamp = self._check_stamp(stamp)
         if stamp < self._last_stamp - self.config.time_tolerance:
             self.counters.frames_dropped_stale += 1
             return FrameReport(False, f"stale: {stamp:.6f} s is older than the newest frame "
                                       f"{self._last_stamp:.6f} s")
         points = self._project(depth, intrinsics, pose, orientation_covariance)
+        if robot_feet:
+            points, dropped = without_robot(points, robot_feet)
+            self.counters.points_on_robot += dropped
         return self._fuse(points, pose.translation, stamp)
 
     def add_points(self, points: MeasuredPoints, sensor_position: npt.ArrayLike,
@@ -207,7 +216,8 @@ class ElevationMapper:
         return FrameReport(True, "", len(points), hits)
 
     def add_depth_message(self, frame: DepthFrame, pose: CameraPose | None = None,
-                          orientation_covariance: npt.ArrayLike | None = None) -> FrameReport:
+                          orientation_covariance: npt.ArrayLike | None = None,
+                          robot_feet: list[FootBox] | None = None) -> FrameReport:
         """Fuse a ``protocol.messages.DepthFrame``.
 
         ``pose`` is where the camera was at the frame's capture stamp (a daemon looks
@@ -215,6 +225,7 @@ class ElevationMapper:
         without it, the pose the frame carries. ``orientation_covariance`` [3, 3]
         [rad^2] is that pose's world-frame rotation uncertainty: it grows each
         point's height variance (elevation_mapping's sensor processor).
+        ``robot_feet``: where the robot's feet were then (its own legs are not terrain).
         """
         intrinsics = CameraIntrinsics(float(frame.fx), float(frame.fy), float(frame.cx),
                                       float(frame.cy), int(frame.width), int(frame.height))
@@ -223,7 +234,7 @@ class ElevationMapper:
                                                        frame.camera_orientation)
         stamp = int(frame.capture_stamp_ns) * 1e-9
         return self.add_depth_frame(np.asarray(frame.depth), intrinsics, pose, stamp,
-                                    orientation_covariance)
+                                    orientation_covariance, robot_feet)
 
     # -- visibility clean-up ------------------------------------------------------------
     def visibility_snapshot(self, stamp: float) -> VisibilitySnapshot:

@@ -1,0 +1,127 @@
+"""Benchmark: goals the robot cannot see from its start, reached by mapping and replanning.
+
+Each explore scenario (``config/scenarios/explore-*.toml``: stairs beyond the
+first view, a goal behind a platform too tall to step on, a goal 90 deg to the
+side on a raised patch, stairs up and down farther out) runs through
+``stairs sim run --scenario F --headless --out DIR`` (lockstep, the shipped
+configs, the map from the simulated depth camera placed by the robot's own pose
+estimate), one process tree at a time, bounded by ``--timeout``.
+
+Per run: reached (the judge's ground truth: the final feet midpoint in the goal
+circle, no fall), the plans the robot walked (the first one and each replan it
+switched to at a step boundary), sim time to the goal, the largest landing error
+against the plan executing when the foot landed, and, from the planner's log,
+each accepted replan's latency: from the landing that called for it (the
+planner sees it in the gait's state) to the gait's PlanAck of the new plan.
+
+Last line JSON: ``success_rate``, ``replans_per_run``, ``time_to_goal_median_s``
+(sim time, reached runs), ``replan_latency_p99_ms``, ``plan_switches`` (total),
+``max_landing_error_m``, ``runs``.
+
+``--quick``: the first two scenarios only.
+
+Usage: python bench/explore.py [--quick] [--out DIR] [--timeout S] [--scenarios A,B]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
+    sys.path.pop(0)  # bench/protocol.py would shadow the protocol package
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ("explore-stairs-beyond-view", "explore-behind-platform", "explore-side-patch",
+             "explore-stairs-up-down")
+LATENCY = re.compile(r"replan \w+ after step \d+ .*latency (\d+) ms")
+
+
+def stairs_command() -> list[str]:
+    """The ``stairs`` console script of this interpreter (or the module behind it)."""
+    script = Path(sys.executable).with_name("stairs")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "runtime.cli"]
+
+
+def run_one(name: str, out: Path, timeout_s: float) -> dict:
+    """One scenario through ``stairs sim run``; its summary plus the replan latencies."""
+    directory = out / name
+    directory.mkdir(parents=True, exist_ok=True)
+    args = [*stairs_command(), "sim", "run", "--scenario",
+            str(ROOT / "config" / "scenarios" / f"{name}.toml"), "--headless", "--out",
+            str(directory), "--timeout", f"{timeout_s:g}"]
+    started = time.monotonic()
+    with open(directory / "run.log", "wb") as log:
+        proc = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
+        try:
+            proc.wait(timeout=timeout_s + 90.0)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGINT)  # the run stops its daemons
+            try:
+                proc.wait(timeout=20.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+    try:
+        summary = json.loads((directory / "summary.json").read_text())
+    except (OSError, ValueError):
+        summary = {"reached_goal": False, "reason": "no summary"}
+    try:
+        log_text = (directory / "logs" / "planner.log").read_text(errors="replace")
+    except OSError:
+        log_text = ""
+    summary["replan_latencies_ms"] = [int(m) for m in LATENCY.findall(log_text)]
+    summary["bench_wall_s"] = round(time.monotonic() - started, 1)
+    return summary
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="the first two scenarios")
+    parser.add_argument("--out", default=str(ROOT / "out" / "explore"))
+    parser.add_argument("--timeout", type=float, default=600.0, help="per run [s] wall time")
+    parser.add_argument("--scenarios", default="", help="comma-separated names")
+    args = parser.parse_args()
+    names = [n for n in args.scenarios.split(",") if n] or list(
+        SCENARIOS[:2] if args.quick else SCENARIOS)
+    out = Path(args.out)
+    results = {name: run_one(name, out, args.timeout) for name in names}
+
+    print(f"{'scenario':30s} {'reached':>7s} {'plans':>5s} {'sim s':>6s} {'err mm':>7s} "
+          f"{'replan ms (max)':>15s}  reason")
+    latencies: list[int] = []
+    for name, r in results.items():
+        lat = r["replan_latencies_ms"]
+        latencies += lat
+        print(f"{name:30s} {bool(r.get('reached_goal'))!s:>7s} "
+              f"{r.get('plans_walked', 0):>5d} {r.get('sim_time_s', 0.0):>6.1f} "
+              f"{1e3 * r.get('max_footstep_error_m', 0.0):>7.1f} "
+              f"{(max(lat) if lat else 0):>15d}  {str(r.get('reason', ''))[:60]}")
+    reached = [r for r in results.values() if r.get("reached_goal")]
+    figures = {
+        "success_rate": round(len(reached) / max(1, len(results)), 3),
+        "replans_per_run": round(float(np.mean([r.get("replans", 0)
+                                                for r in results.values()])), 2),
+        "time_to_goal_median_s": round(float(np.median([r["sim_time_s"] for r in reached])),
+                                       2) if reached else None,
+        "replan_latency_p99_ms": round(float(np.percentile(latencies, 99)), 1)
+        if latencies else None,
+        "plan_switches": int(sum(r.get("replans", 0) for r in results.values())),
+        "max_landing_error_m": round(max((r.get("max_footstep_error_m", 0.0)
+                                          for r in results.values()), default=0.0), 5),
+        "runs": len(results),
+    }
+    (out / "figures.json").write_text(json.dumps(figures) + "\n")
+    print(json.dumps(figures))
+
+
+if __name__ == "__main__":
+    main()
