@@ -34,9 +34,6 @@ import sys
 import time
 from pathlib import Path
 
-if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
-    sys.path.pop(0)  # bench/protocol.py would shadow the protocol package
-
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
