@@ -22,11 +22,15 @@ import uuid
 from collections.abc import Callable, Iterator
 from typing import Any, TextIO
 
+import numpy as np
+
 from protocol import (
     Cancel,
     Envelope,
     ExecutionState,
     ExecutionStatus,
+    FootstepPlan,
+    GaitState,
     Goal,
     GoalReply,
     Heartbeat,
@@ -225,6 +229,11 @@ def _run_goal(args: argparse.Namespace) -> int:
         bus.subscribe(keys.execution_status, ExecutionStatus, on_status)
         goal = Goal(goal_id=uuid.uuid4().hex[:12], x=args.x, y=args.y, yaw=args.yaw,
                     radius=args.radius)
+        # a walk the planner replans goes on under later plans of the same goal
+        ours: set[str] = set()
+        bus.subscribe(keys.plan, FootstepPlan,
+                      lambda _e, p: ours.add(p.plan_id) if p.goal_id == goal.goal_id else None)
+        feet = bus.latest(keys.gait_state, GaitState)
         print(f"goal {goal.goal_id}: ({goal.x:.3f}, {goal.y:.3f}) radius {goal.radius:.2f} m",
               flush=True)
         reply = send_goal(session, keys, goal, args.plan_timeout)
@@ -242,15 +251,22 @@ def _run_goal(args: argparse.Namespace) -> int:
         progress = GoalProgress(sys.stdout, tty=sys.stdout.isatty(),
                                 width=shutil.get_terminal_size().columns)
         deadline = time.monotonic() + args.timeout
+        stage_done: tuple[str, float] | None = None  # (plan, since) a stage ended short
         try:
             while time.monotonic() < deadline:
                 changed.wait(0.5 if not progress.tty else 0.2)
                 changed.clear()
-                mine = [s for s in statuses if s.plan_id == reply.plan_id]
+                mine = [s for s in statuses if s.plan_id == reply.plan_id or s.plan_id in ours]
                 if not mine:
                     continue
                 last = mine[-1]
                 progress.update(last)
+                if last.state == ExecutionState.DONE and not _in_goal(feet.get(), goal):
+                    # a stage of the walk ended short of the goal: the next one follows
+                    stage_done = stage_done or (last.plan_id, time.monotonic())
+                    if stage_done[0] == last.plan_id and \
+                            time.monotonic() - stage_done[1] < STAGE_WAIT_S:
+                        continue
                 if last.state in TERMINAL_STATES:
                     progress.close()
                     if last.state == ExecutionState.DONE:
@@ -264,6 +280,17 @@ def _run_goal(args: argparse.Namespace) -> int:
             progress.close()
         print(f"stairs goal: no end of execution within {args.timeout:.0f} s", file=sys.stderr)
         return EXIT_NO_ANSWER
+
+
+STAGE_WAIT_S = 20.0  # [s] a walk in stages: the planner's next stage starts within this
+
+
+def _in_goal(state: GaitState | None, goal: Goal) -> bool:
+    """Whether the gait's feet midpoint stands in the goal circle (unknown: yes)."""
+    if state is None:
+        return True
+    mid = 0.5 * (np.asarray(state.left_foot[:2]) + np.asarray(state.right_foot[:2]))
+    return math.hypot(float(mid[0]) - goal.x, float(mid[1]) - goal.y) <= goal.radius + 0.01
 
 
 def ordered_counters(counters: dict[str, int]) -> list[tuple[str, int]]:

@@ -18,6 +18,15 @@ decode (NaN, more footsteps than the protocol allows) is refused by its
 1024-step plan takes ~80 ms, eight control periods), never inside a tick.
 Without a plan the daemon holds the standing posture.
 
+Plan switches: while a plan executes, a plan for the same goal (``goal_id``)
+whose start stance is one the running plan still has ahead (within the start
+tolerance, the same foot moving next, that step not yet lifted) is a replan: it
+is validated from that stance and joined there (:func:`splice_plan`), so the
+robot walks on into it without stopping; the phases under way are unchanged.
+GaitState and ExecutionStatus report a switch once the new plan's first step
+lifts (its ``plan_id``, its step index). Any other plan while walking is
+refused as busy.
+
 Faults: when the planner's liveliness token goes away mid-walk (the planner
 died, or the link to it is cut) the robot finishes the step in progress and
 stops in double support, as on a cancel. A robot state that is not this
@@ -85,8 +94,10 @@ class GaitDaemonConfig:
     start: tuple[float, float, float, float] = param(
         (0.0, 0.0, 0.0, 0.0), unit="m, m, m, rad",
         doc="initial pose estimate: sole midpoint (x, y, z, yaw) where the robot stands")
-    state_timeout_s: float = param(0.5, unit="s", gt=0.0,
-                                   doc="no RobotState this long while walking: stop, failed")
+    state_timeout_s: float = param(
+        0.5, unit="s", gt=0.0,
+        doc="no RobotState this long while walking: the walk stops after the step in "
+            "progress once states arrive again (without them there is no tick)")
     status_rate_hz: float = param(5.0, unit="Hz", gt=0.0)
     gait_state_rate_hz: float = param(50.0, unit="Hz", gt=0.0)
     estimator: EstimatorParams = param(
@@ -239,6 +250,7 @@ class GaitDaemon(BusDaemon):
         self._last_gait_state = -1e9
         self._state_seen = 0
         self._cancelled = False
+        self._state_lost = False  # no robot state for state_timeout_s while walking
         self._last_reported: tuple[ExecutionState, int] = (ExecutionState.IDLE, -2)
 
     # --- bus -------------------------------------------------------------
@@ -397,11 +409,11 @@ class GaitDaemon(BusDaemon):
     def step(self) -> None:
         """Wait for the next RobotState and run one control tick on it."""
         if not self.robot_state.wait(0.1):
-            if self.exec_state == ExecutionState.EXECUTING and (
+            if self.exec_state == ExecutionState.EXECUTING and not self._state_lost and (
                     time.monotonic() - self.robot_state.received_at > self.config.state_timeout_s):
-                self.stats.add("state_timeouts")
-                self._finish(ExecutionState.FAILED, "robot state stopped arriving")
+                self._on_state_lost()
             return
+        self._state_lost = False
         received = self.robot_state.received
         state = self.robot_state.take()
         if state is None:
@@ -570,6 +582,30 @@ class GaitDaemon(BusDaemon):
         self.ack_pub.put(PlanAck(plan_id=plan.plan_id, accepted=True))
         self.log.info("plan %s accepted: %d steps", plan.plan_id, len(plan.footsteps))
         self._last_status = 0.0
+
+    def _on_state_lost(self) -> None:
+        """No robot state for ``state_timeout_s`` mid-walk: stop after the step in progress.
+
+        Without states there is no tick and no command (the robot holds the last
+        targets). The walk is not dropped: once states arrive again (a starved
+        simulator, a stalled link) the controller goes on from where it paused, lands
+        the step in progress and stops in double support. Ending the walk here held a
+        robot that might be on one foot and took the next plan from the stance
+        before the walk.
+        """
+        self._state_lost = True
+        self.stats.add("state_timeouts")
+        if self.controller is None:
+            return
+        if self._cancelled:  # already stopping (a cancel, the planner lost): that stop holds
+            self.log.warning("robot state stopped arriving while stopping: %s", self.detail)
+            return
+        kept = self.controller.stop_after(self.controller.current_step())
+        self._cancelled = True
+        self.detail = f"robot state stopped arriving: stopping after step {kept - 1}"
+        self.log.warning("%s", self.detail)
+        self._last_status = 0.0
+        self._publish_status()
 
     def _finish(self, new_state: ExecutionState, detail: str) -> None:
         with self._feet_lock:

@@ -11,7 +11,19 @@ Three threads, so that mapping never blocks planning and neither stalls the bus:
 - planning: answers each Goal query: it takes the current map (or the
   configured map file), fills the safe zone under the robot's feet (from the
   gait daemon's GaitState), plans, publishes the FootstepPlan and the tree,
-  waits for the robot's PlanAck and replies with a GoalReply.
+  waits for the robot's PlanAck and replies with a GoalReply. It then follows
+  the walk (``[replan]``): at each landing it replans from the stance a few
+  steps ahead when the landed foot is off its plan by the robot's estimate,
+  when the remaining steps break R1-R3 on the map as it is now, or when the
+  plan is a stage towards a goal not yet on the known map
+  (:mod:`runtime.planning.exploration`); the gait joins the new plan at a step
+  boundary.
+
+Depth frames are placed by the robot's own estimate: the gait's BasePose and
+the head joints of the RobotState at the frame's capture stamp (robot clock),
+from a short history (:mod:`runtime.estimation.pose_buffer`); the map's
+horizontal variances grow with the pose covariance, and the robot's own feet
+and legs are left out (:mod:`runtime.mapping.self_filter`).
 
 The watchdog is fed only while all three threads and the main loop make
 progress: each reports every iteration (at most 0.1 s apart while idle) and a
@@ -847,7 +859,7 @@ class PlannerDaemon(BusDaemon):
         if not result.ok or not result.footsteps:
             self.stats.add("replans_failed")
             self.log.info("goal %s: replan after step %d (%s) found no plan: %s", walk.goal_id,
-                          landed, reason, result.reason)
+                          landed, reason, result.reason or "the stance ahead is already there")
             return False
         if walk.staged and staged and not self._progresses(walk, result, grid):
             return False
