@@ -47,8 +47,6 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
-    sys.path.pop(0)  # bench/protocol.py must not shadow the protocol package
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # the fault harness lives beside the tests that use it
 
@@ -256,7 +254,11 @@ def kill_trials(stack: WalkingStack, trials: int, rng: np.random.Generator,
     """
     results = []
     for i in range(first, first + trials):
-        trial = planner_kill_trial(stack, goal=(0.9, 0.0), next_goal=(0.3, 0.0), rng=rng)
+        try:
+            trial = planner_kill_trial(stack, goal=(0.9, 0.0), next_goal=(0.3, 0.0), rng=rng)
+        except AssertionError as exc:  # a wait timed out (the walk never started, ...)
+            trial = KillTrial(goal=(0.9, 0.0), problems=[str(exc)],
+                              fallen=stack.robot_fallen)
         results.append(trial)
         log(f"kill {i + 1}: killed {trial.kill_after_s:.2f} s into the walk during "
             f"step {trial.step_at_kill} of {trial.steps_planned}; {trial.final_state} "
