@@ -404,9 +404,13 @@ class Service:
         if threading.current_thread() is threading.main_thread():
             self.install_signal_handlers()
         exit_code = 0
+        main = threading.current_thread() is threading.main_thread()
         try:
-            main = threading.current_thread() is threading.main_thread()
             priority = realtime_priority(os.environ) if main else 0
+        except ConfigError as exc:  # before anything is started: nothing to tear down
+            self.log.error("%s", exc)
+            return 2
+        try:
             if priority:
                 # before the session opens: Zenoh's threads inherit the policy
                 refused = use_realtime_scheduling(priority)
