@@ -81,7 +81,7 @@ from runtime.mapping.safe_zone import apply_safe_zone
 from runtime.mapping.self_filter import FootBox
 from runtime.mapping.visibility import visibility_cleanup
 from runtime.planning.config import PlannerConfig
-from runtime.planning.exploration import distance_to_goal, staging_point
+from runtime.planning.exploration import DistanceField, distance_to_goal, staging_point
 from runtime.planning.model import FootPose, PlanResult, Stance
 from runtime.planning.model import Goal as PlanGoal
 from runtime.planning.plan_message import plan_message
@@ -233,6 +233,7 @@ class PlannerDaemon(BusDaemon):
         self.body = BodyFrames()
         self.motion = MotionUncertainty()
         self._walk: Walk | None = None  # the walk the planning thread follows after a goal
+        self._field: DistanceField | None = None  # the last staging decision's way to the goal
         # plans to staging points: short, with a small budget (they must fail fast)
         self._staging_config = copy.deepcopy(config.planner)
         self._staging_config.rrt.i_max = config.replan.staging_budget
@@ -719,6 +720,7 @@ class PlannerDaemon(BusDaemon):
             return planner.plan(start, goal, seed=seed), False
         mx, my = start.midpoint
         field = distance_to_goal(grid, goal.x, goal.y, self.config.planner.feasibility.dz_max)
+        self._field = field  # the staging decision's field, for _progresses
         stager = Planner(grid, self._staging_config, self.capability)
         tried: PlanResult | None = None
         excluded: list[tuple[float, float]] = []
@@ -882,8 +884,8 @@ class PlannerDaemon(BusDaemon):
 
     def _progresses(self, walk: Walk, result: PlanResult, grid: GridMap) -> bool:
         """Whether a new staging plan ends nearer to the goal than the one walked."""
-        field = distance_to_goal(grid, walk.goal.x, walk.goal.y,
-                                 self.config.planner.feasibility.dz_max)
+        field = self._field if self._field is not None else distance_to_goal(
+            grid, walk.goal.x, walk.goal.y, self.config.planner.feasibility.dz_max)
         old = field.at(*walk.result.stance_after(len(walk.result.footsteps)).midpoint)
         new = field.at(*result.stance_after(len(result.footsteps)).midpoint)
         return new < old - self.config.replan.staging_progress
