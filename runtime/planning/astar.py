@@ -21,9 +21,10 @@ import numpy as np
 from scipy import ndimage
 
 from runtime.planning import astar_kernels as ak
-from runtime.planning import kernels
+from runtime.planning import lattice_kernels
 from runtime.planning.config import AstarParams
 from runtime.planning.feasibility import BLOCK_CELLS, StepChecker
+from runtime.planning.feasibility_kernels import REJECTION_SLOTS
 from runtime.planning.model import Goal, Tree
 from runtime.planning.rrt import GrowthOutcome
 from runtime.planning.step_cost import W_STEP, W_TURN, W_TURN_REVERSAL
@@ -74,7 +75,7 @@ class LatticeBound:
 
     Footholds chain by catalogue primitives from the support foot (with R1 and a
     superset of R2); the backward least-cost search over (side, yaw, 2 cm cell)
-    (``kernels.lattice_cost_to_go``) bounds the real cost from below and counts
+    (``lattice_kernels.lattice_cost_to_go``) bounds the real cost from below and counts
     the turning a detour needs. Only for catalogues whose yaws are multiples of
     ``2 pi / YAW_BINS`` (both presets); otherwise it stays silent.
 
@@ -126,7 +127,7 @@ class LatticeBound:
         ny, nx = rows.max() // block - by0 + 1, cols.max() // block - bx0 + 1
         self.ox = checker.ox + bx0 * self.cell
         self.oy = checker.oy + by0 * self.cell
-        cvalid, lo, hi = kernels.oriented_footholds(
+        cvalid, lo, hi = lattice_kernels.oriented_footholds(
             checker.elevation, checker.ox, checker.oy, checker.res, block, int(by0),
             int(bx0), int(ny), int(nx), checker.half_length, checker.half_width, yaw0,
             self.YAW_BINS, checker.config.feasibility.flatness_tolerance, checker.blocks,
@@ -152,13 +153,13 @@ class LatticeBound:
         edge = weights[W_STEP] + 2.0 * mu * dyaw
         self.edge_cost = np.maximum(1, np.floor(self.UNITS * edge + 1e-9)).astype(np.int32)
         self.offset = mu * dyaw_max
-        self.level = kernels.lattice_cost_to_go(
+        self.level = lattice_kernels.lattice_cost_to_go(
             cvalid, lo, hi, self.ox, self.oy, self.cell, prims, shifts, self.YAW_BINS,
             yaw0, np.array([goal.x, goal.y, goal.radius]), checker.config.feasibility.dz_max,
             self.edge_cost)
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        """(level, geometry) for ``kernels.lattice_cost``."""
+        """(level, geometry) for ``lattice_kernels.lattice_cost``."""
         if self.level is None:
             return np.full((2, 1, 1, 1), -1, dtype=np.int32), np.zeros(8)
         return self.level, np.array([self.ox, self.oy, self.cell, self.yaw0, self.width, 1.0,
@@ -191,7 +192,7 @@ class FootholdBound:
         reach = checker.catalogue.max_reach
         # the last foothold is within reach / 2 of the midpoint, so within r + reach / 2
         near_goal = np.hypot(cx - goal.x, cy - goal.y) <= goal.radius + 0.5 * reach + 0.5 * diag
-        hops = kernels.foothold_hops(node_lo[by, bx], node_hi[by, bx], cx, cy,
+        hops = lattice_kernels.foothold_hops(node_lo[by, bx], node_hi[by, bx], cx, cy,
                                      np.nonzero(near_goal)[0].astype(np.int64), reach + diag,
                                      feas.dz_max)
         self.hops = np.full((nby, nbx), NO_NODE, dtype=np.int64)
@@ -246,28 +247,6 @@ class CostToGo:
     def goal_array(self) -> np.ndarray:
         """(x, y, radius) of the goal."""
         return np.array([self.goal.x, self.goal.y, self.goal.radius])
-
-
-def feasibility_vector(checker: StepChecker) -> np.ndarray:
-    """R1-R3 scalars of ``checker`` packed for ``astar_kernels`` (layout ``F_*``)."""
-    feas = checker.config.feasibility
-    out = np.zeros(ak.FEAS_SIZE)
-    out[ak.F_OX], out[ak.F_OY], out[ak.F_RES] = checker.ox, checker.oy, checker.res
-    out[ak.F_HALF_LENGTH], out[ak.F_HALF_WIDTH] = checker.half_length, checker.half_width
-    out[ak.F_FLATNESS], out[ak.F_DZ_MAX] = feas.flatness_tolerance, feas.dz_max
-    out[ak.F_CLEARANCE], out[ak.F_SWING_TOLERANCE] = feas.swing_clearance, feas.swing_margin
-    out[ak.F_UNKNOWN_BLOCKS] = 1.0 if feas.unknown_blocks_swing else 0.0
-    out[ak.F_H_MIN], out[ak.F_H_MAX], out[ak.F_DH] = feas.h_min, checker.h_max, feas.dh
-    out[ak.F_BLOCK_CELLS] = float(BLOCK_CELLS)
-    out[ak.F_LEVEL_TOLERANCE] = checker.basis.level_tolerance
-    return out
-
-
-def terrain_arrays(checker: StepChecker) -> tuple[np.ndarray, ...]:
-    """The map and swing basis of ``checker`` for ``astar_kernels`` (``terrain``)."""
-    basis = checker.basis
-    return (checker.elevation, checker.blocks, basis.blend, basis.c_start, basis.c_end,
-            basis.c_top)
 
 
 class SearchState:
@@ -338,7 +317,7 @@ def search(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams, *,
     if heuristic is None:
         heuristic = CostToGo(checker, goal, yaw0=float(tree.support[0, 3]))
     limit = params.max_expansions if max_expansions is None else max_expansions
-    rejections = np.zeros(kernels.REJECTION_SLOTS, dtype=np.int64)
+    rejections = np.zeros(REJECTION_SLOTS, dtype=np.int64)
     quantum = np.array([params.position_quantum, params.yaw_quantum])
     cap = math.inf if bound is None else float(bound)
     goal_arr = heuristic.goal_array
@@ -358,13 +337,12 @@ def search(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams, *,
                   heuristic.lattice_geometry, weight, cap, heuristic.unit)
     first = int(state.counters[ak.C_EXPANSIONS])  # this pass counts from here
     limit += first
-    terrain, feas = terrain_arrays(checker), feasibility_vector(checker)
     timed = deadline is not None and clock is not None
     while True:
         done = int(state.counters[ak.C_EXPANSIONS])
         stop = min(limit, done + SEARCH_CHUNK) if timed else limit
         status, vertex = ak.expand(
-            terrain, feas, checker.offsets(False), checker.offsets(True), goal_arr,
+            checker.terrain, checker.feas, checker.offsets(False), checker.offsets(True), goal_arr,
             heuristic.reach, heuristic.hops.hops, heuristic.hops_geometry, heuristic.level,
             heuristic.lattice_geometry, float(weight), cap, quantum, int(stop),
             checker.weights, checker.rules, tree.arrays(), state.heap, state.table, state.counters,

@@ -10,7 +10,7 @@ Arrays, grouped as tuples so the kernels' signatures stay readable:
 
 - ``terrain`` = (elevation [ny, nx], blocks [3, nby, nbx], blend [2, n], c_start,
   c_end, c_top): the map and the swing basis (``feasibility.StepChecker``);
-- ``feas``: float64 [FEAS_SIZE] of the R1-R3 scalars (indices ``F_*``);
+- ``feas``: float64 [FEAS_SIZE] of the R1-R3 scalars (``feasibility_kernels.F_*``);
 - ``tree`` = (support, swing, support_left, parent, depth, apex, cost, mid_x,
   mid_y, mid_z, heading, active, bucket_head, bucket_next, geometry, ny, nx) of
   a ``model.Tree`` (``Tree.arrays()``);
@@ -27,21 +27,11 @@ import math
 import numpy as np
 from numba import njit
 
+from runtime.angles import wrap_angle
 from runtime.capability import OK, step_violation
-from runtime.planning.kernels import (
-    CODE_CAPABILITY,
-    CODE_OK,
-    check_transition,
-    lattice_cost,
-    wrap_angle,
-)
+from runtime.planning.feasibility_kernels import CODE_CAPABILITY, CODE_OK, check_packed
+from runtime.planning.lattice_kernels import lattice_cost
 from runtime.planning.step_cost import W_STEP, step_cost
-
-# feas vector layout
-F_OX, F_OY, F_RES, F_HALF_LENGTH, F_HALF_WIDTH, F_FLATNESS, F_DZ_MAX, F_CLEARANCE = range(8)
-F_SWING_TOLERANCE, F_UNKNOWN_BLOCKS, F_H_MIN, F_H_MAX, F_DH, F_BLOCK_CELLS = range(8, 14)
-F_LEVEL_TOLERANCE = 14
-FEAS_SIZE = 15
 
 # counters layout
 C_COUNT, C_HEAP, C_USED, C_EXPANSIONS = range(4)
@@ -52,19 +42,6 @@ SEARCH_LIMIT = 2  # the expansion limit was reached
 SEARCH_FULL = 3  # an array is full: grow it and call again
 
 _EPS = 1e-9
-
-
-@njit(cache=True, nogil=True)
-def check_packed(terrain: tuple, feas: np.ndarray, support_z: float, swing_start: np.ndarray,
-                 x: float, y: float, yaw: float) -> tuple[int, float, float]:
-    """``kernels.check_transition`` with the map and R1-R3 scalars packed."""
-    return check_transition(terrain[0], feas[F_OX], feas[F_OY], feas[F_RES], support_z,
-                            swing_start, x, y, yaw, feas[F_HALF_LENGTH], feas[F_HALF_WIDTH],
-                            feas[F_FLATNESS], feas[F_DZ_MAX], feas[F_CLEARANCE],
-                            feas[F_SWING_TOLERANCE], feas[F_UNKNOWN_BLOCKS] > 0.5,
-                            feas[F_H_MIN], feas[F_H_MAX], feas[F_DH], terrain[2],
-                            feas[F_LEVEL_TOLERANCE], terrain[3], terrain[4], terrain[5],
-                            terrain[1], int(feas[F_BLOCK_CELLS]))
 
 
 # -- heap ------------------------------------------------------------------------------------

@@ -15,18 +15,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from protocol.mapfile import GridMap
 from runtime import swing as swing_module
 from runtime.capability import NO_RULES, Capability, step_violation
-from runtime.planning import kernels
+from runtime.planning import feasibility_kernels as fk
 from runtime.planning.catalogue import Catalogue, build_catalogue, within_reach
 from runtime.planning.config import PlannerConfig
 from runtime.planning.model import FootPose, Stance
 from runtime.planning.step_cost import cost_vector, step_cost
+from runtime.planning.terrain_kernels import block_summary, footprint_range
 from runtime.swing import sample_phases, swing_path
 
 
@@ -113,7 +113,7 @@ class StepChecker:
         self.res = float(grid.resolution)
         feas = config.feasibility
         # terrain envelope: min / max / unknown per block, for the kernels' shortcuts
-        self.blocks = kernels.block_summary(self.elevation, BLOCK_CELLS)
+        self.blocks = block_summary(self.elevation, BLOCK_CELLS)
         self.basis = SwingBasis.from_swing_path(feas.swing_samples)
         # the footprint checked (R2, and R3's swept box around it): the sole grown by
         # the margin that covers the map's edge error
@@ -124,11 +124,22 @@ class StepChecker:
         # R3's apex search ends where the robot's swings do (capability swing.apex_max)
         self.h_max = (min(feas.h_max, capability.swing.apex_max) if capability is not None
                       else feas.h_max)  # [m]
-        self.kernel_args: tuple[Any, ...] = (
-            feas.flatness_tolerance, feas.dz_max, feas.swing_clearance, feas.swing_margin,
-            feas.unknown_blocks_swing, feas.h_min, self.h_max, feas.dh, self.basis.blend,
-            self.basis.level_tolerance, self.basis.c_start, self.basis.c_end, self.basis.c_top,
-            self.blocks, BLOCK_CELLS)
+        # the map, swing basis and R1-R3 scalars as the kernels take them
+        # (feasibility_kernels: ``terrain`` and ``feas``, layout F_*)
+        self.terrain = (self.elevation, self.blocks, self.basis.blend, self.basis.c_start,
+                        self.basis.c_end, self.basis.c_top)
+        self.feas = np.zeros(fk.FEAS_SIZE)
+        self.feas[fk.F_OX], self.feas[fk.F_OY], self.feas[fk.F_RES] = self.ox, self.oy, self.res
+        self.feas[fk.F_HALF_LENGTH] = self.half_length
+        self.feas[fk.F_HALF_WIDTH] = self.half_width
+        self.feas[fk.F_FLATNESS], self.feas[fk.F_DZ_MAX] = feas.flatness_tolerance, feas.dz_max
+        self.feas[fk.F_CLEARANCE] = feas.swing_clearance
+        self.feas[fk.F_SWING_TOLERANCE] = feas.swing_margin
+        self.feas[fk.F_UNKNOWN_BLOCKS] = 1.0 if feas.unknown_blocks_swing else 0.0
+        self.feas[fk.F_H_MIN], self.feas[fk.F_H_MAX] = feas.h_min, self.h_max
+        self.feas[fk.F_DH] = feas.dh
+        self.feas[fk.F_BLOCK_CELLS] = float(BLOCK_CELLS)
+        self.feas[fk.F_LEVEL_TOLERANCE] = self.basis.level_tolerance
 
     def offsets(self, support_left: bool) -> np.ndarray:
         """Catalogue offsets [n, 3] of the swing foot w.r.t. the support foot."""
@@ -149,13 +160,12 @@ class StepChecker:
         R1-R3, then (when ``support_left`` says which foot supports) the capability.
         """
         swing = np.ascontiguousarray(swing, dtype=np.float64)
-        code, z, apex = kernels.check_transition(
-            self.elevation, self.ox, self.oy, self.res, float(support[2]), swing, float(x),
-            float(y), float(yaw), self.half_length, self.half_width, *self.kernel_args)
-        if code == kernels.CODE_OK and support_left is not None and step_violation(
+        code, z, apex = fk.check_packed(self.terrain, self.feas, float(support[2]), swing,
+                                        float(x), float(y), float(yaw))
+        if code == fk.CODE_OK and support_left is not None and step_violation(
                 np.ascontiguousarray(support, dtype=np.float64), swing, bool(support_left),
                 float(x), float(y), float(z), float(yaw), self.rules) != 0:
-            return kernels.CODE_CAPABILITY, z, apex
+            return fk.CODE_CAPABILITY, z, apex
         return code, z, apex
 
     def step_cost(self, support: np.ndarray, swing: np.ndarray, support_left: bool, x: float,
@@ -168,8 +178,8 @@ class StepChecker:
 
     def foot_height(self, x: float, y: float, yaw: float) -> tuple[float, float]:
         """(min, max) of the cells under a sole at (x, y, yaw); NaN if any is unknown."""
-        return kernels.footprint_range(self.elevation, self.ox, self.oy, self.res, float(x),
-                                       float(y), float(yaw), self.half_length, self.half_width)
+        return footprint_range(self.elevation, self.ox, self.oy, self.res, float(x), float(y),
+                               float(yaw), self.half_length, self.half_width)
 
     def swing_samples(self, start: np.ndarray, end: np.ndarray, apex: float) -> np.ndarray:
         """Sole-centre positions [n, 3] along the swing (straight from ``swing_path``)."""

@@ -2,8 +2,10 @@
 
 numba (``cache=True``) keys a function's cached machine code on its own source
 file only. A kernel that calls a compiled function from another module (the
-tree growth in ``rrt_kernels`` inlines ``kernels.check_transition``; both
-searches inline ``runtime.capability.step_violation`` and ``step_cost``) keeps
+tree growth in ``rrt_kernels`` inlines ``feasibility_kernels.check_transition``,
+which calls ``terrain_kernels``; both searches inline
+``runtime.capability.step_violation``, ``step_cost`` and
+``runtime.angles.wrap_angle``) keeps
 its old code when only the callee's file changes: after an update the planner
 would silently run the previous R1-R3. So the caches of the whole group are
 dropped together whenever any of its sources differs from the fingerprint
@@ -18,8 +20,11 @@ from pathlib import Path
 
 _RUNTIME = Path(__file__).resolve().parent.parent
 KERNEL_SOURCES = (  # every module whose compiled functions the planning kernels call
+    _RUNTIME / "angles.py",
     _RUNTIME / "capability.py",
-    _RUNTIME / "planning" / "kernels.py",
+    _RUNTIME / "planning" / "terrain_kernels.py",
+    _RUNTIME / "planning" / "feasibility_kernels.py",
+    _RUNTIME / "planning" / "lattice_kernels.py",
     _RUNTIME / "planning" / "step_cost.py",
     _RUNTIME / "planning" / "rrt_kernels.py",
     _RUNTIME / "planning" / "astar_kernels.py",

@@ -24,17 +24,19 @@ from collections.abc import Callable
 import numpy as np
 
 from protocol.mapfile import GridMap
+from runtime.angles import wrap_angle
 from runtime.capability import Capability
-from runtime.planning import astar, kernels, rrt
+from runtime.planning import astar, rrt
 from runtime.planning.config import PlannerConfig
 from runtime.planning.feasibility import StepChecker
+from runtime.planning.feasibility_kernels import CODE_NAMES, CODE_OK, REJECTION_SLOTS
 from runtime.planning.model import Footstep, Goal, PlanResult, PlanStats, Stance, Tree
 
 Clock = Callable[[], float]
 
 
 def _rejection_counts(counts: np.ndarray) -> dict[str, int]:
-    names = (*kernels.CODE_NAMES[1:], "bound")  # REJECTION_SLOTS counts
+    names = (*CODE_NAMES[1:], "bound")  # REJECTION_SLOTS counts
     return {name: int(n) for name, n in zip(names, counts, strict=True) if n}
 
 
@@ -161,7 +163,7 @@ class Planner:
         t0 = clock()
         deadline = t0 + any_params.time_cap
         history: list[tuple[float, int, int, float]] = []
-        rejections = np.zeros(kernels.REJECTION_SLOTS, dtype=np.int64)
+        rejections = np.zeros(REJECTION_SLOTS, dtype=np.int64)
         rng = np.random.default_rng(seed)
         out = rrt.grow(self.checker, first_tree, goal, rng, i_max=params.i_max,
                        alpha=params.alpha,
@@ -275,7 +277,7 @@ class Planner:
             support_left = bool(tree.support_left[parent])
             code, z, apex = self.checker.check(support, tree.swing[parent], float(target[0]),
                                                float(target[1]), float(target[3]), support_left)
-            if code != kernels.CODE_OK:
+            if code != CODE_OK:
                 continue
             cost = tree.cost[parent] + self.checker.step_cost(
                 support, tree.swing[parent], support_left, target[0], target[1], z, target[3])
@@ -293,7 +295,7 @@ class Planner:
             other = "right" if step.side == "left" else "left"
             code, z, apex = self.checker.check(feet[other], feet[step.side], step.x, step.y,
                                                step.yaw, other == "left")
-            if code != kernels.CODE_OK or abs(z - step.z) > 1e-6 or apex > step.swing_height:
+            if code != CODE_OK or abs(z - step.z) > 1e-6 or apex > step.swing_height:
                 return j
             feet[step.side] = step.pose.as_array()
         return -1
@@ -306,7 +308,7 @@ def _milestone(time_ms: float, work: int, tree: Tree, vertex: int
 
 
 def _bound_key(goal: Goal, yaw0: float) -> tuple[float, ...]:
-    return (goal.x, goal.y, goal.radius, round(float(kernels.wrap_angle(yaw0)), 9))
+    return (goal.x, goal.y, goal.radius, round(float(wrap_angle(yaw0)), 9))
 
 
 def _copy_tree(tree: Tree) -> Tree:

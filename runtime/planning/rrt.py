@@ -12,12 +12,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from runtime.planning import kernels, rrt_kernels
+from runtime.planning import rrt_kernels
 from runtime.planning.feasibility import StepChecker
+from runtime.planning.feasibility_kernels import CODE_OK, REJECTION_SLOTS
 from runtime.planning.model import Goal, Stance, Tree
 
 Clock = Callable[[], float]
@@ -86,7 +86,7 @@ def grow(checker: StepChecker, tree: Tree, goal: Goal, rng: np.random.Generator,
     x_min, x_max, y_min, y_max = checker.grid.extent
     offsets = (checker.offsets(False), checker.offsets(True))
     n_prims = offsets[0].shape[0]
-    rejections = np.zeros(kernels.REJECTION_SLOTS, dtype=np.int64)
+    rejections = np.zeros(REJECTION_SLOTS, dtype=np.int64)
     gx, gy, gr = goal.x, goal.y, goal.radius
     for i in range(1, i_max + 1):
         if deadline is not None and clock is not None and i % CHUNK == 0 and clock() > deadline:
@@ -101,7 +101,7 @@ def grow(checker: StepChecker, tree: Tree, goal: Goal, rng: np.random.Generator,
             py = y_min + (y_max - y_min) * rng.random()
         pz = checker.height_at(px, py)
         # line 6: nearest vertex by gamma
-        near = kernels.nearest_vertex_indexed(
+        near = rrt_kernels.nearest_vertex_indexed(
             tree.mid_x, tree.mid_y, tree.mid_z, tree.heading, tree.active, tree.bucket_head,
             tree.bucket_next, tree.index_geometry, *tree.index_shape, px, py, pz, alpha)
         if near < 0:
@@ -115,7 +115,7 @@ def grow(checker: StepChecker, tree: Tree, goal: Goal, rng: np.random.Generator,
         # lines 8-14: R1-R2, then R3 with the apex raised from h_min to h_max; and what
         # the gait can walk (runtime.capability)
         code, z, apex = checker.check(support, swing, x, y, yaw, support_left)
-        if code != kernels.CODE_OK:
+        if code != CODE_OK:
             rejections[code - 1] += 1
             continue
         mx, my = 0.5 * (x + support[0]), 0.5 * (y + support[1])
@@ -135,25 +135,24 @@ CHUNK = 256  # [iterations] between checks of the wall-clock cap
 def _grow_compiled(checker: StepChecker, tree: Tree, goal: Goal, rng: np.random.Generator,
                    i_max: int, alpha: float, exploitation_probability: float,
                    deadline: float | None, clock: Clock | None) -> GrowthOutcome:
-    extent = np.array(checker.grid.extent, dtype=np.float64)
-    goal_arr = np.array([goal.x, goal.y, goal.radius])
-    rejections = np.zeros(kernels.REJECTION_SLOTS, dtype=np.int64)
+    search = np.zeros(rrt_kernels.SEARCH_SIZE)
+    search[[rrt_kernels.S_X_MIN, rrt_kernels.S_X_MAX, rrt_kernels.S_Y_MIN,
+            rrt_kernels.S_Y_MAX]] = checker.grid.extent
+    search[rrt_kernels.S_GOAL_X], search[rrt_kernels.S_GOAL_Y] = goal.x, goal.y
+    search[rrt_kernels.S_GOAL_RADIUS] = goal.radius
+    search[rrt_kernels.S_ALPHA] = alpha
+    search[rrt_kernels.S_EXPLOITATION] = exploitation_probability
+    primitives = (checker.offsets(False), checker.offsets(True))
+    rejections = np.zeros(REJECTION_SLOTS, dtype=np.int64)
     timed = deadline is not None and clock is not None
     i = 0
     while i < i_max:
         if timed and i > 0 and clock() > deadline:  # type: ignore[misc,operator]
             return GrowthOutcome(-1, i, rejections, timed_out=True)
         stop = min(i_max, i + CHUNK) if timed else i_max
-        args: tuple[Any, ...] = (
-            rng, checker.elevation, checker.ox, checker.oy, checker.res, extent, goal_arr,
-            float(alpha), float(exploitation_probability), checker.offsets(False),
-            checker.offsets(True), int(i), int(stop),
-            checker.half_length, checker.half_width, *checker.kernel_args,
-            tree.support, tree.swing, tree.support_left, tree.parent, tree.depth, tree.apex,
-            tree.cost, tree.mid_x, tree.mid_y, tree.mid_z, tree.heading, tree.active,
-            tree.bucket_head, tree.bucket_next, tree.index_geometry, *tree.index_shape,
-            int(tree.count), rejections, checker.weights, checker.rules)
-        status, i, count, vertex = rrt_kernels.grow_tree(*args)
+        status, i, count, vertex = rrt_kernels.grow_tree(
+            rng, checker.terrain, checker.feas, tree.arrays(), search, primitives,
+            checker.weights, checker.rules, rejections, int(i), int(stop), int(tree.count))
         tree.count = count
         if status == rrt_kernels.GROW_GOAL:
             return GrowthOutcome(vertex, i, rejections)

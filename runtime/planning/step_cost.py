@@ -29,8 +29,8 @@ import math
 import numpy as np
 from numba import njit
 
+from runtime.angles import wrap_angle
 from runtime.planning.config import CostParams
-from runtime.planning.kernels import wrap_angle
 
 W_STEP, W_TURN, W_TURN_REVERSAL, W_REVERSAL, W_BACKWARD, W_LATERAL, W_HEIGHT = range(7)
 W_NOMINAL_SPACING = 7  # [m] the lateral offset that costs nothing

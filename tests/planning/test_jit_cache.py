@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from runtime.planning.jit_cache import KERNEL_SOURCES, STAMP_NAME, drop_stale_caches
 
 
@@ -33,6 +35,19 @@ def test_a_changed_callee_drops_its_callers_cache_too(tmp_path):
 
 
 def test_the_planning_group_names_every_module_with_compiled_kernels():
-    names = {p.name for p in KERNEL_SOURCES}
-    assert {"kernels.py", "rrt_kernels.py", "astar_kernels.py", "step_cost.py", "capability.py"} <= names
+    """Every module whose numba functions the planning kernels can reach is in the group."""
+    import importlib
+    import pkgutil
+
+    import runtime.planning
+
+    names = ["runtime.angles", "runtime.capability"] + [
+        f"runtime.planning.{m.name}" for m in pkgutil.iter_modules(runtime.planning.__path__)]
+    compiled = set()
+    for name in names:
+        module = importlib.import_module(name)
+        if any(hasattr(f, "targetoptions") and f.py_func.__module__ == name
+               for f in vars(module).values()):
+            compiled.add(Path(module.__file__).resolve())
+    assert compiled and compiled <= set(KERNEL_SOURCES)
     assert all(p.is_file() for p in KERNEL_SOURCES)

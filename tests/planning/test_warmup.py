@@ -24,7 +24,7 @@ def test_after_the_warm_up_real_plans_specialise_nothing():
                           "feasibility.flatness_tolerance=0.007", "astar.max_expansions=3000",
                           "anytime.expansions=3000"])
     warm_up_planner(config)
-    assert any("check_transition" in s for s in compiled_signatures())
+    assert any("check_packed" in s for s in compiled_signatures())  # the edge check
     watch = JitWatch()
     try:
         for name in ("obstacle-avoidance", "stair-climbing-unknown"):
@@ -46,13 +46,13 @@ def test_after_the_warm_up_real_plans_specialise_nothing():
 
 
 def test_the_watch_sees_a_new_signature():
-    from runtime.planning import kernels
+    from runtime.angles import wrap_angle
 
     watch = JitWatch()
     try:
-        kernels.wrap_angle(1.0)  # float: compiled by any planning
+        wrap_angle(1.0)  # float: compiled by any planning
         watch.mark()
-        kernels.wrap_angle(np.float32(1.0))  # a float32 scalar: another signature
+        wrap_angle(np.float32(1.0))  # a float32 scalar: another signature
         assert any("wrap_angle" in s for s in watch.new())
     finally:
         watch.close()

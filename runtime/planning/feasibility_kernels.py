@@ -1,0 +1,164 @@
+"""R1-R3 of the thesis (Ch. 3.3), compiled: whether the swing foot can move to a footstep.
+
+:func:`check_transition` is the edge check of both searches (the RRT's tree
+growth and A*): R2 (the sole on known, flat-enough cells), R1 (the height step)
+and R3 (the lowest swing apex that clears the terrain). The searches pass the
+map and the swing basis as ``terrain`` = (elevation [ny, nx], blocks [3, nby,
+nbx], blend [2, n], c_start, c_end, c_top) and the R1-R3 scalars as ``feas``,
+float64 [FEAS_SIZE] (layout ``F_*``), to :func:`check_packed`
+(``feasibility.StepChecker`` builds both).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from runtime.angles import wrap_angle
+from runtime.planning.terrain_kernels import box_max, footprint_range, region_summary
+
+CODE_OK = 0
+CODE_UNKNOWN = 1  # R2: a cell under the sole is unknown (NaN) or off the map
+CODE_UNEVEN = 2  # R2: cells under the sole differ by more than the tolerance
+CODE_HEIGHT_STEP = 3  # R1: |dz| > dz_max
+CODE_SWING = 4  # R3: no apex in [h_min, h_max] clears the terrain
+FOOTHOLD_CLEARANCE = 0.01  # [m] R3's largest margin where the swing foot only rises or sinks
+CODE_CAPABILITY = 5  # beyond what the gait can walk (runtime.capability)
+CODE_NAMES = ("ok", "R2 unknown", "R2 uneven", "R1", "R3", "capability")
+REJECTION_SLOTS = len(CODE_NAMES)  # counts per code 1.., then one for the search bound
+
+# feas vector layout
+F_OX, F_OY, F_RES, F_HALF_LENGTH, F_HALF_WIDTH, F_FLATNESS, F_DZ_MAX, F_CLEARANCE = range(8)
+F_SWING_TOLERANCE, F_UNKNOWN_BLOCKS, F_H_MIN, F_H_MAX, F_DH, F_BLOCK_CELLS = range(8, 14)
+F_LEVEL_TOLERANCE = 14
+FEAS_SIZE = 15
+
+_EPS = 1e-9  # [m] slack for float round-off in bound comparisons
+
+
+@njit(cache=True, nogil=True)
+def check_transition(elevation: np.ndarray, ox: float, oy: float, res: float,
+                     support_z: float, swing_start: np.ndarray, x: float, y: float, yaw: float,
+                     half_length: float, half_width: float, flatness_tolerance: float,
+                     dz_max: float, clearance: float, swing_tolerance: float,
+                     unknown_blocks: bool, h_min: float, h_max: float, dh: float,
+                     blend: np.ndarray, level_tolerance: float, c_start: np.ndarray,
+                     c_end: np.ndarray, c_top: np.ndarray, blocks: np.ndarray,
+                     block_cells: int) -> tuple[int, float, float]:
+    """R2, R1, R3 for moving the swing foot from ``swing_start`` to (x, y, ., yaw).
+
+    The swing samples are ``runtime.swing.swing_path`` written in its basis:
+    horizontal = start + (end - start) * blend, z = c_start * z0 + c_end * z1
+    + c_top * (max(z0, z1) + h) (see ``SwingBasis``); ``blend`` is [2, n]: row 0
+    for a swing that stays level (footholds within ``level_tolerance``), row 1
+    for one that changes height.
+
+    Returns:
+        (code, z [m], apex [m]): code CODE_OK when feasible; z is the footstep
+        height (midrange of the cells under the sole); apex the lowest clear h.
+
+    ``blocks`` (:func:`block_summary`) answer the common cases without visiting
+    cells: a sole over uniform blocks, a swing over blocks no higher than its
+    lowest interior sample. Both shortcuts give exactly the full check's answer.
+    """
+    ny, nx = elevation.shape
+    reach = math.sqrt(half_length * half_length + half_width * half_width) + res
+    blo, bhi, bunknown = region_summary(blocks, block_cells, ox, oy, res, ny, nx, x - reach,
+                                        x + reach, y - reach, y + reach)
+    if not bunknown and blo == bhi:
+        lo = blo
+        hi = bhi
+    else:
+        lo, hi = footprint_range(elevation, ox, oy, res, x, y, yaw, half_length, half_width)
+    if math.isnan(lo):
+        return CODE_UNKNOWN, math.nan, math.nan
+    if hi - lo > 2.0 * flatness_tolerance + _EPS:
+        return CODE_UNEVEN, math.nan, math.nan
+    z = 0.5 * (lo + hi)
+    if abs(z - support_z) > dz_max + _EPS:
+        return CODE_HEIGHT_STEP, z, math.nan
+    n = blend.shape[1]
+    x0 = swing_start[0]
+    y0 = swing_start[1]
+    z0 = swing_start[2]
+    yaw0 = swing_start[3]
+    row = 0 if abs(z - z0) < level_tolerance else 1
+    dyaw = wrap_angle(yaw - yaw0)
+    hl = half_length + clearance
+    hw = half_width + clearance
+    # along the sole and over its footholds the foot keeps at most the foothold's margin
+    # (a riser 1 cm from the toe or heel is walkable); sideways the margin grows to the
+    # full clearance mid-travel, where a real foot sways farthest from its path
+    rise_clearance = min(clearance, FOOTHOLD_CLEARANCE)
+    top = max(z0, z)
+    # shortcut: the terrain around the whole sweep is below every interior sample at h_min
+    sweep = math.sqrt(hl * hl + hw * hw) + res
+    blo, bhi, bunknown = region_summary(blocks, block_cells, ox, oy, res, ny, nx,
+                                        min(x0, x) - sweep, max(x0, x) + sweep,
+                                        min(y0, y) - sweep, max(y0, y) + sweep)
+    if not (bunknown and unknown_blocks) and not math.isnan(bhi):
+        lowest = math.inf
+        for k in range(1, n - 1):
+            lowest = min(lowest, c_start[k] * z0 + c_end[k] * z + c_top[k] * (top + h_min))
+        if bhi <= lowest + swing_tolerance:
+            return CODE_OK, z, h_min
+    # lowest apex that clears every interior sample: z_k(h) = base_k + c_top[k] h grows
+    # with h, so sample k needs h >= (terrain_k - tolerance - base_k) / c_top[k]
+    needed = -math.inf
+    last_blend = -1.0
+    upper = math.inf  # block bound on the terrain under the current sample's box
+    terrain = math.nan  # exact terrain maximum there (box_max), computed when needed
+    for k in range(1, n - 1):  # lift-off and touch-down are footholds, not collisions
+        b = blend[row, k]
+        if b != last_blend:  # the path holds still while the foot rises: same box
+            last_blend = b
+            bx = x0 + (x - x0) * b
+            by = y0 + (y - y0) * b
+            byaw = yaw0 + dyaw * b
+            hl = half_length + rise_clearance
+            hw = half_width + rise_clearance + (clearance - rise_clearance) * (
+                1.0 - abs(2.0 * b - 1.0))
+            cb = abs(math.cos(byaw))
+            sb = abs(math.sin(byaw))
+            ext_x = cb * (hl + res) + sb * (hw + res)
+            ext_y = sb * (hl + res) + cb * (hw + res)
+            blo, bhi, bunknown = region_summary(blocks, block_cells, ox, oy, res, ny, nx,
+                                                bx - ext_x, bx + ext_x, by - ext_y, by + ext_y)
+            upper = math.inf if (bunknown and unknown_blocks) else bhi
+            terrain = math.nan
+        base = c_start[k] * z0 + c_end[k] * z + c_top[k] * top
+        if upper - swing_tolerance - base <= 0.0:
+            continue  # the blocks around the box are all below this sample: clear
+        if math.isnan(terrain):
+            terrain = box_max(elevation, ox, oy, res, bx, by, byaw, hl, hw, unknown_blocks)
+        excess = terrain - swing_tolerance - base
+        if excess > 0.0:
+            if c_top[k] <= 0.0:
+                return CODE_SWING, z, math.nan
+            needed = max(needed, excess / c_top[k])
+            if needed > h_max + _EPS:
+                return CODE_SWING, z, math.nan
+    # thesis lines 9-13: h from h_min in steps of dh until collision free
+    i = 0
+    h = h_min
+    while h <= h_max + _EPS:
+        if h >= needed:
+            return CODE_OK, z, h
+        i += 1
+        h = h_min + i * dh
+    return CODE_SWING, z, math.nan
+
+
+@njit(cache=True, nogil=True)
+def check_packed(terrain: tuple, feas: np.ndarray, support_z: float, swing_start: np.ndarray,
+                 x: float, y: float, yaw: float) -> tuple[int, float, float]:
+    """:func:`check_transition` with the map and R1-R3 scalars packed."""
+    return check_transition(terrain[0], feas[F_OX], feas[F_OY], feas[F_RES], support_z,
+                            swing_start, x, y, yaw, feas[F_HALF_LENGTH], feas[F_HALF_WIDTH],
+                            feas[F_FLATNESS], feas[F_DZ_MAX], feas[F_CLEARANCE],
+                            feas[F_SWING_TOLERANCE], feas[F_UNKNOWN_BLOCKS] > 0.5,
+                            feas[F_H_MIN], feas[F_H_MAX], feas[F_DH], terrain[2],
+                            feas[F_LEVEL_TOLERANCE], terrain[3], terrain[4], terrain[5],
+                            terrain[1], int(feas[F_BLOCK_CELLS]))
