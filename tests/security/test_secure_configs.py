@@ -74,7 +74,9 @@ def test_two_host_secured_configs_point_at_each_other():
     pc = json.loads(load("secure-pc").get_json("metadata"))["stairs"]["opens"]
     robot = json.loads(load("secure-robot").get_json("metadata"))["stairs"]["opens"]
     assert "tcp/192.0.2.20:7448" in pc["planner"]  # planner -> gait across the cable
-    assert "tcp/192.0.2.10:7450" in robot["gait"]  # gait -> viz across the cable
+    assert {"tcp/192.0.2.20:7448", "tcp/192.0.2.20:7449"} <= set(pc["viz"])  # viz -> robot
+    # the robot's side dials nothing across the cable (docs/reliability.md, "The link cut")
+    assert not [e for endpoints in robot.values() for e in endpoints if "192.0.2.10" in e]
 
 
 def test_credentials_files_are_checked_with_a_one_line_error(tmp_path):

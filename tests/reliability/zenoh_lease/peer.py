@@ -8,7 +8,9 @@ C how many of B's. ``REDECLARE=1``: B declares its subscriber again 0.5 s
 after A's token goes (``UNDECLARE=1``: and undeclares the old one);
 ``BSIZE``: the payload B sends A [bytes]; ``GOSSIP=0``: gossip scouting off (the secured
 configs' setting); ``MUTUAL=0``: B does not dial A (only A dials B); ``OPEN_TIMEOUT``,
-``ACCEPT_TIMEOUT`` [ms]: Zenoh's transport/unicast open and accept timeouts. Usage: ``peer.py A|B|C
+``ACCEPT_TIMEOUT`` [ms]: Zenoh's transport/unicast open and accept timeouts; ``DIAL_D=1``:
+B also dials D, another peer on A's side (run.sh starts D when it is set), as the
+secured two-host configs have the gait dial the PC's viz. Usage: ``peer.py A|B|C
 SECONDS``.
 """
 
@@ -53,8 +55,10 @@ def run_a() -> None:
 
 def run_b(seconds: float) -> None:
     """The robot's gait: hears C, watches A's token, publishes to A and C at 100 Hz."""
-    s = zenoh.open(config(["tcp/192.0.2.20:7448", "tcp/127.0.0.1:7451"],
-                          [] if os.environ.get("MUTUAL") == "0" else ["tcp/192.0.2.10:7447"]))
+    dials = [] if os.environ.get("MUTUAL") == "0" else ["tcp/192.0.2.10:7447"]
+    if os.environ.get("DIAL_D"):
+        dials.append("tcp/192.0.2.10:7450")
+    s = zenoh.open(config(["tcp/192.0.2.20:7448", "tcp/127.0.0.1:7451"], dials))
     got = [0]
 
     def count(_sample: Any) -> None:
@@ -93,6 +97,14 @@ def run_b(seconds: float) -> None:
     watch.undeclare()
 
 
+def run_d() -> None:
+    """Another peer on the PC's side (the viz): listens, subscribes to B's data."""
+    s = zenoh.open(config(["tcp/192.0.2.10:7450"], []))
+    kept = [s.declare_subscriber("t/b2a", lambda _x: None)]
+    while kept:
+        time.sleep(0.1)
+
+
 def run_c(seconds: float) -> None:
     """The robot's simulator: publishes to B at 100 Hz, hears B."""
     s = zenoh.open(config(["tcp/127.0.0.1:7449"], ["tcp/127.0.0.1:7451"]))
@@ -119,6 +131,8 @@ if __name__ == "__main__":
     role, duration = sys.argv[1], float(sys.argv[2])
     if role == "A":
         run_a()
+    elif role == "D":
+        run_d()
     elif role == "B":
         run_b(duration)
     else:

@@ -1,6 +1,7 @@
 #!/bin/bash
 # The lease experiment of docs/reliability.md ("The link cut"): A in one namespace, B and C in
-# another, the veth cut 4 s in; B.txt shows whether B still hears C after A's lease expired.
+# another (DIAL_D=1: and D beside A, which B dials), the veth cut 4 s in; B.txt shows whether B
+# still hears C after A's lease expired.
 # Usage (root): bash tests/reliability/zenoh_lease/run.sh OUTDIR
 OUT=${1:-.}; mkdir -p "$OUT"; set -x
 P=zc-pc-$$; R=zc-rb-$$
@@ -12,6 +13,11 @@ ip -n $P link set eth-pc up; ip -n $R link set eth-robot up
 PY=${PYTHON:-$(dirname "$0")/../../../.venv/bin/python}
 ip netns exec $P $PY $(dirname "$0")/peer.py A 30 > $OUT/A.txt 2>&1 &
 A=$!
+D=
+if [ -n "$DIAL_D" ]; then
+  ip netns exec $P $PY $(dirname "$0")/peer.py D 30 > $OUT/D.txt 2>&1 &
+  D=$!
+fi
 ip netns exec $R $PY $(dirname "$0")/peer.py B 16 > $OUT/B.txt 2>&1 &
 B=$!
 ip netns exec $R $PY $(dirname "$0")/peer.py C 16 > $OUT/C.txt 2>&1 &
@@ -19,6 +25,6 @@ C=$!
 sleep 4
 date +%s.%N; ip -n $P link set eth-pc down; ip -n $R link set eth-robot down
 sleep 14
-kill $A $B $C 2>/dev/null
+kill $A $B $C $D 2>/dev/null
 wait
 ip netns del $P; ip netns del $R
