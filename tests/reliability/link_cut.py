@@ -106,10 +106,12 @@ class TwoHosts:
 
 
 def zenoh_file(path: Path, listen: list[str], connect: list[str]) -> Path:
-    """A peer-mode Zenoh config as the shipped two-host ones (3 s lease, no multicast)."""
+    """A peer-mode Zenoh config as the two-host ones (3 s lease, no multicast, no gossip)."""
     path.write_text(json.dumps({
         "mode": "peer", "listen": {"endpoints": listen}, "connect": {"endpoints": connect},
-        "scouting": {"multicast": {"enabled": False}},
+        # gossip off, as in the secured configs: with it a robot-side peer learns the
+        # PC's locators from the planner and may dial the PC itself (see TwoHostStack)
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
         "transport": {"shared_memory": {"enabled": False}, "link": {"tx": {"lease": LEASE_MS}}},
     }, indent=1))
     return path
