@@ -79,6 +79,7 @@ from runtime.mapping.motion import MotionUncertainty
 from runtime.mapping.projection import CameraIntrinsics, CameraPose
 from runtime.mapping.safe_zone import apply_safe_zone
 from runtime.mapping.self_filter import FootBox
+from runtime.mapping.shadows import fill_shadows
 from runtime.mapping.visibility import visibility_cleanup
 from runtime.planning.config import PlannerConfig
 from runtime.planning.exploration import DistanceField, distance_to_goal, staging_point
@@ -155,6 +156,10 @@ class PlannerDaemonConfig:
                                     "planner.anytime.time_cap)")
     goal_queue: int = param(8, ge=1, le=1024, doc="goals waiting to be planned; a newer one "
                                                   "pushes the oldest out (refused, counted)")
+    fill_shadows: int = param(
+        3, ge=0, le=20, doc="[cells] unknown runs this short between known cells take the "
+                            "lower height before planning (the strip a step down hides "
+                            "below its edge; runtime.mapping.shadows); 0 = off")
     camera_pose: str = param(
         "base_pose", choices=("base_pose", "frame"),
         doc="where a depth frame was seen from: base_pose: the robot's estimate (the gait's "
@@ -571,6 +576,13 @@ class PlannerDaemon(BusDaemon):
             raw = self.mapper.snapshot()  # a copy; fusing it (up to 0.1 s) must not block frames
         return grid_map_of(raw)
 
+    def planning_map(self) -> GridMap | None:
+        """The map plans are made on: the current map, its short step-down shadows filled."""
+        grid = self.current_map()
+        if grid is None or self.file_map is not None or self.config.fill_shadows == 0:
+            return grid
+        return fill_shadows(grid, self.config.fill_shadows)
+
     # --- planning --------------------------------------------------------
     def _planning_loop(self) -> None:
         while not self.stop_event.is_set():
@@ -641,7 +653,7 @@ class PlannerDaemon(BusDaemon):
         problem = self._wait_for_map()
         if problem:
             return GoalReply(goal_id=goal_id, accepted=False, reason=problem)
-        grid = self.current_map()
+        grid = self.planning_map()
         assert grid is not None
         left, right = np.asarray(gait.left_foot), np.asarray(gait.right_foot)
         if self.file_map is None:  # a map file is complete; a camera never sees under the feet
@@ -818,7 +830,7 @@ class PlannerDaemon(BusDaemon):
         if walk.staged:
             return "staging plan: the map has grown", None
         keep = min(landed + self.config.replan.lead_steps, len(steps))
-        grid = self.current_map()
+        grid = self.planning_map()
         if grid is None or keep >= len(steps):
             return "", None
         planner = Planner(grid, self.config.planner, self.capability)
@@ -831,7 +843,7 @@ class PlannerDaemon(BusDaemon):
         """Plan from the stance ``lead_steps`` after ``landed``, send it; True if switched."""
         started = time.monotonic()
         keep = min(landed + self.config.replan.lead_steps, len(walk.result.footsteps))
-        grid = self.current_map()
+        grid = self.planning_map()
         gait = self.gait_state.get()
         if grid is None or gait is None:
             return False
@@ -893,7 +905,7 @@ class PlannerDaemon(BusDaemon):
     def _next_stage(self, walk: Walk) -> bool:
         """The staging plan is walked: plan again from where the robot stands; False: stop."""
         gait = self._wait_for_gait_state()
-        grid = self.current_map()
+        grid = self.planning_map()
         if gait is None or grid is None:
             return False
         left, right = np.asarray(gait.left_foot), np.asarray(gait.right_foot)
