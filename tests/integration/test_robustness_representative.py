@@ -5,8 +5,15 @@ run of the default scenario with the daemons started from their shipped
 configs. Each is judged as the benchmark judges it: the goal reached, no fall,
 every planned step executed, every landing within 1 cm of its plan.
 
-Marked ``robustness`` and deselected by default (pyproject.toml) until the
-gait walks them: ``pytest -m robustness tests/integration/test_robustness_representative.py``.
+The two lockstep runs are in the default suite (CI). The live-clock run is
+marked ``robustness`` and deselected by default: its robot clock is the wall
+clock, and under ``pytest -n 2`` the other worker's tests share the two cores
+with four daemons, so it measures the host as much as the robot (at load 13 a
+0.5 s stall of the simulator stopped one walk: "robot state stopped
+arriving"). Run it on a quiet machine: ``pytest -m robustness
+tests/integration/test_robustness_representative.py``. CI still walks on the
+live clock: tests/reliability/test_planner_kill.py walks a plan live before it
+kills the planner.
 """
 
 from __future__ import annotations
@@ -20,7 +27,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 RUN_TIMEOUT_S = 420.0  # [s] one run's wall-time limit (the benchmark stops it after that)
 
-pytestmark = [pytest.mark.robustness, pytest.mark.timeout(900)]
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
 
 GOAL_BEHIND = """name = "turn-in-place-goal-behind"
 description = "Flat floor; the goal 1 m straight behind the robot: turn in place, then walk"
@@ -110,6 +117,7 @@ def test_full_width_stair(bench, tmp_path):
     assert run.summary["final_midpoint"][2] == pytest.approx(0.07, abs=0.006), "on the top"
 
 
+@pytest.mark.robustness
 def test_live_clock_default_scenario_with_the_shipped_daemons(bench, tmp_path):
     run = bench.Run("live", "live", tmp_path, bench.DEFAULT_SCENARIO, "live")
     bench.run_live(run, RUN_TIMEOUT_S, keep_recording=False)
