@@ -25,6 +25,7 @@ import numpy as np
 
 from protocol.scenario import Scenario, load_scenario, parse_scenario
 from robot_sim.nao import NaoSim, SimParams
+from runtime.angles import wrap_angle
 from runtime.gait.balance import HeadingDrift
 from runtime.gait.controller import ControllerParams, WalkingController, simulated_nao_params
 from runtime.gait.plan import FootstepPlan, plan_from_steps
@@ -53,8 +54,7 @@ class Landing:
     @property
     def yaw_error_deg(self) -> float:
         """Heading error [deg]."""
-        return abs(math.degrees(math.remainder(float(self.measured[3] - self.planned[3]),
-                                               2 * math.pi)))
+        return abs(math.degrees(wrap_angle(float(self.measured[3] - self.planned[3]))))
 
 
 @dataclass

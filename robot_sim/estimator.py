@@ -25,27 +25,9 @@ import pinocchio as pin
 from protocol.scenario import Scenario
 from robot_sim import model
 from robot_sim.camera import CameraPose
+from runtime.angles import quaternion_matrix, rz, yaw_of
 
 SUPPORT_SWITCH_RATIO = 1.5  # the other foot must carry 1.5x the support's force to take over
-
-
-def _yaw_rotation(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _yaw_of(rotation: np.ndarray) -> float:
-    return math.atan2(rotation[1, 0], rotation[0, 0])
-
-
-def quaternion_matrix(quat: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = (float(v) for v in quat)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 class Kinematics:
@@ -89,7 +71,7 @@ class LegOdometry:
         ground = float(scenario.ground_height(x, y))
         soles = {side: frames[name].translation for side, name in model.SOLE_LINKS.items()}
         mid = (soles["left"] + soles["right"]) / 2.0
-        rot = _yaw_rotation(yaw)
+        rot = rz(yaw)
         anchors = {}
         for side, p in soles.items():
             offset = rot @ (p - mid)
@@ -110,8 +92,8 @@ class LegOdometry:
         sole_in_torso = frames[model.SOLE_LINKS[self.support]]
         # roll and pitch from the IMU; heading from the anchored (flat) support foot
         r_imu = quaternion_matrix(imu_quaternion)
-        heading_error = anchor[3] - _yaw_of(r_imu @ sole_in_torso.rotation)
-        r_torso = _yaw_rotation(heading_error) @ r_imu
+        heading_error = anchor[3] - yaw_of(r_imu @ sole_in_torso.rotation)
+        r_torso = rz(heading_error) @ r_imu
         p_torso = anchor[:3] - r_torso @ sole_in_torso.translation
         self.torso = CameraPose(p_torso, r_torso)
         cam = frames[model.CAMERA_LINK]
@@ -124,11 +106,11 @@ class LegOdometry:
         anchor = self.anchors[self.support]
         sup = frames[model.SOLE_LINKS[self.support]]
         r_imu = quaternion_matrix(imu_quaternion)
-        r_torso = _yaw_rotation(anchor[3] - _yaw_of(r_imu @ sup.rotation)) @ r_imu
+        r_torso = rz(anchor[3] - yaw_of(r_imu @ sup.rotation)) @ r_imu
         p_torso = anchor[:3] - r_torso @ sup.translation
         target = frames[model.SOLE_LINKS[side]]
         p = p_torso + r_torso @ target.translation
-        return np.array([p[0], p[1], p[2], _yaw_of(r_torso @ target.rotation)])
+        return np.array([p[0], p[1], p[2], yaw_of(r_torso @ target.rotation)])
 
 
 def head_camera_pose(scenario: Scenario, q: np.ndarray | None = None) -> CameraPose:

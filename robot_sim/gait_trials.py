@@ -32,6 +32,7 @@ from robot_sim.closed_loop import (
     run_closed_loop,
 )
 from robot_sim.nao import SimParams
+from runtime.angles import wrap_angle
 from runtime.config import load_config
 from runtime.gait.controller import simulated_nao_params
 from runtime.gait.plan import FootstepPlan, plan_from_steps
@@ -52,7 +53,7 @@ class Trial:
 
 def _midpoint(left: np.ndarray, right: np.ndarray) -> np.ndarray:
     mid = 0.5 * (left + right)
-    mid[3] = left[3] + 0.5 * math.remainder(float(right[3] - left[3]), 2 * math.pi)
+    mid[3] = left[3] + 0.5 * wrap_angle(float(right[3] - left[3]))
     return mid
 
 

@@ -45,6 +45,7 @@ import numpy as np
 
 from protocol.errors import InputError, ScenarioError
 from protocol.scenario import Scenario, parse_scenario
+from runtime.angles import wrap_angle
 from runtime.capability import Capability
 from runtime.planning.config import PlannerConfig
 from runtime.planning.model import Goal
@@ -144,11 +145,7 @@ class _Frame:
         # 0.1 nm: readable files; neighbours stay within the contract's 1 nm of touching
         return {"center": [round(cx, 10), round(cy, 10)],
                 "size": [round(u1 - u0, 10), round(v1 - v0, 10)], "height": height,
-                "yaw": _wrap(self.theta + yaw)}
-
-
-def _wrap(angle: float) -> float:
-    return math.remainder(angle, 2.0 * math.pi)
+                "yaw": wrap_angle(self.theta + yaw)}
 
 
 def _rect_distance(u0: float, u1: float, v0: float, v1: float, u: float, v: float) -> float:
@@ -362,7 +359,7 @@ def _bearing(rng: np.random.Generator) -> tuple[str, float]:
     name = BEARINGS[int(rng.integers(0, len(BEARINGS)))]
     base = {"ahead": 0.0, "beside": math.pi / 2.0 * (1 if rng.integers(0, 2) else -1),
             "behind": math.pi}[name]
-    return name, _wrap(base + rng.uniform(-BEARING_JITTER, BEARING_JITTER))
+    return name, wrap_angle(base + rng.uniform(-BEARING_JITTER, BEARING_JITTER))
 
 
 def _layout(family: str, rng: np.random.Generator, dz_max: float, name: str,
@@ -409,7 +406,7 @@ def _layout(family: str, rng: np.random.Generator, dz_max: float, name: str,
         info.update({"risers_m": stairs.risers, "treads_m": stairs.treads,
                      "stair_width_m": _r(stairs.v1 - stairs.v0)})
     goal = tuple(round(c, 6) for c in frame.point(distance, 0.0))
-    start_yaw = round(_wrap(theta - angle), 6)
+    start_yaw = round(wrap_angle(theta - angle), 6)
     description = _description(info)
     document = {
         "name": name, "description": description,

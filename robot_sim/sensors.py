@@ -45,6 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from runtime.angles import wrap_angle
 from runtime.config import param
 
 DEG = math.pi / 180.0
@@ -102,11 +103,6 @@ def quaternion_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
     return np.array([sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
                      cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy])
-
-
-def wrap(angle: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)
@@ -172,7 +168,7 @@ class SensorModel:
         self.angle_error = (keep * self.angle_error + math.sqrt(1.0 - keep * keep)
                             * self.rng.normal(0.0, p.imu_angle_noise_deg * DEG, 2))
         quat = quaternion_rpy(roll + self.angle_error[0], pitch + self.angle_error[1],
-                              wrap(yaw + self.yaw_error))
+                              wrap_angle(yaw + self.yaw_error))
         accel = (np.asarray(specific_force, dtype=np.float64)
                  + self.rng.normal(0.0, p.accel_noise, 3))
         a_limit = p.accel_range_g * GRAVITY

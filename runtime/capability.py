@@ -35,6 +35,7 @@ import numpy.typing as npt
 from numba import njit
 
 from protocol.errors import ConfigError
+from runtime.angles import wrap_angle
 from runtime.config import load_config, param
 
 SHIPPED = Path(__file__).resolve().parent.parent / "config" / "capability.toml"
@@ -181,18 +182,13 @@ OK = 0
 _TOLERANCE = 1e-6  # [m, rad] round-off (map heights are float32)
 
 
-def _wrap(angle: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return angle - 2.0 * math.pi * math.floor((angle + math.pi) / (2.0 * math.pi))
-
-
 def _relative(base: np.ndarray, x: float, y: float, yaw: float,
               mirror: bool) -> tuple[float, float, float]:
     """(forward, lateral, turn) of a pose in the frame of ``base``, mirrored for a right foot."""
     c, s = math.cos(base[3]), math.sin(base[3])
     dx, dy = x - base[0], y - base[1]
     sign = -1.0 if mirror else 1.0
-    return c * dx + s * dy, sign * (-s * dx + c * dy), sign * _wrap(yaw - base[3])
+    return c * dx + s * dy, sign * (-s * dx + c * dy), sign * wrap_angle(yaw - base[3])
 
 
 @njit(cache=True)
@@ -322,7 +318,7 @@ def _reason(code: int, cap: Capability, support: np.ndarray, swing: np.ndarray,
             support_left: bool, target: np.ndarray, apex: float = 0.0) -> str:
     forward, lateral, turn = _relative(support, target[0], target[1], target[3], support_left)
     prev, _, _ = _relative(swing, support[0], support[1], support[3], not support_left)
-    rotation = abs(_wrap(target[3] - swing[3]))
+    rotation = abs(wrap_angle(target[3] - swing[3]))
     r, s, h, q = cap.reach, cap.swing, cap.height, cap.sequence
     return REASONS[code].format(
         forward=forward, back=-forward, lateral=lateral, turn_deg=math.degrees(turn),

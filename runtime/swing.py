@@ -26,6 +26,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from runtime.angles import wrap_angle
+
 LIFT_FRACTION = 0.25  # [-] share of the swing at each end with no horizontal motion
 FLAT_LIFT_FRACTION = 0.1  # [-] the same for a swing that stays on one level
 LEVEL_TOLERANCE = 0.005  # [m] footholds closer in height than this are on one level
@@ -58,10 +60,6 @@ def _smoothstep5_d(u: np.ndarray) -> np.ndarray:
     return np.where(inside, 30.0 * u * u * (1.0 - u) ** 2, 0.0)
 
 
-def _wrap(angle: np.ndarray | float) -> np.ndarray:
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
-
-
 def apex_height(start: Pose, end: Pose, apex: float) -> float:
     """Absolute apex height [m]: ``apex`` [m] above the higher of the two footholds."""
     return float(max(np.asarray(start)[2], np.asarray(end)[2]) + apex)
@@ -89,7 +87,7 @@ def swing_path(start: Pose, end: Pose, apex: float, s: npt.ArrayLike) -> np.ndar
     z = np.where(rising,
                  p0[2] + (z_top - p0[2]) * _smoothstep5(phase / 0.5),
                  z_top + (p1[2] - z_top) * _smoothstep5((phase - 0.5) / 0.5))
-    dyaw = float(_wrap(p1[3] - p0[3]))
+    dyaw = wrap_angle(float(p1[3] - p0[3]))
     out = np.empty((phase.size, 4))
     out[:, 0] = p0[0] + (p1[0] - p0[0]) * horizontal
     out[:, 1] = p0[1] + (p1[1] - p0[1]) * horizontal
@@ -114,7 +112,7 @@ def swing_velocity(start: Pose, end: Pose, apex: float, s: npt.ArrayLike) -> np.
     dz = np.where(rising,
                   (z_top - p0[2]) * _smoothstep5_d(phase / 0.5) / 0.5,
                   (p1[2] - z_top) * _smoothstep5_d((phase - 0.5) / 0.5) / 0.5)
-    dyaw = float(_wrap(p1[3] - p0[3]))
+    dyaw = wrap_angle(float(p1[3] - p0[3]))
     out = np.empty((phase.size, 4))
     out[:, 0] = (p1[0] - p0[0]) * dh
     out[:, 1] = (p1[1] - p0[1]) * dh

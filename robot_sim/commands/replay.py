@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from robot_sim.closed_loop import Landing
+from runtime.angles import wrap_angle
 
 DEFAULT_TOLERANCE = 0.01  # [m] the robustness benchmark's landing criterion
 
@@ -61,7 +62,7 @@ def _relative(frame: np.ndarray, pose: np.ndarray) -> np.ndarray:
     c, s = math.cos(float(frame[3])), math.sin(float(frame[3]))
     dx, dy = float(pose[0] - frame[0]), float(pose[1] - frame[1])
     return np.array([c * dx + s * dy, -s * dx + c * dy,
-                     math.remainder(float(pose[3] - frame[3]), 2.0 * math.pi)])
+                     wrap_angle(float(pose[3] - frame[3]))])
 
 
 def landing_breakdown(start_left: np.ndarray, start_right: np.ndarray,
@@ -87,7 +88,7 @@ def landing_breakdown(start_left: np.ndarray, start_right: np.ndarray,
             error=float(np.hypot(*(landing.measured[:2] - landing.planned[:2]))),
             support_error=float(np.hypot(*(support[:2] - support_planned[:2]))),
             placement_forward=float(delta[0]), placement_lateral=float(delta[1]),
-            placement_yaw_deg=math.degrees(math.remainder(float(delta[2]), 2.0 * math.pi))))
+            placement_yaw_deg=math.degrees(wrap_angle(float(delta[2])))))
         planned[landing.side] = np.asarray(landing.planned, dtype=float)
     return out
 

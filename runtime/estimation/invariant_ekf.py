@@ -45,10 +45,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from runtime.angles import quaternion_matrix, rz, yaw_of
 from runtime.config import param
 from runtime.estimation.leg_kinematics import SIDES, LegKinematics, SoleInImu
 from runtime.estimation.lie import exp_so3, left_jacobian, log_so3, skew
-from runtime.gait.balance import quaternion_matrix, yaw_of
 
 DEG = math.pi / 180.0
 GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2] world
@@ -279,8 +279,8 @@ class BaseEstimator:
         p = self.params
         soles = self.kin.soles(joints)
         imu = quaternion_matrix(quat)
-        level = _rz(-yaw_of(imu)) @ imu  # roll and pitch of the inertial unit, heading 0
-        self.R = _rz(float(left[3]) - yaw_of(level @ soles["left"].rotation)) @ level
+        level = rz(-yaw_of(imu)) @ imu  # roll and pitch of the inertial unit, heading 0
+        self.R = rz(float(left[3]) - yaw_of(level @ soles["left"].rotation)) @ level
         anchors = {"left": left[:3], "right": right[:3]}
         sunk = {side: anchors[side] + self._compression(fsr[side])[0] for side in SIDES}
         self.p = np.mean([sunk[s] - self.R @ soles[s].position for s in SIDES], axis=0)
@@ -559,11 +559,6 @@ class BaseEstimator:
         """(x, y, z, yaw) of a foot's landmark (where it stands, or last stood)."""
         d, z = self.feet[side]
         return np.array([*d, yaw_of(z)])
-
-
-def _rz(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _right_jacobian(phi: np.ndarray) -> np.ndarray:

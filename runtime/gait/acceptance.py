@@ -11,13 +11,13 @@ daemon calls it off its control loop and answers a refusal with its reason.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from protocol import FootstepPlan
+from runtime.angles import wrap_angle
 from runtime.capability import Capability, check_plan, load_capability, resolve
 from runtime.config import param
 from runtime.gait.plan import FootstepPlan as GaitPlan
@@ -59,10 +59,6 @@ class PlanRefused(Exception):
     """A plan the robot will not execute; the message is the PlanAck reason."""
 
 
-def _wrap(angle: float) -> float:
-    return math.remainder(angle, 2.0 * math.pi)
-
-
 def validate_plan(plan: FootstepPlan, left: np.ndarray, right: np.ndarray,
                   limits: PlanLimits, timing: Any) -> GaitPlan:
     """Check a received plan against the robot's state and limits; return it for the gait.
@@ -85,7 +81,7 @@ def validate_plan(plan: FootstepPlan, left: np.ndarray, right: np.ndarray,
         offset = float(np.linalg.norm(feet[side][:3] - own[:3]))
         if offset > limits.start_tolerance:
             raise PlanRefused(f"start.{side}: {offset * 100:.1f} cm from where the foot is")
-        if abs(_wrap(float(feet[side][3] - own[3]))) > limits.start_yaw_tolerance:
+        if abs(wrap_angle(float(feet[side][3] - own[3]))) > limits.start_yaw_tolerance:
             raise PlanRefused(f"start.{side}: yaw differs from the foot's")
     contract = limits.contract.timing
     for name, value, ours, agreed in (

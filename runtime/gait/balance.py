@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from runtime.angles import quaternion_matrix, rz, yaw_of
 from runtime.config import param
 
 # FSR positions (x, y) in the sole frame [m], order FL, FR, RL, RR: the ankle-frame
@@ -76,25 +77,6 @@ class BalanceEstimate:
     def loaded(self, side: str, threshold: float) -> bool:
         """Whether foot ``side`` carries at least ``threshold`` [N]."""
         return self.force[side] >= threshold
-
-
-def _rz(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def quaternion_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a quaternion (x, y, z, w) (normalised here)."""
-    x, y, z, w = np.asarray(q, dtype=np.float64) / float(np.linalg.norm(q))
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
-def yaw_of(rotation: np.ndarray) -> float:
-    """Heading of a rotation's x axis about world z [rad]."""
-    return math.atan2(float(rotation[1, 0]), float(rotation[0, 0]))
 
 
 def tilt_of(rotation: np.ndarray) -> np.ndarray:
@@ -149,7 +131,7 @@ class BalanceEstimator:
         pin.framesForwardKinematics(self.model, self.data, q)
         com_base = np.array(pin.centerOfMass(self.model, self.data, q, False))
         imu = quaternion_matrix(imu_quaternion)
-        level = _rz(-yaw_of(imu)) @ imu  # the IMU's roll and pitch, heading 0
+        level = rz(-yaw_of(imu)) @ imu  # the IMU's roll and pitch, heading 0
         force = {side: float(np.clip(np.asarray(fsr[side], dtype=np.float64), 0.0, None).sum())
                  for side in SIDES}
         total = force["left"] + force["right"]
@@ -163,7 +145,7 @@ class BalanceEstimator:
             sole = self.data.oMf[self._frames[side]]
             rel_rot = level @ sole.rotation  # sole orientation with the torso levelled
             # heading such that this sole has its believed yaw
-            rot = _rz(float(soles[side][3]) - yaw_of(rel_rot)) @ level
+            rot = rz(float(soles[side][3]) - yaw_of(rel_rot)) @ level
             anchor = np.asarray(soles[side][:3], dtype=np.float64)
             positions[side] = anchor - rot @ np.array(sole.translation)
             rotations[side] = rot

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from runtime.angles import rz, wrap_angle, yaw_of
 from runtime.config import param
 
 DEFAULT_URDF = str(Path(__file__).resolve().parents[2] / "config" / "robots" / "nao_v5.urdf")
@@ -102,24 +103,14 @@ def _joint_order(urdf: str) -> tuple[tuple[str, ...], tuple[tuple[str, str], ...
     return tuple(names), tuple(mimic.items())
 
 
-def _rz(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def _ry(pitch: float) -> np.ndarray:
     c, s = math.cos(pitch), math.sin(pitch)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
-def yaw_of(rotation: np.ndarray) -> float:
-    """Heading of a rotation's x axis about world z [rad]."""
-    return math.atan2(rotation[1, 0], rotation[0, 0])
-
-
 def pose_to_se3(pose: np.ndarray) -> pin.SE3:
     """(x, y, z, yaw) -> SE3 with zero roll and pitch."""
-    return pin.SE3(_rz(float(pose[3])), np.asarray(pose[:3], dtype=np.float64))
+    return pin.SE3(rz(float(pose[3])), np.asarray(pose[:3], dtype=np.float64))
 
 
 class WholeBodyIk:
@@ -195,7 +186,7 @@ class WholeBodyIk:
         right = self.data.oMf[self.frame["right"]]
         mid_yaw = 0.5 * (yaw_of(left.rotation) + yaw_of(right.rotation))
         # base rotation: makes the left sole flat with the stance yaw (offset by its own yaw)
-        rot = _rz(float(midpoint[3]) - mid_yaw + yaw_of(left.rotation)) @ left.rotation.T
+        rot = rz(float(midpoint[3]) - mid_yaw + yaw_of(left.rotation)) @ left.rotation.T
         mid_in_base = 0.5 * (left.translation + right.translation)
         position = midpoint[:3] - rot @ mid_in_base
         self.q[:7] = pin.SE3ToXYZQUAT(pin.SE3(rot, position))
@@ -254,9 +245,9 @@ class WholeBodyIk:
         m, d = self.model, self.data
         targets = {"left": pose_to_se3(left_foot), "right": pose_to_se3(right_foot)}
         if torso_yaw is None:
-            dyaw = math.remainder(float(right_foot[3]) - float(left_foot[3]), 2 * math.pi)
+            dyaw = wrap_angle(float(right_foot[3]) - float(left_foot[3]))
             torso_yaw = float(left_foot[3]) + 0.5 * dyaw
-        torso_target = _rz(torso_yaw) @ _ry(p.torso_pitch)
+        torso_target = rz(torso_yaw) @ _ry(p.torso_pitch)
         foot = {side: p.contact_weight if side in contacts else p.foot_weight
                 for side in ("left", "right")}
         weights = np.concatenate([np.full(6, foot["left"]), np.full(6, foot["right"]),

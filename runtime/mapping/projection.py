@@ -28,6 +28,7 @@ import numpy as np
 import numpy.typing as npt
 
 from protocol.errors import InputError
+from runtime.angles import quaternion_matrix
 from runtime.mapping._jit import njit
 from runtime.mapping.config import SensorConfig
 
@@ -135,13 +136,7 @@ class CameraPose:
         norm = float(np.linalg.norm(quat))
         if abs(norm - 1.0) > 1e-3:
             raise InputError(f"quaternion must have unit norm, got {norm:.6f}", field="pose")
-        x, y, z, w = quat / norm
-        rot = np.array([
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ])
-        return cls(rot, pos)
+        return cls(quaternion_matrix(quat), pos)
 
     @classmethod
     def looking_at(cls, position: npt.ArrayLike, target: npt.ArrayLike) -> CameraPose:
