@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from protocol.checks import finite_number, in_range, type_name
 from protocol.errors import ProtocolError
 
 # Wire name -> numpy dtype (always little-endian on the wire).
@@ -40,10 +41,6 @@ UINT64_MAX = 2**64 - 1
 UINT32_MAX = 2**32 - 1
 
 MAX_STR_LEN = 256  # [characters] default cap of a string field
-
-
-def _type_name(value: object) -> str:
-    return type(value).__name__
 
 
 class Kind:
@@ -71,28 +68,13 @@ class Float(Kind):
         self.bounded = any(bound is not None for bound in (ge, gt, le, lt))
 
     def _check(self, value: Any, where: str) -> float:
-        if type(value) is float:  # the common case, first
+        if type(value) is float and math.isfinite(value):  # the common case, inline
             number = value
-        elif isinstance(value, bool) or not isinstance(value, float | int | np.floating |
-                                                       np.integer):
-            raise ProtocolError(f"must be a number, got {_type_name(value)}", field=where)
         else:
-            try:
-                number = float(value)
-            except OverflowError:
-                raise ProtocolError("number out of float range", field=where) from None
-        if not math.isfinite(number):
-            raise ProtocolError(f"must be finite, got {number}", field=where)
-        if not self.bounded:
-            return number
-        if self.ge is not None and not number >= self.ge:
-            raise ProtocolError(f"must be >= {self.ge}, got {number}", field=where)
-        if self.gt is not None and not number > self.gt:
-            raise ProtocolError(f"must be > {self.gt}, got {number}", field=where)
-        if self.le is not None and not number <= self.le:
-            raise ProtocolError(f"must be <= {self.le}, got {number}", field=where)
-        if self.lt is not None and not number < self.lt:
-            raise ProtocolError(f"must be < {self.lt}, got {number}", field=where)
+            number = finite_number(value, where, error=ProtocolError)
+        if self.bounded:
+            in_range(number, where, gt=self.gt, ge=self.ge, lt=self.lt, le=self.le,
+                     error=ProtocolError)
         return number
 
     to_wire = _check
@@ -116,7 +98,7 @@ class Int(Kind):
             if self.ge <= value <= self.le:
                 return value
         elif isinstance(value, bool) or not isinstance(value, int | np.integer):
-            raise ProtocolError(f"must be an integer, got {_type_name(value)}", field=where)
+            raise ProtocolError(f"must be an integer, got {type_name(value)}", field=where)
         number = int(value)
         if not self.ge <= number <= self.le:
             raise ProtocolError(f"must be in [{self.ge}, {self.le}], got {number}", field=where)
@@ -135,7 +117,7 @@ class Bool(Kind):
 
     def _check(self, value: Any, where: str) -> bool:
         if not isinstance(value, bool | np.bool_):
-            raise ProtocolError(f"must be a boolean, got {_type_name(value)}", field=where)
+            raise ProtocolError(f"must be a boolean, got {type_name(value)}", field=where)
         return bool(value)
 
     to_wire = _check
@@ -160,7 +142,7 @@ class Str(Kind):
 
     def _check(self, value: Any, where: str) -> str:
         if not isinstance(value, str):
-            raise ProtocolError(f"must be a string, got {_type_name(value)}", field=where)
+            raise ProtocolError(f"must be a string, got {type_name(value)}", field=where)
         if len(value) > self.max_len:
             raise ProtocolError(f"longer than {self.max_len} code points ({len(value)})",
                                 field=where)
@@ -212,7 +194,7 @@ class Choice(Kind):
         return self._refuse(raw, where)
 
     def _refuse(self, value: Any, where: str) -> Any:
-        shown = repr(value)[:40] if isinstance(value, str) else _type_name(value)
+        shown = repr(value)[:40] if isinstance(value, str) else type_name(value)
         raise ProtocolError(f"must be one of {sorted(self.by_value)}, got {shown}", field=where)
 
     def describe(self) -> str:
@@ -293,7 +275,7 @@ class Array(Kind):
             raise ProtocolError("must be an array triple [dtype, shape, data]", field=where)
         dtype_name, shape_raw, data = raw
         if dtype_name != self.dtype_name:
-            shown = repr(dtype_name)[:40] if isinstance(dtype_name, str) else _type_name(dtype_name)
+            shown = repr(dtype_name)[:40] if isinstance(dtype_name, str) else type_name(dtype_name)
             raise ProtocolError(f"dtype must be {self.dtype_name!r}, got {shown}", field=where)
         if type(shape_raw) is not list:
             raise ProtocolError("shape must be a list of non-negative integers", field=where)
@@ -303,7 +285,7 @@ class Array(Kind):
         shape = tuple(shape_raw)
         self._check_shape(shape, where)
         if not isinstance(data, bytes):
-            raise ProtocolError(f"data must be bin, got {_type_name(data)}", field=where)
+            raise ProtocolError(f"data must be bin, got {type_name(data)}", field=where)
         expected = math.prod(shape) * self.dtype.itemsize
         if len(data) != expected:
             raise ProtocolError(f"data has {len(data)} bytes, shape {shape} needs {expected}",
@@ -368,7 +350,7 @@ class ListOf(Kind):
 
     def _items(self, value: Any, where: str) -> list[Any]:
         if not isinstance(value, list | tuple):
-            raise ProtocolError(f"must be a list, got {_type_name(value)}", field=where)
+            raise ProtocolError(f"must be a list, got {type_name(value)}", field=where)
         if len(value) > self.max_len:
             raise ProtocolError(f"{len(value)} items exceed the limit of {self.max_len}",
                                 field=where)
@@ -382,7 +364,7 @@ class ListOf(Kind):
     def from_wire(self, raw: Any, where: str) -> list[Any]:
         """Each item in its Python form."""
         if not isinstance(raw, list):
-            raise ProtocolError(f"must be a list, got {_type_name(raw)}", field=where)
+            raise ProtocolError(f"must be a list, got {type_name(raw)}", field=where)
         from_wire = self.inner.from_wire
         return [from_wire(item, f"{where}[{i}]") for i, item in enumerate(self._items(raw, where))]
 
@@ -400,7 +382,7 @@ class Counters(Kind):
 
     def _check(self, value: Any, where: str) -> dict[str, int]:
         if not isinstance(value, dict):
-            raise ProtocolError(f"must be a map, got {_type_name(value)}", field=where)
+            raise ProtocolError(f"must be a map, got {type_name(value)}", field=where)
         if len(value) > self.max_len:
             raise ProtocolError(f"{len(value)} entries exceed the limit of {self.max_len}",
                                 field=where)
@@ -427,7 +409,7 @@ class Struct(Kind):
     def to_wire(self, value: Any, where: str) -> dict[str, Any]:
         """The dataclass as a map (fields in declaration order)."""
         if not isinstance(value, self.cls):
-            raise ProtocolError(f"must be a {self.cls.__name__}, got {_type_name(value)}",
+            raise ProtocolError(f"must be a {self.cls.__name__}, got {type_name(value)}",
                                 field=where)
         return struct_to_wire(value, where)
 
@@ -508,7 +490,7 @@ def struct_to_wire(value: Any, where: str) -> dict[str, Any]:
 def struct_from_wire(cls: type[Any], raw: Any, where: str) -> Any:
     """Build a schema dataclass from a received map; unknown keys are ignored."""
     if type(raw) is not dict:
-        raise ProtocolError(f"must be a map, got {_type_name(raw)}", field=where)
+        raise ProtocolError(f"must be a map, got {type_name(raw)}", field=where)
     values: dict[str, Any] = {}
     get = raw.get
     for name, suffix, _, from_wire, spec in _coders(cls):

@@ -18,12 +18,12 @@ reader is given.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
+from protocol.checks import finite_number
 from protocol.codec import PROTOCOL_VERSION, validate
 from protocol.errors import ProtocolError
 from protocol.messages import FootPose, Footstep, FootstepPlan, Stance
@@ -93,12 +93,7 @@ def _get(doc: Any, key: str, where: str, source: str) -> Any:
 
 
 def _number(value: Any, where: str, source: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ProtocolError(f"must be a number, got {type(value).__name__}", field=where,
-                            source=source)
-    if not math.isfinite(value):
-        raise ProtocolError(f"must be finite, got {value}", field=where, source=source)
-    return value
+    return finite_number(value, where, error=ProtocolError, source=source)
 
 
 def _pose(doc: Any, where: str, source: str) -> FootPose:

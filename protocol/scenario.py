@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from protocol.checks import finite_number
 from protocol.errors import ScenarioError
 from protocol.mapfile import GridMap
 
@@ -149,12 +150,7 @@ _SECTION_KEYS = {
 
 
 def _number(value: Any, field: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ScenarioError(f"must be a number, got {type(value).__name__}", field=field)
-    out = float(value)
-    if not math.isfinite(out):
-        raise ScenarioError(f"must be finite, got {value}", field=field)
-    return out
+    return finite_number(value, field, error=ScenarioError)
 
 
 def _vector(value: Any, n: int, field: str) -> tuple[float, ...]:

@@ -14,7 +14,6 @@ or an out-of-range value raises ConfigError naming the key and the file.
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import tomllib
 import types
@@ -22,6 +21,7 @@ import typing
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from typing import Any, TypeVar
 
+from protocol.checks import finite_number, in_range, one_of
 from protocol.errors import ConfigError
 
 T = TypeVar("T")
@@ -57,8 +57,9 @@ def _coerce(value: Any, tp: Any, key: str, source: str) -> Any:
             try:
                 return _coerce(value, arg, key, source)
             except ConfigError as exc:
-                errors.append(str(exc))
-        raise ConfigError(f"wrong type {type(value).__name__}", field=key, source=source)
+                errors.append(f"as {_type_name(arg)}: {exc.detail}")
+        raise ConfigError(f"wrong type {type(value).__name__} ({'; '.join(errors)})", field=key,
+                          source=source)
     if origin in (tuple, list):
         if not isinstance(value, list | tuple):
             raise ConfigError(f"must be a list, got {type(value).__name__}", field=key,
@@ -84,11 +85,7 @@ def _coerce(value: Any, tp: Any, key: str, source: str) -> Any:
             raise ConfigError(f"must be an integer, got {value!r}", field=key, source=source)
         return value
     if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"must be a number, got {value!r}", field=key, source=source)
-        if not math.isfinite(float(value)):
-            raise ConfigError(f"must be finite, got {value!r}", field=key, source=source)
-        return float(value)
+        return finite_number(value, key, error=ConfigError, source=source)
     if tp is str:
         if not isinstance(value, str):
             raise ConfigError(f"must be a string, got {value!r}", field=key, source=source)
@@ -101,20 +98,13 @@ def _coerce(value: Any, tp: Any, key: str, source: str) -> Any:
 
 
 def _check_bounds(value: Any, meta: typing.Mapping[str, Any], key: str, source: str) -> None:
-    unit = f" {meta['unit']}" if meta.get("unit") else ""
     choices = meta.get("choices")
-    if choices is not None and value not in choices:
-        raise ConfigError(f"must be one of {list(choices)}, got {value!r}", field=key,
-                          source=source)
+    if choices is not None:
+        one_of(value, choices, key, error=ConfigError, source=source)
     if not isinstance(value, int | float) or isinstance(value, bool):
         return
-    checks = (("gt", lambda b: value > b, ">"), ("ge", lambda b: value >= b, ">="),
-              ("lt", lambda b: value < b, "<"), ("le", lambda b: value <= b, "<="))
-    for name, ok, symbol in checks:
-        bound = meta.get(name)
-        if bound is not None and not ok(bound):
-            raise ConfigError(f"must be {symbol} {bound}{unit}, got {value}{unit}", field=key,
-                              source=source)
+    in_range(value, key, gt=meta.get("gt"), ge=meta.get("ge"), lt=meta.get("lt"),
+             le=meta.get("le"), unit=meta.get("unit") or "", error=ConfigError, source=source)
 
 
 def _build(cls: type[T], table: dict[str, Any], prefix: str, source: str) -> T:
@@ -143,10 +133,10 @@ def _build(cls: type[T], table: dict[str, Any], prefix: str, source: str) -> T:
     if callable(validate):
         try:
             validate()
-        except ConfigError as exc:
-            raise ConfigError(str(exc).split(": ", 1)[-1] if exc.field else str(exc),
-                              field=(f"{prefix}.{exc.field}" if prefix and exc.field
-                                     else exc.field or prefix), source=source) from None
+        except ConfigError as exc:  # named within ``out``: name it within the whole file
+            raise ConfigError(exc.detail, field=(f"{prefix}.{exc.field}" if prefix and exc.field
+                                                 else exc.field or prefix),
+                              source=source) from None
     return out
 
 

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from protocol import FootstepPlan as PlanMessage
+from protocol.checks import in_range
 from protocol.errors import InputError, ProtocolError
 from protocol.plan_json import plan_from_document
 
@@ -77,10 +78,9 @@ def plan_from_dict(document: Any, *, default_apex: float, source: str = "") -> F
                                      default_swing_height=default_apex, source=source)
     except ProtocolError as exc:
         raise PlanError(exc.detail, field=exc.field, source=exc.source) from None
-    for i, step in enumerate(message.footsteps):
-        if step.swing_height <= 0.0:
-            raise PlanError(f"must be positive, got {step.swing_height}",
-                            field=f"footsteps[{i}].swing_height", source=source)
+    for i, step in enumerate(message.footsteps):  # the gait swings every foot it moves
+        in_range(step.swing_height, f"footsteps[{i}].swing_height", gt=0.0, unit="m",
+                 error=PlanError, source=source)
     return gait_plan_from(message)
 
 

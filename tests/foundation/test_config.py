@@ -71,3 +71,38 @@ def test_bad_override_names_the_key():
 def test_missing_file(tmp_path):
     with pytest.raises(ConfigError, match="no such file"):
         load_config(Daemon, tmp_path / "absent.toml")
+
+
+@dataclass
+class Window:
+    """A section with a rule across its keys and an optional key of two types."""
+
+    low: float = param(0.0, unit="m")
+    high: float = param(1.0, unit="m")
+    label: int | str | None = None
+
+    def validate(self) -> None:
+        if self.high <= self.low:
+            raise ConfigError(f"must be > low ({self.low} m), got {self.high} m", field="high")
+
+
+@dataclass
+class Outer:
+    window: Window = param(default_factory=Window)
+
+
+def test_a_rule_across_keys_names_the_key_within_the_file(tmp_path):
+    path = write(tmp_path, "[window]\nlow = 2.0\n")
+    with pytest.raises(ConfigError) as info:
+        load_config(Outer, path)
+    assert info.value.field == "window.high" and info.value.source == str(path)
+    assert str(info.value) == f"{path}: window.high: must be > low (2.0 m), got 1.0 m"
+
+
+def test_a_value_of_no_allowed_type_says_why_each_type_refused_it(tmp_path):
+    path = write(tmp_path, "[window]\nlabel = 1.5\n")
+    with pytest.raises(ConfigError) as info:
+        load_config(Outer, path)
+    assert info.value.field == "window.label"
+    assert "as int: must be an integer" in str(info.value)
+    assert "as str: must be a string" in str(info.value)
