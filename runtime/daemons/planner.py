@@ -92,6 +92,7 @@ from runtime.service import BusConfig
 
 IDLE_BEAT_S = 0.1  # [s] longest a waiting worker goes without reporting progress
 STATUS_MAX_AGE_S = 1.0  # [s] an ExecutionStatus older than this is not the robot's present
+WALK_LOST_S = 10.0  # [s] no ExecutionStatus this long (the gait sends >= 5 Hz): walk lost
 CLEANUP_STALL_S = 5.0  # [s] one visibility clean-up (tens of ms on a 4 m map) past this: hung
 
 
@@ -795,6 +796,10 @@ class PlannerDaemon(BusDaemon):
             status, gait = self.status.get(), self.gait_state.get()
             if status is None or gait is None:
                 continue
+            if time.monotonic() - self.status.received_at > WALK_LOST_S:
+                self.log.warning("goal %s: no ExecutionStatus for %.0f s: no longer following "
+                                 "the walk", walk.goal_id, WALK_LOST_S)
+                return
             if status.plan_id == walk.plan_id and str(status.state) != "executing":
                 if str(status.state) == "done" and walk.staged and replans < config.max_replans:
                     replans += 1
