@@ -106,9 +106,16 @@ class TwoHosts:
 
 
 def zenoh_file(path: Path, listen: list[str], connect: list[str]) -> Path:
-    """A peer-mode Zenoh config as the two-host ones (3 s lease, no multicast, no gossip)."""
+    """A peer-mode Zenoh config as the two-host ones (3 s lease, no multicast, no gossip).
+
+    The dialling side retries a lost link every second at most (Zenoh doubles the wait
+    up to 4 s by default: after a 10 s cut a goal sent at the restore found no fresh
+    GaitState yet).
+    """
     path.write_text(json.dumps({
-        "mode": "peer", "listen": {"endpoints": listen}, "connect": {"endpoints": connect},
+        "mode": "peer", "listen": {"endpoints": listen},
+        "connect": {"endpoints": connect, "retry": {"period_init_ms": 500,
+                                                    "period_max_ms": 1000}},
         # gossip off, as in the secured configs: with it a robot-side peer learns the
         # PC's locators from the planner and may dial the PC itself (see TwoHostStack)
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
