@@ -39,6 +39,7 @@ from runtime.mapping.projection import (
     _sensor_array,
     project_kernel,
 )
+from runtime.mapping.self_filter import FootBox
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "config" / "scenarios" / "stair-climbing-unknown.toml"
@@ -69,6 +70,9 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="short run")
     parser.add_argument("--length", type=float, default=4.0,
                         help="map side [m] (default 4, the shipped map)")
+    parser.add_argument("--self-filter", action="store_true",
+                        help="drop the points on the robot's feet and legs, as the planner "
+                             "daemon does (runtime.mapping.self_filter)")
     args = parser.parse_args()
     repeats = 60 if args.quick else 300
     naive_rows = 60 if args.quick else 480
@@ -83,6 +87,9 @@ def main() -> None:
     # 4 m x 4 m at 1 cm (or --length), robot-centric
     config = MappingConfig(length_x=args.length, length_y=args.length)
     points_per_frame = int(np.count_nonzero(frames[0]))
+    x0, y0, yaw0 = scenario.start
+    feet = ([FootBox(x0 - 0.055 * math.sin(yaw0) * s, y0 + 0.055 * math.cos(yaw0) * s, 0.0,
+                     yaw0) for s in (1.0, -1.0)] if args.self_filter else None)
 
     results: dict[str, list[float]] = {}
     mappers = {}
@@ -93,7 +100,7 @@ def main() -> None:
         for i in range(count):
             depth = frames[i % len(frames)]
             tic = time.perf_counter()
-            mapper.add_depth_frame(depth, intr, pose, (i + 1) / FPS)
+            mapper.add_depth_frame(depth, intr, pose, (i + 1) / FPS, robot_feet=feet)
             times.append(1e3 * (time.perf_counter() - tic))
         results[backend] = times
         mappers[backend] = mapper
