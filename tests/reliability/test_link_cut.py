@@ -7,16 +7,17 @@ The link goes down at a random moment of a walk; when the lease expires the
 gait daemon loses the planner's liveliness token, finishes the step in
 progress and stops in double support. The link back up, a new goal completes.
 
-Deselected by default (``-m robustness`` runs it): it fails in 4 of 5 runs.
-When the gait daemon's lease to the planner expires, the gait stops hearing
-the simulator's RobotState on its own loopback link ("robot state stopped
-arriving") and never hears it again, and its Zenoh session no longer closes
-on SIGTERM. The same happens with plain Zenoh 1.10.2 sessions (no daemon
-code): see docs/reliability.md, "The link cut".
+Deselected by default (``-m robustness`` runs it: minutes, two network
+namespaces, root). It used to fail in 4 of 5 runs: the robot's side dialled
+the PC too, and once the PC's lease expired the gait stopped hearing the
+simulator's RobotState on its own loopback link (plain Zenoh 1.10.2 does the
+same: docs/reliability.md, "The link cut"). Only the PC dials now.
 """
 
 import numpy as np
 import pytest
+
+from tests.environment import missing
 
 from .link_cut import TwoHosts, TwoHostStack, link_cut_trial, namespaces_available
 
@@ -25,7 +26,7 @@ from .link_cut import TwoHosts, TwoHostStack, link_cut_trial, namespaces_availab
 def test_link_cut_mid_walk_robot_stops_then_a_new_goal_completes(tmp_path):
     why = namespaces_available()
     if why:
-        pytest.skip(why)
+        missing(f"root and iproute2, to make network namespaces ({why})")
     with TwoHosts() as hosts:
         stack = TwoHostStack(hosts, tmp_path)
         try:
