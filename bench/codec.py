@@ -1,6 +1,6 @@
 """Protocol codec benchmark: encode + decode time of the bus' main messages.
 
-    python bench/protocol.py [--quick]
+    python bench/codec.py [--quick]
 
 Cases: a 640x480 uint16 depth frame (30 Hz on the bus), a 40-step footstep plan
 with 21 swing samples per step, and the 100 Hz pair JointCommand / RobotState
@@ -12,18 +12,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import sys
 import time
 
-# This script is itself named protocol.py: keep its folder off the import path
-# so that ``import protocol`` finds the package, not this file.
-_HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path[:] = [entry for entry in sys.path if os.path.abspath(entry or ".") != _HERE]
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-import protocol as p  # noqa: E402
+import protocol as p
 
 NAO_JOINTS = 26
 

@@ -27,29 +27,23 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 import time
 from dataclasses import dataclass
 
-# `python bench/estimation.py` puts bench/ first on the path, where bench/protocol.py
-# would shadow the protocol package
-sys.path = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(
-    os.path.abspath(__file__))]
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from protocol.scenario import Scenario, parse_scenario  # noqa: E402
-from robot_sim import model  # noqa: E402
-from robot_sim.estimator import LegOdometry  # noqa: E402
-from robot_sim.nao import NaoSim, SimParams  # noqa: E402
-from robot_sim.sensors import SensorParams  # noqa: E402
-from runtime.estimation import BaseEstimator, EstimatorParams, LegKinematics  # noqa: E402
-from runtime.estimation.lie import log_so3  # noqa: E402
-from runtime.gait.balance import quaternion_matrix, yaw_of  # noqa: E402
-from runtime.gait.controller import WalkingController, simulated_nao_params  # noqa: E402
-from runtime.gait.plan import FootstepPlan, plan_from_steps  # noqa: E402
-from runtime.kinematics.ik import WholeBodyIk  # noqa: E402
+from protocol.scenario import Scenario, parse_scenario
+from robot_sim import model
+from robot_sim.estimator import LegOdometry
+from robot_sim.nao import NaoSim, SimParams
+from robot_sim.sensors import SensorParams
+from runtime.angles import quaternion_matrix, yaw_of
+from runtime.estimation import BaseEstimator, EstimatorParams, LegKinematics
+from runtime.estimation.lie import log_so3
+from runtime.gait.controller import WalkingController, simulated_nao_params
+from runtime.gait.plan import FootstepPlan, plan_from_steps
+from runtime.kinematics.ik import WholeBodyIk
 
 STEP = 0.10  # [m] forward per step; each swing covers twice that
 HALF_WIDTH = 0.055  # [m] sole centre beside the midpoint

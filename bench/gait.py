@@ -19,17 +19,12 @@ import subprocess
 import sys
 import time
 
-# `python bench/gait.py` puts bench/ first on the path, where bench/protocol.py would
-# shadow the protocol package
-sys.path = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(
-    os.path.abspath(__file__))]
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from runtime.gait.controller import WalkingController, simulated_nao_params  # noqa: E402
-from runtime.gait.generator import GaitGenerator  # noqa: E402
-from runtime.gait.plan import FootstepPlan, plan_from_steps  # noqa: E402
-from runtime.kinematics.ik import DEFAULT_URDF, urdf_joint_order  # noqa: E402
+from runtime.gait.controller import WalkingController, simulated_nao_params
+from runtime.gait.generator import GaitGenerator
+from runtime.gait.plan import FootstepPlan, plan_from_steps
+from runtime.kinematics.ik import DEFAULT_URDF, urdf_joint_order
 
 TARGETS = {"mpc_step_median_ms": 0.3, "mpc_step_p99_ms": 1.0, "tick_p99_ms": 3.0,
            "mpc_step_cpu_p99_ms": 1.0, "tick_cpu_p99_ms": 3.0, "gait_peak_rss_mb": 250.0}

@@ -37,11 +37,6 @@ import tempfile
 import time
 from pathlib import Path
 
-# `python bench/planning.py` puts bench/ first on sys.path, where bench/protocol.py
-# would shadow the protocol package: drop it before importing the project.
-if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
-    sys.path.pop(0)
-
 import numpy as np
 
 from protocol.mapfile import GridMap, load_map

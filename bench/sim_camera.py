@@ -26,23 +26,19 @@ import json
 import logging
 import multiprocessing
 import statistics
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
-# bench/protocol.py would shadow the protocol package when run as `python bench/x.py`
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+import numba
+import numpy as np
+import pybullet as pb
 
-import numba  # noqa: E402
-import numpy as np  # noqa: E402
-import pybullet as pb  # noqa: E402
-
-from protocol import DepthFrame, Envelope, Keys  # noqa: E402
-from protocol.scenario import load_scenario  # noqa: E402
-from robot_sim import camera as cam  # noqa: E402
-from robot_sim.estimator import LegOdometry  # noqa: E402
-from robot_sim.nao import NaoSim  # noqa: E402
+from protocol import DepthFrame, Envelope, Keys
+from protocol.scenario import load_scenario
+from robot_sim import camera as cam
+from robot_sim.estimator import LegOdometry
+from robot_sim.nao import NaoSim
 
 SCENARIO = Path(__file__).resolve().parents[1] / "config" / "scenarios" / "stair-climbing-unknown.toml"
 # (name in the figures, XtionCamera renderer, threads; None: the camera's default)

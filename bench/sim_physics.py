@@ -30,20 +30,16 @@ import os
 import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
-# bench/protocol.py would shadow the protocol package when run as `python bench/x.py`
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from protocol.errors import ConfigError, ScenarioError  # noqa: E402
-from protocol.scenario import load_scenario  # noqa: E402
-from robot_sim import nao  # noqa: E402
-from robot_sim.closed_loop import run_closed_loop  # noqa: E402
-from runtime.config import load_config  # noqa: E402
-from runtime.gait.controller import WalkingController  # noqa: E402
+from protocol.errors import ConfigError, ScenarioError
+from protocol.scenario import load_scenario
+from robot_sim import nao
+from robot_sim.closed_loop import run_closed_loop
+from runtime.config import load_config
+from runtime.gait.controller import WalkingController
 
 CONTROL_PERIOD_MS = 10.0
 

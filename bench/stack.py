@@ -44,9 +44,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
-    sys.path.pop(0)  # bench/protocol.py must not shadow the protocol package
-
 import numpy as np
 
 from protocol import (

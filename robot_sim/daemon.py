@@ -62,8 +62,7 @@ from robot_sim import model
 from robot_sim.camera import RENDERERS, RESOLUTIONS, CameraPose, XtionCamera
 from robot_sim.estimator import LegOdometry, matrix_quaternion
 from robot_sim.judge import RunJudge
-from robot_sim.nao import NaoSim, SimParams
-from robot_sim.nao import RobotState as SimState
+from robot_sim.nao import NaoSim, SensorReading, SimParams
 from robot_sim.pacing import PacedLockstep, PeriodKind
 from robot_sim.render_worker import RenderRequest, RenderWorker
 from robot_sim.section_clock import SectionClock
@@ -168,7 +167,7 @@ class SimDaemon(BusDaemon):
         self._last_sent = 0.0
         self._fall_reported = False
         self.judge = RunJudge(self.scenario) if config.judge_out else None
-        self.state: SimState | None = None
+        self.state: SensorReading | None = None
         self.worker: RenderWorker | None = None
         self._frame_id = 0
         self._pending: dict[int, tuple[CameraPose, int]] = {}
@@ -422,10 +421,7 @@ class SimDaemon(BusDaemon):
         self._count["camera_frames"] += 1
 
     def _depth_wanted(self) -> bool:
-        try:
-            return bool(self.depth_pub._publisher.matching_status.matching)
-        except Exception:  # no matching status in this zenoh: always render
-            return True
+        return self.depth_pub.has_subscribers()
 
     def _publish_state(self) -> None:
         state = self.state

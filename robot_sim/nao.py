@@ -144,7 +144,7 @@ class SimParams:
 
 
 @dataclass(frozen=True)
-class RobotState:
+class SensorReading:
     """What NAO's drivers report at one instant (no ground truth here).
 
     Attributes:
@@ -339,7 +339,7 @@ class NaoSim:
         self._last_imu_velocity = np.zeros(3)
         self.sensors = SensorModel(p.sensors, len(model.JOINT_NAMES), p.control_period)
         self._last_q: np.ndarray | None = None
-        self._reading: RobotState | None = None
+        self._reading: SensorReading | None = None
         self._spawn()
 
     def _filter_self_collision(self) -> None:
@@ -440,7 +440,7 @@ class NaoSim:
             positionGains=self._position_gains, velocityGains=self._velocity_gains,
             physicsClientId=self.client)
 
-    def step_control(self, joint_targets: np.ndarray, period: float | None = None) -> RobotState:
+    def step_control(self, joint_targets: np.ndarray, period: float | None = None) -> SensorReading:
         """Apply joint position targets and advance one control period.
 
         Args:
@@ -489,7 +489,7 @@ class NaoSim:
 
     # -- sensors ------------------------------------------------------------------------
 
-    def read_state(self) -> RobotState:
+    def read_state(self) -> SensorReading:
         """Joint encoders, IMU and FSRs, as NAO's drivers report them.
 
         One sample per control period (the last one taken): reading twice gives the
@@ -515,7 +515,7 @@ class NaoSim:
         specific_force = rot.T @ (accel_world + np.array([0.0, 0.0, GRAVITY]))
         reading = self.sensors.imu(rot, rot.T @ np.array(imu[7]), specific_force)
         left, right = (Pose(np.array(state[4]), _rotation(state[5])) for state in ankles)
-        self._reading = RobotState(
+        self._reading = SensorReading(
             t=self.t, q=q, dq=dq, imu_quaternion=reading.quaternion, gyro=reading.gyro,
             accelerometer=reading.accelerometer,
             fsr_left=self.sensors.fsr("left", self._fsr_truth("left", left)),

@@ -92,6 +92,13 @@ class TypedPublisher(Generic[M]):
         self._bus.counters[f"sent.{self.message_type.TYPE}"] += 1
         return seq
 
+    def has_subscribers(self) -> bool:
+        """Whether any subscriber matches the key now (True where zenoh cannot tell)."""
+        try:
+            return bool(self._publisher.matching_status.matching)
+        except Exception:  # no matching status in this zenoh: assume someone listens
+            return True
+
     def undeclare(self) -> None:
         """Release the publisher."""
         self._publisher.undeclare()
