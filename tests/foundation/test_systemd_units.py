@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.environment import missing
+
 ROOT = Path(__file__).resolve().parents[2]
 UNITS = sorted((ROOT / "config" / "systemd").glob("*.service"))
 
@@ -33,9 +35,10 @@ def test_unit_declares_notify_watchdog_restart_and_config(unit):
     assert (ROOT / config.removeprefix("/opt/stairs/")).is_file(), "config path must exist"
 
 
-@pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze missing")
 @pytest.mark.parametrize("unit", UNITS, ids=lambda p: p.name)
 def test_systemd_analyze_verify(unit, tmp_path):
+    if shutil.which("systemd-analyze") is None:
+        missing("systemd-analyze (apt-get install systemd)")
     # Install as the README says: the checkout replaces /opt/stairs.
     rendered = tmp_path / unit.name
     rendered.write_text(unit.read_text().replace("/opt/stairs", str(ROOT)))

@@ -33,6 +33,7 @@ import pytest
 import zenoh
 
 from protocol import Goal, GoalReply, Heartbeat, Keys, RobotState, decode
+from tests.environment import missing
 from tests.foundation.two_hosts_peer import GOAL, SENDERS, robot_state
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -59,12 +60,12 @@ def _ip(*args: str) -> None:
 def namespaces() -> Iterator[dict[str, str]]:
     """Two namespaces ``{"pc": name, "robot": name}`` joined by a veth pair, links up."""
     if shutil.which("ip") is None or shutil.which("ss") is None:
-        pytest.skip("iproute2 (ip, ss) is not installed: apt-get install iproute2")
+        missing("iproute2 (ip, ss): apt-get install iproute2")
     names = {side: f"stairs-{side}-{os.getpid()}" for side in ("pc", "robot")}
     try:
         _ip("netns", "add", names["pc"])
     except subprocess.CalledProcessError as exc:
-        pytest.skip(f"cannot create a network namespace ({exc.stderr.strip()}): needs root")
+        missing(f"root, to create a network namespace ({exc.stderr.strip()})")
     created = [names["pc"]]
     try:
         _ip("netns", "add", names["robot"])

@@ -1,10 +1,11 @@
 """The variable-height CoM IS-MPC alone (thesis Ch. 4): model, constraints, behaviour."""
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from scipy.integrate import quad, solve_ivp
 
 from runtime.gait.generator import GaitGenerator, run_offline
 from runtime.gait.mpc import VariableHeightMpc, discretise
@@ -80,34 +81,60 @@ def test_failed_qp_is_counted_and_the_shifted_solution_keeps_commands_finite():
     ref = gen.tick()
     assert gen.mpc.stats.failures >= 1
     assert np.all(np.isfinite(ref.com)) and np.all(np.isfinite(ref.zmp))
-    # the input applied is the previous solution's next sample
-    shifted = gen.mpc.shifted_solution(gen.time - gen.dt)
-    assert np.allclose(shifted[:, : PARAMS.mpc.horizon_steps - 1], before[:, 1:]) or \
-        np.allclose(shifted, before)
+    # the failed solve came one control period after the last good one, inside its first
+    # 60 ms sample: the previous solution is used as it was
+    failed_at = gen.time - gen.dt
+    assert np.array_equal(gen.mpc.shifted_solution(failed_at), before)
+    # one sampling interval after the good solve its first sample is past: dropped, and
+    # the horizon's end is padded with zero
+    later = gen.mpc.shifted_solution(failed_at - gen.dt + PARAMS.mpc.sampling)
+    assert np.array_equal(later[:, :-1], before[:, 1:]) and not later[:, -1].any()
     for _ in range(200):
         ref = gen.tick()
         assert np.all(np.isfinite(ref.com))
 
 
+def _tail_integral(u: np.ndarray, omega: float, delta: float) -> float:
+    """integral_0^T_h exp(-omega tau) zdot(tau) dtau for zdot piecewise constant on delta."""
+    total = 0.0
+    for i, value in enumerate(u):
+        piece, _ = quad(lambda tau: math.exp(-omega * tau), i * delta, (i + 1) * delta,
+                        epsabs=1e-14, epsrel=1e-12)
+        total += value * piece
+    return total
+
+
 def test_stability_constraint_holds_at_every_solution():
+    """(4.22) and (4.23) against the integrals they stand for, not the QP's own rows.
+
+    The divergent component x_u = c + cdot / omega must equal
+    z + integral_0^inf exp(-omega tau) zdot(tau) dtau: for x and y with the
+    horizon's inputs repeated periodically after it (4.22: the integral over
+    one horizon divided by 1 - exp(-omega T_h)), for z with no input after it
+    (4.23, about the CoM height above the ZMP).
+    """
     mpc_params = MpcParams()
     plan = flat_plan(n=6, step=0.06)
     gen = GaitGenerator(plan, PARAMS)
-    omega = mpc_params.omega
+    omega, delta, n = mpc_params.omega, mpc_params.sampling, mpc_params.horizon_steps
+    periodic = 1.0 / (1.0 - math.exp(-omega * n * delta))
+    moving = 0
     for _ in range(150):
         t = gen.time
         centres = gen.schedule.zmp_centres(t + gen.mpc.box_offsets)
         state = gen.mpc.state.values.copy()
         u = gen.mpc.solve(t, centres)
-        _, _, a = gen.mpc.qp_matrices()
         for axis in range(2):  # (4.22)
             c, cd, z = state[axis]
-            assert float((a[axis] @ u[axis])[0]) == pytest.approx(c + cd / omega - z, abs=1e-5)
+            tail = periodic * _tail_integral(u[axis], omega, delta)
+            assert c + cd / omega - z == pytest.approx(tail, abs=1e-5)
+            moving += bool(np.abs(u[axis]).max() > 1e-3)
         c, cd, z = state[2]  # (4.23)
-        assert float((a[2] @ u[2])[0]) == pytest.approx(
-            c + cd / omega - z - mpc_params.com_height, abs=1e-5)
+        assert c + cd / omega - z - mpc_params.com_height == pytest.approx(
+            _tail_integral(u[2], omega, delta), abs=1e-5)
         gen.mpc.integrate(u[:, 0])
         gen.tick_index += 1
+    assert moving > 100  # the constraint was checked while the ZMP moved, not only at rest
 
 
 def test_shrunk_box_follows_equation_4_19():

@@ -9,6 +9,7 @@ import pytest
 
 from protocol.scenario import load_scenario
 from robot_sim.closed_loop import flat_scenario, primitive_plan_builder, run_closed_loop
+from runtime.angles import wrap_angle
 from runtime.gait.plan import plan_from_dict
 from runtime.planning.config import CatalogueParams, PlannerConfig
 from runtime.planning.model import Goal
@@ -17,6 +18,10 @@ from runtime.planning.planner import Planner
 
 SCENARIO = Path(__file__).resolve().parents[2] / "config" / "scenarios" / \
     "stair-climbing-unknown.toml"
+# Three planner seeds, the first even ones: chosen for no property of their plans. What
+# the walks below need from them (turning and backward steps, not only straight ones)
+# is asserted by test_the_seeds_plan_turning_and_backward_steps, so a planner change that
+# made these plans straight would fail there instead of passing here unnoticed.
 SEEDS = (0, 2, 4)
 
 POSITION_TOLERANCE = 0.01  # [m]
@@ -32,6 +37,30 @@ def planned():
     goal = Goal(scenario.goal_position[0], scenario.goal_position[1], scenario.goal_radius)
     stance = planner.start_stance(*scenario.start)
     return scenario, {seed: (planner.plan(stance, goal, seed=seed), config) for seed in SEEDS}
+
+
+def _relative_to_support(plan) -> list[tuple[float, float]]:
+    """Each step's (forward [m], turn [rad]) relative to the foot it steps beside."""
+    feet = {"left": plan.start_left, "right": plan.start_right}
+    out = []
+    for step in plan.footsteps:
+        support = feet["right" if step.side == "left" else "left"]
+        c, s = math.cos(support[3]), math.sin(support[3])
+        forward = c * (step.pose[0] - support[0]) + s * (step.pose[1] - support[1])
+        out.append((forward, abs(wrap_angle(float(step.pose[3] - support[3])))))
+        feet[step.side] = step.pose
+    return out
+
+
+def test_the_seeds_plan_turning_and_backward_steps(planned):
+    _, results = planned
+    steps = []
+    for result, config in results.values():
+        assert result.ok, result.reason
+        steps += _relative_to_support(plan_from_dict(result_document(result, config.foot),
+                                                     default_apex=0.02))
+    assert sum(turn > 0.05 for _, turn in steps) >= 3  # [rad] feet turned against each other
+    assert sum(forward < -0.01 for forward, _ in steps) >= 3  # [m] landed behind the support
 
 
 @pytest.mark.slow

@@ -175,3 +175,45 @@ def test_uncompiled_kernel_is_the_same_algorithm() -> None:
     assert outs[0][0].shape[0] > 20
     np.testing.assert_allclose(outs[0][0], outs[1][0], rtol=1e-15)
     np.testing.assert_allclose(outs[0][1], outs[1][1], rtol=1e-15)
+
+
+def test_the_kernel_matches_an_independent_matrix_form() -> None:
+    """Pinhole back-projection, R p + t, and the height variance e_z^T R S R^T e_z + J Q J^T.
+
+    Written with matrices (the inverse intrinsic matrix, the full 3x3 sensor
+    covariance rotated into the map, the rotation Jacobian), not the kernel's
+    scalar expansion, so a slip in either shows.
+    """
+    s = SensorConfig(normal_factor_d=0.001, normal_factor_e=1.5)
+    rng = np.random.default_rng(5)
+    intr = CameraIntrinsics.xtion_vga().scaled(40, 30)
+    depth = rng.integers(0, 4200, (30, 40)).astype(np.uint16)
+    quat = np.array([0.1, 0.55, -0.2, 0.8]) / np.linalg.norm([0.1, 0.55, -0.2, 0.8])
+    pose = CameraPose.from_position_quaternion([0.1, -0.2, 0.6], quat)
+    q_cov = np.array([[2e-4, 1e-5, 0.0], [1e-5, 1e-4, 0.0], [0.0, 0.0, 3e-4]])
+    got = depth_to_points(depth, intr, pose, s, q_cov)
+
+    k_inv = np.linalg.inv(np.array([[intr.fx, 0.0, intr.cx], [0.0, intr.fy, intr.cy],
+                                    [0.0, 0.0, 1.0]]))
+    rows, cols = np.nonzero(depth)
+    z = depth[rows, cols] / 1000.0
+    inside = (z >= s.cutoff_min_depth) & (z <= s.cutoff_max_depth)
+    pixels = np.stack([cols, rows, np.ones_like(cols)])[:, inside].astype(float)
+    z = z[inside]
+    optical = (k_inv @ pixels) * z  # [3, n] in the camera's optical frame
+    rotated = pose.rotation @ optical  # the ray in map axes
+    world = rotated + pose.translation[:, None]
+    axial = s.normal_factor_a + s.normal_factor_b * (z - s.normal_factor_c) ** 2 \
+        + s.normal_factor_d * z ** s.normal_factor_e
+    lateral = s.lateral_factor * z
+    sensor_cov = np.zeros((len(z), 3, 3))
+    sensor_cov[:, 0, 0] = sensor_cov[:, 1, 1] = lateral ** 2
+    sensor_cov[:, 2, 2] = axial ** 2
+    map_cov = pose.rotation @ sensor_cov @ pose.rotation.T
+    # d(z of R v)/d(small world rotation w) = e_z . (w x v) = w . (v x e_z)
+    jacobian = np.cross(rotated.T, [0.0, 0.0, 1.0])
+    variance = map_cov[:, 2, 2] + np.einsum("ni,ij,nj->n", jacobian, q_cov, jacobian)
+
+    assert len(got) == world.shape[1] > 500
+    np.testing.assert_allclose(got.xyz, world.T, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got.variance, variance, rtol=1e-10)

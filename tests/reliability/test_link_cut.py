@@ -17,6 +17,8 @@ same: docs/reliability.md, "The link cut"). Only the PC dials now.
 import numpy as np
 import pytest
 
+from tests.environment import missing
+
 from .link_cut import TwoHosts, TwoHostStack, link_cut_trial, namespaces_available
 
 
@@ -24,7 +26,7 @@ from .link_cut import TwoHosts, TwoHostStack, link_cut_trial, namespaces_availab
 def test_link_cut_mid_walk_robot_stops_then_a_new_goal_completes(tmp_path):
     why = namespaces_available()
     if why:
-        pytest.skip(why)
+        missing(f"root and iproute2, to make network namespaces ({why})")
     with TwoHosts() as hosts:
         stack = TwoHostStack(hosts, tmp_path)
         try:
