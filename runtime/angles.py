@@ -12,10 +12,11 @@ import math
 
 import numpy as np
 import numpy.typing as npt
-from numba import njit
+
+from runtime.jit import njit
 
 
-@njit(cache=True, nogil=True)
+@njit
 def wrap_angle(angle: float) -> float:
     """Angle wrapped to [-pi, pi)."""
     return angle - 2.0 * math.pi * math.floor((angle + math.pi) / (2.0 * math.pi))

@@ -32,11 +32,11 @@ from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
-from numba import njit
 
 from protocol.errors import ConfigError
 from runtime.angles import wrap_angle
 from runtime.config import load_config, param
+from runtime.jit import njit, python_version
 
 SHIPPED = Path(__file__).resolve().parent.parent / "config" / "capability.toml"
 
@@ -191,7 +191,7 @@ def _relative(base: np.ndarray, x: float, y: float, yaw: float,
     return c * dx + s * dy, sign * (-s * dx + c * dy), sign * wrap_angle(yaw - base[3])
 
 
-@njit(cache=True)
+@njit
 def step_violation(support: np.ndarray, swing: np.ndarray, support_left: bool, x: float,
                    y: float, z: float, yaw: float, rules: np.ndarray) -> int:
     """The first rule a step breaks (a code of this module), or OK.
@@ -349,13 +349,14 @@ def check_plan(capability: Capability, start_left: npt.ArrayLike, start_right: n
     feet = {"left": np.asarray(start_left, dtype=np.float64),
             "right": np.asarray(start_right, dtype=np.float64)}
     out = []
+    rule = python_version(step_violation)  # the same source, uncompiled: no JIT on the robot
     for i, step in enumerate(footsteps):
         side = str(step.side)
         other = "right" if side == "left" else "left"
         target = np.array([step.x, step.y, step.z, step.yaw], dtype=np.float64)
         support_left = other == "left"
-        code = step_violation.py_func(feet[other], feet[side], support_left, target[0],
-                                      target[1], target[2], target[3], rules)
+        code = rule(feet[other], feet[side], support_left, target[0], target[1], target[2],
+                    target[3], rules)
         apex = getattr(step, "swing_height", None)
         if code == OK and apex is not None and float(apex) > capability.swing.apex_max + _TOLERANCE:
             code = APEX

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from runtime.mapping._jit import njit
+from runtime.jit import njit
 from runtime.mapping.grid import ELEVATION, HVAR_X, HVAR_XY, HVAR_Y, VARIANCE, RawMap
 
 FloatArray = npt.NDArray[np.float64]

@@ -15,7 +15,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from runtime.mapping._jit import njit
+from runtime.jit import njit
 
 # Layer indices into RawMap.data (elevation_mapping's raw map layers).
 ELEVATION = 0  # [m] height estimate

@@ -29,7 +29,7 @@ import numpy.typing as npt
 
 from protocol.errors import InputError
 from runtime.angles import quaternion_matrix
-from runtime.mapping._jit import njit
+from runtime.jit import njit
 from runtime.mapping.config import SensorConfig
 
 FloatArray = npt.NDArray[np.float64]

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from runtime.mapping._jit import njit
+from runtime.jit import njit
 from runtime.mapping.grid import (
     ELEVATION,
     LOWEST_SCAN,

@@ -25,10 +25,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from runtime.angles import wrap_angle
 from runtime.capability import OK, step_violation
+from runtime.jit import njit
 from runtime.planning.feasibility_kernels import CODE_CAPABILITY, CODE_OK, check_packed
 from runtime.planning.lattice_kernels import lattice_cost
 from runtime.planning.step_cost import W_STEP, step_cost
@@ -46,7 +46,7 @@ _EPS = 1e-9
 
 # -- heap ------------------------------------------------------------------------------------
 
-@njit(cache=True, nogil=True)
+@njit
 def _before(f: np.ndarray, g: np.ndarray, v: np.ndarray, i: int, j: int) -> bool:
     if f[i] != f[j]:
         return f[i] < f[j]
@@ -55,14 +55,14 @@ def _before(f: np.ndarray, g: np.ndarray, v: np.ndarray, i: int, j: int) -> bool
     return v[i] < v[j]
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _swap(f: np.ndarray, g: np.ndarray, v: np.ndarray, i: int, j: int) -> None:
     f[i], f[j] = f[j], f[i]
     g[i], g[j] = g[j], g[i]
     v[i], v[j] = v[j], v[i]
 
 
-@njit(cache=True, nogil=True)
+@njit
 def heap_push(heap: tuple, counters: np.ndarray, f_value: float, g_value: float,
               vertex: int) -> None:
     """Insert (f, g, vertex); the caller made sure there is room."""
@@ -80,7 +80,7 @@ def heap_push(heap: tuple, counters: np.ndarray, f_value: float, g_value: float,
         i = up
 
 
-@njit(cache=True, nogil=True)
+@njit
 def heap_pop(heap: tuple, counters: np.ndarray) -> tuple[float, float, int]:
     """Remove and return the first (f, g, vertex)."""
     f, g, v = heap
@@ -107,7 +107,7 @@ def heap_pop(heap: tuple, counters: np.ndarray) -> tuple[float, float, int]:
 
 # -- state table -----------------------------------------------------------------------------
 
-@njit(cache=True, nogil=True)
+@njit
 def state_key(out: np.ndarray, support: np.ndarray, swing: np.ndarray, support_left: bool,
               position_quantum: float, yaw_quantum: float) -> None:
     """The quantised stance: stances whose feet agree this closely are one state."""
@@ -120,7 +120,7 @@ def state_key(out: np.ndarray, support: np.ndarray, swing: np.ndarray, support_l
     out[6] = int(math.floor(wrap_angle(swing[3]) / yaw_quantum + 0.5))
 
 
-@njit(cache=True, nogil=True)
+@njit
 def table_slot(keys: np.ndarray, vertex: np.ndarray, key: np.ndarray) -> int:
     """Slot holding ``key``, or the empty slot where it belongs (open addressing)."""
     mask = keys.shape[0] - 1
@@ -141,7 +141,7 @@ def table_slot(keys: np.ndarray, vertex: np.ndarray, key: np.ndarray) -> int:
     return i
 
 
-@njit(cache=True, nogil=True)
+@njit
 def table_rehash(old: tuple, new: tuple) -> None:
     """Move every entry of the ``old`` table into the (larger, empty) ``new`` one."""
     okeys, overtex, og, oclosed = old
@@ -158,7 +158,7 @@ def table_rehash(old: tuple, new: tuple) -> None:
 
 # -- the search ------------------------------------------------------------------------------
 
-@njit(cache=True, nogil=True)
+@njit
 def cost_to_go(x: float, y: float, yaw: float, placed_left: bool, dist: float,
                goal: np.ndarray, reach: float, unit: float, hops: np.ndarray,
                hops_geometry: np.ndarray, level: np.ndarray, lattice: np.ndarray) -> float:
@@ -185,7 +185,7 @@ def cost_to_go(x: float, y: float, yaw: float, placed_left: bool, dist: float,
     return max(unit * steps, chain)
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _add_vertex(tree: tuple, counters: np.ndarray, x: float, y: float, z: float, yaw: float,
                 near: int, h: float, g_value: float) -> int:
     (support, swing, support_left, parent, depth, apex, cost, mid_x, mid_y, mid_z, heading,
@@ -218,7 +218,7 @@ def _add_vertex(tree: tuple, counters: np.ndarray, x: float, y: float, z: float,
     return new
 
 
-@njit(cache=True, nogil=True)
+@njit
 def open_roots(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: np.ndarray,
                reach: float, hops: np.ndarray, hops_geometry: np.ndarray, level: np.ndarray,
                lattice: np.ndarray, weight: float, bound: float, quantum: np.ndarray,
@@ -250,7 +250,7 @@ def open_roots(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goa
         heap_push(heap, counters, cost[i] + weight * h, cost[i], i)
 
 
-@njit(cache=True, nogil=True)
+@njit
 def reopen(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: np.ndarray,
            reach: float, hops: np.ndarray, hops_geometry: np.ndarray, level: np.ndarray,
            lattice: np.ndarray, weight: float, bound: float, unit: float) -> None:
@@ -281,7 +281,7 @@ def reopen(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: n
         heap_push(heap, counters, g + weight * h, g, v)
 
 
-@njit(cache=True, nogil=True)
+@njit
 def expand(terrain: tuple, feas: np.ndarray, offsets_right_support: np.ndarray,
            offsets_left_support: np.ndarray, goal: np.ndarray, reach: float,
            hops: np.ndarray, hops_geometry: np.ndarray, level: np.ndarray, lattice: np.ndarray,

@@ -14,9 +14,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from runtime.angles import wrap_angle
+from runtime.jit import njit
 from runtime.planning.terrain_kernels import box_max, footprint_range, region_summary
 
 CODE_OK = 0
@@ -38,7 +38,7 @@ FEAS_SIZE = 15
 _EPS = 1e-9  # [m] slack for float round-off in bound comparisons
 
 
-@njit(cache=True, nogil=True)
+@njit
 def check_transition(elevation: np.ndarray, ox: float, oy: float, res: float,
                      support_z: float, swing_start: np.ndarray, x: float, y: float, yaw: float,
                      half_length: float, half_width: float, flatness_tolerance: float,
@@ -151,7 +151,7 @@ def check_transition(elevation: np.ndarray, ox: float, oy: float, res: float,
     return CODE_SWING, z, math.nan
 
 
-@njit(cache=True, nogil=True)
+@njit
 def check_packed(terrain: tuple, feas: np.ndarray, support_z: float, swing_start: np.ndarray,
                  x: float, y: float, yaw: float) -> tuple[int, float, float]:
     """:func:`check_transition` with the map and R1-R3 scalars packed."""

@@ -12,8 +12,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from runtime.jit import njit
 from runtime.planning.terrain_kernels import footprint_range, region_summary
 
 LATTICE_UNREACHABLE = -1.0  # lattice_cost: no foothold chain reaches the goal from here
@@ -21,7 +21,7 @@ LATTICE_UNREACHABLE = -1.0  # lattice_cost: no foothold chain reaches the goal f
 _EPS = 1e-9  # [m] slack for float round-off in bound comparisons
 
 
-@njit(cache=True, nogil=True)
+@njit
 def lattice_cost(level: np.ndarray, lattice: np.ndarray, x: float, y: float, yaw: float,
                  support_left: bool) -> float:
     """Lower bound on the cost to go from ``lattice_cost_to_go`` for a foot placed last there.
@@ -49,7 +49,7 @@ def lattice_cost(level: np.ndarray, lattice: np.ndarray, x: float, y: float, yaw
     return max(0.0, value * lattice[6] - lattice[7])
 
 
-@njit(cache=True, nogil=True)
+@njit
 def foothold_hops(node_lo: np.ndarray, node_hi: np.ndarray, node_x: np.ndarray,
                   node_y: np.ndarray, goal_nodes: np.ndarray, hop: float,
                   dz_max: float) -> np.ndarray:
@@ -89,7 +89,7 @@ def foothold_hops(node_lo: np.ndarray, node_hi: np.ndarray, node_x: np.ndarray,
     return hops
 
 
-@njit(cache=True, nogil=True)
+@njit
 def oriented_footholds(elevation: np.ndarray, ox: float, oy: float, res: float, block: int,
                        by0: int, bx0: int, ny: int, nx: int, half_length: float,
                        half_width: float, yaw0: float, yaw_bins: int, tolerance: float,
@@ -151,7 +151,7 @@ def oriented_footholds(elevation: np.ndarray, ox: float, oy: float, res: float, 
     return valid, z_lo, z_hi
 
 
-@njit(cache=True, nogil=True)
+@njit
 def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float, oy: float,
                        cell: float, prims: np.ndarray, shifts: np.ndarray, yaw_bins: int,
                        yaw0: float, goal: np.ndarray, dz_max: float,

@@ -20,10 +20,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from runtime.angles import wrap_angle
 from runtime.capability import OK, step_violation
+from runtime.jit import njit
 from runtime.planning.feasibility_kernels import (
     CODE_CAPABILITY,
     CODE_OK,
@@ -44,7 +44,7 @@ S_ALPHA, S_EXPLOITATION = 7, 8
 SEARCH_SIZE = 9
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _gamma(mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarray, heading: np.ndarray,
            i: int, px: float, py: float, pz: float, alpha: float, best: float) -> float:
     """gamma(v_i, p), or +inf as soon as the distance alone exceeds ``best``."""
@@ -59,7 +59,7 @@ def _gamma(mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarray, heading: np.
     return d + alpha * theta
 
 
-@njit(cache=True, nogil=True)
+@njit
 def nearest_vertex(mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarray,
                    heading: np.ndarray, active: np.ndarray, count: int, px: float, py: float,
                    pz: float, alpha: float) -> int:
@@ -80,7 +80,7 @@ def nearest_vertex(mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarray,
     return arg
 
 
-@njit(cache=True, nogil=True)
+@njit
 def nearest_vertex_indexed(mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarray,
                            heading: np.ndarray, active: np.ndarray, bucket_head: np.ndarray,
                            bucket_next: np.ndarray, geometry: np.ndarray, ny: int, nx: int,
@@ -126,7 +126,7 @@ def nearest_vertex_indexed(mid_x: np.ndarray, mid_y: np.ndarray, mid_z: np.ndarr
     return arg
 
 
-@njit(cache=True, nogil=True)
+@njit
 def grow_tree(rng: np.random.Generator, terrain: tuple, feas: np.ndarray, tree: tuple,
               search: np.ndarray, primitives: tuple, weights: np.ndarray, rules: np.ndarray,
               rejections: np.ndarray, i_start: int, i_stop: int,

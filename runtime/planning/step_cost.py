@@ -27,9 +27,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from runtime.angles import wrap_angle
+from runtime.jit import njit
 from runtime.planning.config import CostParams
 
 W_STEP, W_TURN, W_TURN_REVERSAL, W_REVERSAL, W_BACKWARD, W_LATERAL, W_HEIGHT = range(7)
@@ -54,7 +54,7 @@ def cost_vector(params: CostParams, nominal_spacing: float) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit
 def relative_pose(base: np.ndarray, x: float, y: float, yaw: float,
                   mirror: bool) -> tuple[float, float, float]:
     """(forward, lateral, yaw) of (x, y, yaw) in the frame of ``base``; mirrored for a right foot.
@@ -75,7 +75,7 @@ def relative_pose(base: np.ndarray, x: float, y: float, yaw: float,
     return forward, lateral, turn
 
 
-@njit(cache=True)
+@njit
 def step_cost(support: np.ndarray, swing: np.ndarray, support_left: bool, x: float, y: float,
               z: float, yaw: float, weights: np.ndarray) -> float:
     """Cost of moving ``swing`` to (x, y, z, yaw) beside ``support`` (see the module docstring).

@@ -11,10 +11,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from runtime.jit import njit
 
 
-@njit(cache=True, nogil=True)
+@njit
 def box_window(ox: float, oy: float, res: float, x: float, y: float, yaw: float,
                half_length: float, half_width: float
                ) -> tuple[float, float, float, float, int, int, int, int]:
@@ -37,7 +38,7 @@ def box_window(ox: float, oy: float, res: float, x: float, y: float, yaw: float,
     return c, s, reach_u, reach_v, ix0, ix1, iy0, iy1
 
 
-@njit(cache=True, nogil=True)
+@njit
 def footprint_range(elevation: np.ndarray, ox: float, oy: float, res: float, x: float,
                     y: float, yaw: float, half_length: float,
                     half_width: float) -> tuple[float, float]:
@@ -67,7 +68,7 @@ def footprint_range(elevation: np.ndarray, ox: float, oy: float, res: float, x: 
     return lo, hi
 
 
-@njit(cache=True, nogil=True)
+@njit
 def box_max(elevation: np.ndarray, ox: float, oy: float, res: float, x: float, y: float,
             yaw: float, half_length: float, half_width: float, unknown_blocks: bool) -> float:
     """Highest terrain [m] under a box; +inf if it covers unknown cells and they block."""
@@ -115,7 +116,7 @@ def block_summary(elevation: np.ndarray, block_cells: int) -> np.ndarray:
     return out
 
 
-@njit(cache=True, nogil=True)
+@njit
 def region_summary(blocks: np.ndarray, block_cells: int, ox: float, oy: float, res: float,
                    ny: int, nx: int, x_lo: float, x_hi: float, y_lo: float,
                    y_hi: float) -> tuple[float, float, bool]:

@@ -14,11 +14,13 @@ import time
 import pytest
 
 import runtime.angles as angles
+import runtime.capability as capability
 import runtime.planning.astar as astar
 import runtime.planning.astar_kernels as astar_kernels
 import runtime.planning.feasibility_kernels as feasibility_kernels
 import runtime.planning.lattice_kernels as lattice_kernels
 import runtime.planning.rrt_kernels as rrt_kernels
+import runtime.planning.step_cost as step_cost
 import runtime.planning.terrain_kernels as terrain_kernels
 from protocol.scenario import load_scenario
 from runtime.planning.config import load_planning
@@ -29,8 +31,8 @@ SCENARIO = "config/scenarios/obstacle-avoidance.toml"
 LONG_CALL_S = 0.02  # [s] kernel calls at least this long are checked (~20 beats of the ticker)
 
 
-@pytest.mark.parametrize("module", [angles, terrain_kernels, feasibility_kernels,
-                                    lattice_kernels, astar_kernels, rrt_kernels],
+@pytest.mark.parametrize("module", [angles, capability, terrain_kernels, feasibility_kernels,
+                                    lattice_kernels, step_cost, astar_kernels, rrt_kernels],
                          ids=lambda m: m.__name__)
 def test_every_planning_kernel_releases_the_gil(module):
     # the module's own kernels (one called from another runs inside it, GIL or not)
