@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from runtime.jit import njit
 from runtime.mapping.projection import MeasuredPoints
 
 
@@ -51,25 +52,53 @@ class FootBox:
                 & (xyz[:, 2] > self.z + clearance))
 
 
+@njit
+def _drop_kernel(xyz: np.ndarray, variance: np.ndarray, boxes: np.ndarray,
+                 clearance: float) -> int:
+    """Compact the points not in any box to the front of ``xyz``/``variance``; their count.
+
+    ``boxes`` rows: (x, y, z, cos yaw, sin yaw, half length, half width).
+    """
+    kept = 0
+    for i in range(xyz.shape[0]):
+        px, py, pz = xyz[i, 0], xyz[i, 1], xyz[i, 2]
+        robot = False
+        for b in range(boxes.shape[0]):
+            dx = px - boxes[b, 0]
+            dy = py - boxes[b, 1]
+            along = boxes[b, 3] * dx + boxes[b, 4] * dy
+            across = -boxes[b, 4] * dx + boxes[b, 3] * dy
+            if (abs(along) <= boxes[b, 5] and abs(across) <= boxes[b, 6]
+                    and pz > boxes[b, 2] + clearance):
+                robot = True
+                break
+        if not robot:
+            if kept != i:
+                xyz[kept, 0] = px
+                xyz[kept, 1] = py
+                xyz[kept, 2] = pz
+                variance[kept] = variance[i]
+            kept += 1
+    return kept
+
+
 def without_robot(points: MeasuredPoints, feet: list[FootBox],
                   clearance: float = 0.008) -> tuple[MeasuredPoints, int]:
     """``points`` less those on the robot's feet and legs; and how many were dropped.
 
     A point less than ``clearance`` [m] above a sole's bottom is kept: it is the
     floor beside the foot (or the floor the foot stands on, seen past its edge).
+    The points are compacted in place (the arrays of ``points`` are reused, as the
+    mapper's projection buffers are): the result views into them.
     """
     if not feet or len(points) == 0:
         return points, 0
-    xyz = np.asarray(points.xyz)
-    robot = np.zeros(xyz.shape[0], dtype=bool)
-    for foot in feet:
-        robot |= foot.inside(xyz, clearance)
-    dropped = int(robot.sum())
-    if dropped == 0:
-        return points, 0
-    keep = ~robot
-    return MeasuredPoints(np.ascontiguousarray(xyz[keep]),
-                          np.ascontiguousarray(np.asarray(points.variance)[keep])), dropped
+    xyz = np.ascontiguousarray(points.xyz, dtype=np.float64)
+    variance = np.ascontiguousarray(points.variance, dtype=np.float64)
+    boxes = np.array([[f.x, f.y, f.z, math.cos(f.yaw), math.sin(f.yaw), f.half_length,
+                       f.half_width] for f in feet], dtype=np.float64)
+    kept = _drop_kernel(xyz, variance, boxes, float(clearance))
+    return MeasuredPoints(xyz[:kept], variance[:kept]), int(xyz.shape[0] - kept)
 
 
 __all__ = ["FootBox", "without_robot"]

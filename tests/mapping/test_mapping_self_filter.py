@@ -17,9 +17,8 @@ def test_points_on_a_foot_and_its_shin_are_dropped_the_floor_beside_it_kept():
         [0.45, 0.05, 0.03],   # 15 cm across the turned sole: a step beside it, kept
         [0.3, 0.25, 0.03],    # past the box's length: kept
     ])
-    points = MeasuredPoints(xyz, np.full(5, 1e-6))
-    kept, dropped = without_robot(points, [foot])
+    assert without_robot(MeasuredPoints(xyz.copy(), np.full(5, 1e-6)), [])[1] == 0
+    kept, dropped = without_robot(MeasuredPoints(xyz.copy(), np.arange(5.0)), [foot])
     assert dropped == 2
     assert kept.xyz.tolist() == xyz[2:].tolist()
-    assert len(kept.variance) == 3
-    assert without_robot(points, [])[1] == 0
+    assert kept.variance.tolist() == [2.0, 3.0, 4.0]  # each point keeps its own variance
