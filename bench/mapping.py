@@ -95,7 +95,7 @@ def main() -> None:
     mappers = {}
     for backend, count in (("jit", repeats), ("numpy", max(10, repeats // 6))):
         mapper = ElevationMapper(config, backend=backend)
-        mapper.add_depth_frame(frames[0], intr, pose, 0.0)  # warm-up: loads compiled kernels
+        mapper.add_depth_frame(frames[0], intr, pose, 0.0, robot_feet=feet)  # warm-up: loads kernels
         times = []
         for i in range(count):
             depth = frames[i % len(frames)]
