@@ -13,6 +13,8 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test]'
+	# compile the planner's numba kernels into their on-disk cache now, not in the first plan
+	$(BIN)/stairs daemon planner --config config/planner.toml --warm-up
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -47,6 +47,9 @@ from runtime.swing import swing_path
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
 LOCKSTEP_STATE_TIMEOUT_S = 5.0  # [s] wall time without a RobotState before the gait stops
+# [s] every daemon READY: the planner compiles its kernels first, 18 s from numba's disk
+# cache and 60-105 s cold at load 8-16 (a checkout whose kernel sources just changed)
+READY_TIMEOUT_S = 180.0
 # [m] the plan ends with the feet midpoint inside the goal circle (thesis Algorithm 1);
 # the executed stance may differ by the gait's landing tolerance (1 cm per foot).
 GOAL_TOLERANCE = 0.01
@@ -310,7 +313,7 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
     progress: list[tuple[str, int]] = []  # the gait's (plan_id, step_index) as it changed
     final_state: ExecutionStatus | None = None
     try:
-        stack.start()
+        stack.start(timeout_s=READY_TIMEOUT_S)
         keys = Keys(robot="nao")
         session = open_session(BusConfig(connect=tuple(s.endpoint for s in specs)))
         try:

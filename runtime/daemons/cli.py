@@ -2,6 +2,11 @@
 
 This is what the systemd units in ``config/systemd/`` start. The configuration
 is validated before anything opens (a bad key is a one-line error, exit 2).
+
+``--warm-up`` compiles every JIT kernel the daemon uses (numba keeps the
+machine code in its on-disk cache) and exits without opening the bus: `make`
+runs it after installing, so that a fresh install's first start (and its first
+plan) does not spend a minute compiling.
 """
 
 from __future__ import annotations
@@ -28,6 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
     parser.add_argument("--config", help="daemon TOML file (default: built-in defaults)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override one setting (repeatable), e.g. --set bus.robot=nao2")
+    parser.add_argument("--warm-up", action="store_true",
+                        help="compile and cache the daemon's kernels, then exit (no bus)")
 
 
 def load_daemon(name: str, config_path: str | None, overrides: list[str]) -> Any:
@@ -43,4 +50,9 @@ def run(args: argparse.Namespace) -> int:
     """Validate the configuration, then run the daemon until SIGTERM/SIGINT."""
     service, config = load_daemon(args.daemon, args.config, args.set)
     setup_logging(getattr(config, "log_level", "INFO"))
+    if args.warm_up:
+        warm_up = getattr(service, "warm_up", None)
+        if warm_up is not None:  # daemons without JIT kernels have nothing to compile
+            warm_up()
+        return 0
     return int(service.run())
