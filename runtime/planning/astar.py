@@ -7,7 +7,16 @@ The heuristic is the larger of two admissible bounds on the remaining steps:
 - planar: one step moves the feet midpoint by at most one catalogue reach;
 - footholds: each step puts down one foothold within one reach and dz_max of
   the previous one, so the hop count (breadth-first over map blocks that can
-  hold a foothold centre) from the support foot to the goal bounds the steps.
+  hold a foothold centre) from the support foot to the goal bounds the steps;
+- the lattice (:class:`LatticeBound`): the chain of footholds over (side, yaw,
+  2 cm cell), turning counted;
+- per foot (:meth:`LatticeBound.swings`): each foot's own swings to the goal,
+  summed over both feet. A foot changes level only by a swing whose soles at
+  lift-off and touch-down share no map cell (R2 puts both footsteps within the
+  flatness band of a shared cell), so never by a backward or short step: the
+  chain of footholds alone would walk backward up a riser in 6 cm steps, and
+  A* spent its whole budget on that walk (generated stairs-up maps, goal on a
+  raised patch behind the robot).
 
 So the first goal stance found has the fewest steps (up to the state quantum).
 """
@@ -20,6 +29,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy import ndimage
 
+from runtime.capability import OK, step_violation
 from runtime.planning import astar_kernels as ak
 from runtime.planning import lattice_kernels
 from runtime.planning.config import AstarParams
@@ -27,7 +37,7 @@ from runtime.planning.feasibility import BLOCK_CELLS, StepChecker
 from runtime.planning.feasibility_kernels import REJECTION_SLOTS
 from runtime.planning.model import Goal, Tree
 from runtime.planning.rrt import GrowthOutcome
-from runtime.planning.step_cost import W_STEP, W_TURN, W_TURN_REVERSAL
+from runtime.planning.step_cost import W_STEP, W_TURN, W_TURN_REVERSAL, step_cost
 
 
 def foothold_cells(checker: StepChecker) -> tuple[np.ndarray, float]:
@@ -88,6 +98,9 @@ class LatticeBound:
     left that is at least ``2 mu sum |d_k| - mu dyaw_max`` (the last offset
     counted once), so the bound is the lattice cost minus ``mu dyaw_max``.
     Costs are integers of 1 / UNITS (rounded down: still lower bounds).
+
+    The same cells also carry the per-foot bound (``feet``, :meth:`swings`,
+    ``astar_kernels.foot_cost_to_go``): [right, left] foot, yaw, cell.
     """
 
     YAW_BINS = 24
@@ -153,17 +166,129 @@ class LatticeBound:
         edge = weights[W_STEP] + 2.0 * mu * dyaw
         self.edge_cost = np.maximum(1, np.floor(self.UNITS * edge + 1e-9)).astype(np.int32)
         self.offset = mu * dyaw_max
+        feas = checker.config.feasibility
         self.level = lattice_kernels.lattice_cost_to_go(
             cvalid, lo, hi, self.ox, self.oy, self.cell, prims, shifts, self.YAW_BINS,
-            yaw0, np.array([goal.x, goal.y, goal.radius]), checker.config.feasibility.dz_max,
-            self.edge_cost)
+            yaw0, np.array([goal.x, goal.y, goal.radius]), feas.dz_max, self.edge_cost)
+        foot_goal = np.array([goal.x, goal.y, goal.radius + 0.5 * checker.catalogue.max_reach])
+        per_foot = []
+        for left in (False, True):
+            turns, moves, move_overlap, move_cost, count = self._moves(
+                *self.swings(checker, left), yaws)
+            per_foot.append(ak.foot_cost_to_go(
+                cvalid, lo, hi, self.ox, self.oy, self.cell, turns, moves, move_overlap,
+                move_cost, count, foot_goal, feas.dz_max, 2.0 * feas.flatness_tolerance))
+        self.feet = np.stack(per_foot)  # [right, left] foot
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        """(level, geometry) for ``lattice_kernels.lattice_cost``."""
+    def _moves(self, swings: np.ndarray, overlap: np.ndarray, cost: np.ndarray,
+               yaws: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The swings as cell moves per yaw bin and turn, for ``foot_cost_to_go``.
+
+        A swing from a cell centre lands at offset v / cell; from anywhere in the
+        cell, in the square that overlaps cells floor(v) and floor(v) + 1 on each
+        axis. Swings onto the same cell keep the cheapest, and one whose soles
+        share a cell only where it is cheaper than every one whose soles do not.
+        """
+        turns = np.unique(swings[:, 2]).astype(np.int32)
+        c, s = np.cos(yaws)[:, None], np.sin(yaws)[:, None]
+        vx = (c * swings[None, :, 0] - s * swings[None, :, 1]) / self.cell
+        vy = (s * swings[None, :, 0] + c * swings[None, :, 1]) / self.cell
+        fx, fy = np.floor(vx).astype(np.int64), np.floor(vy).astype(np.int64)
+        table: list[list[dict[tuple[int, int], list[int]]]] = [
+            [{} for _ in turns] for _ in yaws]
+        turn_index = {int(t): i for i, t in enumerate(turns)}
+        for b in range(len(yaws)):
+            for j in range(swings.shape[0]):
+                cells = table[b][turn_index[int(swings[j, 2])]]
+                for ddx, ddy in ((0, 0), (1, 0), (0, 1), (1, 1)):
+                    # [cheapest with soles apart, cheapest with soles sharing a cell]
+                    best = cells.setdefault((int(fx[b, j]) + ddx, int(fy[b, j]) + ddy),
+                                            [_NO_COST, _NO_COST])
+                    slot = 1 if overlap[j] else 0
+                    best[slot] = min(best[slot], int(cost[j]))
+        rows = [[[(d, apart, False) for d, (apart, _) in cells.items() if apart < _NO_COST]
+                 + [(d, shared, True) for d, (apart, shared) in cells.items()
+                    if shared < apart]
+                 for cells in per_bin] for per_bin in table]
+        width = max(1, max(len(r) for per_bin in rows for r in per_bin))
+        shape = (len(yaws), len(turns), width)
+        moves = np.zeros((*shape, 2), dtype=np.int32)
+        move_overlap = np.zeros(shape, dtype=np.bool_)
+        move_cost = np.zeros(shape, dtype=np.int32)
+        count = np.zeros(shape[:2], dtype=np.int32)
+        for b, per_bin in enumerate(rows):
+            for t, entries in enumerate(per_bin):
+                count[b, t] = len(entries)
+                for m, (d, units, shared) in enumerate(entries):
+                    moves[b, t, m] = d
+                    move_cost[b, t, m] = units
+                    move_overlap[b, t, m] = shared
+        return turns, moves, move_overlap, move_cost, count
+
+    @classmethod
+    def swings(cls, checker: StepChecker, left: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One foot's swings: the other foot's step, then its own, in the foot's frame.
+
+        Pairs the capability refuses whatever the heights (swing length and turn,
+        a backward step after a long one, turn reversals) are left out.
+        Returns (swings [n, 3] = (dx [m], dy [m], dyaw [yaw bins]), overlap [n]: the
+        soles at lift-off and touch-down share a map cell, cost [n]: the units of
+        the step that ends the swing). That step's cost depends only on the two
+        primitives (``step_cost``: its turning, reversals, backward and sideways
+        terms; the height term, >= 0, left out), rounded down.
+        """
+        width = 2.0 * math.pi / cls.YAW_BINS
+        first, second = checker.offsets(left), checker.offsets(not left)
+        origin = np.zeros(4)
+        # a cell centre under both soles: each sole shrunk by half a cell diagonal intersects
+        shrink = checker.res * math.sqrt(0.5) + 1e-9
+        hl, hw = checker.half_length - shrink, checker.half_width - shrink
+        best: dict[tuple[float, float, int], tuple[int, bool]] = {}
+        for p in first:
+            cp, sp = math.cos(p[2]), math.sin(p[2])
+            other = np.array([p[0], p[1], 0.0, p[2]])
+            for q in second:
+                x, y = p[0] + cp * q[0] - sp * q[1], p[1] + sp * q[0] + cp * q[1]
+                yaw = p[2] + q[2]
+                if step_violation(other, origin, not left, x, y, math.nan, yaw,
+                                  checker.rules) != OK:
+                    continue  # the gait walks no such pair, whatever the heights
+                cost = float(step_cost(other, origin, not left, x, y, 0.0, yaw,
+                                       checker.weights))
+                units = max(1, math.floor(cls.UNITS * cost + 1e-9))
+                key = (round(x, 9), round(y, 9), round(yaw / width))
+                shared = hl > 0.0 and hw > 0.0 and _boxes_meet(hl, hw, x, y, yaw)
+                if key not in best or units < best[key][0]:
+                    best[key] = (units, shared)
+        keys = sorted(best)
+        swings = np.array([[k[0], k[1], float(k[2])] for k in keys]).reshape(-1, 3)
+        overlap = np.array([best[k][1] for k in keys], dtype=np.bool_)
+        units_of = np.array([best[k][0] for k in keys], dtype=np.int32)
+        return swings, overlap, units_of
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(level, feet, geometry) for ``lattice_kernels.lattice_cost`` and ``foot_cost``."""
         if self.level is None:
-            return np.full((2, 1, 1, 1), -1, dtype=np.int32), np.zeros(8)
-        return self.level, np.array([self.ox, self.oy, self.cell, self.yaw0, self.width, 1.0,
-                                     1.0 / self.UNITS, self.offset])
+            return (np.full((2, 1, 1, 1), -1, dtype=np.int32),
+                    np.full((2, 1, 1, 1), -1, dtype=np.int32), np.zeros(8))
+        return self.level, self.feet, np.array([self.ox, self.oy, self.cell, self.yaw0,
+                                                self.width, 1.0, 1.0 / self.UNITS, self.offset])
+
+
+_NO_COST = 2**31 - 1  # no swing of that kind reaches the cell
+
+
+def _boxes_meet(half_length: float, half_width: float, x: float, y: float,
+                yaw: float) -> bool:
+    """Whether a box at the origin and the same box at (x, y, yaw) intersect (separating axes)."""
+    corners = np.array([[sx * half_length, sy * half_width] for sx in (-1, 1) for sy in (-1, 1)])
+    c, s = math.cos(yaw), math.sin(yaw)
+    moved = corners @ np.array([[c, s], [-s, c]]) + np.array([x, y])
+    for axis in (np.array([1.0, 0.0]), np.array([0.0, 1.0]), np.array([c, s]), np.array([-s, c])):
+        a, b = corners @ axis, moved @ axis
+        if a.max() < b.min() or b.max() < a.min():
+            return False
+    return True
 
 
 NO_NODE = -2  # block that cannot hold a foothold centre
@@ -217,11 +342,12 @@ class FootholdBound:
 
 
 class CostToGo:
-    """Admissible cost to go for a stance: max of the planar, foothold-hop and lattice bounds.
+    """Admissible cost to go for a stance: the largest of the module docstring's bounds.
 
     Built once per map, goal and yaw lattice origin; A* passes share it. The
-    lattice is the tight part (it counts the turns a detour needs) and the
-    costly one to build (``lattice=False`` leaves it out).
+    lattice and the per-foot bound are the tight part (they count the turns a
+    detour needs, and the per-foot one the long swings a climb needs) and the
+    costly one to build (``lattice=False`` leaves both out).
     """
 
     def __init__(self, checker: StepChecker, goal: Goal, yaw0: float,
@@ -232,15 +358,22 @@ class CostToGo:
         self.hops = FootholdBound(checker, goal)
         self.lattice = LatticeBound(checker, goal, yaw0,
                                     checker.config.astar.lattice_max_states if lattice else 0)
-        self.level, self.lattice_geometry = self.lattice.arrays()
+        self.level, self.feet, self.lattice_geometry = self.lattice.arrays()
         self.hops_geometry = np.array([self.hops.ox, self.hops.oy, self.hops.size])
 
-    def __call__(self, support: np.ndarray, support_left: bool, dist: float) -> float | None:
-        """Lower bound on the cost left; None when no plan exists from this stance."""
+    def __call__(self, support: np.ndarray, support_left: bool, dist: float,
+                 other: np.ndarray | None = None) -> float | None:
+        """Lower bound on the cost left; None when no plan exists from this stance.
+
+        ``other``: the pose of the other foot (the one that moves next); without
+        it the per-foot bound counts the support foot's swings alone.
+        """
+        if other is None:
+            other = np.array([math.nan, math.nan, math.nan, math.nan])
         cost = ak.cost_to_go(float(support[0]), float(support[1]), float(support[3]),
-                             bool(support_left), float(dist), self.goal_array, self.reach,
-                             self.unit, self.hops.hops, self.hops_geometry, self.level,
-                             self.lattice_geometry)
+                             bool(support_left), np.asarray(other, dtype=np.float64),
+                             float(dist), self.goal_array, self.reach, self.unit, self.hops.hops,
+                             self.hops_geometry, self.level, self.feet, self.lattice_geometry)
         return None if cost < 0.0 else float(cost)
 
     @property
@@ -328,13 +461,13 @@ def search(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams, *,
         state.make_room(tree, tree.count)
         ak.open_roots(tree.arrays(), state.heap, state.table, state.counters, goal_arr,
                       heuristic.reach, heuristic.hops.hops, heuristic.hops_geometry,
-                      heuristic.level, heuristic.lattice_geometry, weight, cap, quantum,
-                      heuristic.unit)
+                      heuristic.level, heuristic.feet, heuristic.lattice_geometry, weight, cap,
+                      quantum, heuristic.unit)
     else:
         state.ensure_heap(int(state.counters[ak.C_USED]))
         ak.reopen(tree.arrays(), state.heap, state.table, state.counters, goal_arr,
                   heuristic.reach, heuristic.hops.hops, heuristic.hops_geometry, heuristic.level,
-                  heuristic.lattice_geometry, weight, cap, heuristic.unit)
+                  heuristic.feet, heuristic.lattice_geometry, weight, cap, heuristic.unit)
     first = int(state.counters[ak.C_EXPANSIONS])  # this pass counts from here
     limit += first
     timed = deadline is not None and clock is not None
@@ -344,7 +477,7 @@ def search(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams, *,
         status, vertex = ak.expand(
             checker.terrain, checker.feas, checker.offsets(False), checker.offsets(True), goal_arr,
             heuristic.reach, heuristic.hops.hops, heuristic.hops_geometry, heuristic.level,
-            heuristic.lattice_geometry, float(weight), cap, quantum, int(stop),
+            heuristic.feet, heuristic.lattice_geometry, float(weight), cap, quantum, int(stop),
             checker.weights, checker.rules, tree.arrays(), state.heap, state.table, state.counters,
             rejections)
         tree.count = int(state.counters[ak.C_COUNT])

@@ -156,19 +156,181 @@ def table_rehash(old: tuple, new: tuple) -> None:
         nclosed[j] = oclosed[i]
 
 
+# -- the per-foot bound ----------------------------------------------------------------------
+
+@njit
+def foot_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float, oy: float,
+                    cell: float, turns: np.ndarray, moves: np.ndarray, move_overlap: np.ndarray,
+                    move_cost: np.ndarray, move_count: np.ndarray, goal: np.ndarray,
+                    dz_max: float, band: float) -> np.ndarray:
+    """Least cost of one foot's own swings to the goal, from each (yaw bin, cell) it may stand on.
+
+    A swing is two catalogue steps (the other foot's, then this foot's) seen from
+    this foot. When the sole at lift-off and the one at touch-down share a map
+    cell (``move_overlap``), R2 holds both footsteps within the flatness band of
+    that cell, so their heights differ by at most ``band`` (twice the
+    tolerance): a foot changes level only by a swing longer than its sole
+    (never by a backward or short step). Otherwise each of the two steps rises
+    at most ``dz_max``. Every real pose lies in its cell and its landing within
+    the square of cells its move lists, so the costs bound the real ones from
+    below (the other foot, R3 and the capability left out). Dial's algorithm
+    (a bucket queue over the integer costs), backwards from the goal.
+
+    Args:
+        valid: [bins, ny, nx] cells that may hold a foothold centre at that yaw.
+        lo: [bins, ny, nx] lowest footstep height [m] there.
+        hi: [bins, ny, nx] highest footstep height [m] there.
+        ox: World x [m] of the grid's outer corner.
+        oy: World y [m] of the grid's outer corner.
+        cell: Cell edge [m].
+        turns: int32 [t] the swings' yaw changes [bins].
+        moves: int32 [bins, t, m, 2] cell offsets (dix, diy) a swing from a foot at
+            that yaw bin, turning by ``turns[t]``, may land on.
+        move_overlap: [bins, t, m] that swing's soles share a cell.
+        move_cost: int32 [bins, t, m] cost units (>= 1) of the step that ends it.
+        move_count: int32 [bins, t] moves in use.
+        goal: (x, y, radius): the circle the foot must reach (cost 0 there).
+        dz_max: R1 limit [m] of one step.
+        band: Largest height difference [m] of two footsteps over one cell.
+
+    Returns:
+        int32 [bins, ny, nx]: cost units to the goal circle, -1 where none gets there.
+    """
+    bins, ny, nx = valid.shape
+    span = 1
+    for b in range(bins):
+        for t in range(turns.shape[0]):
+            for m in range(move_count[b, t]):
+                span = max(span, move_cost[b, t, m] + 1)
+    capacity = bins * ny * nx + 16
+    entry_state = np.empty(capacity, dtype=np.int64)
+    entry_cost = np.empty(capacity, dtype=np.int32)
+    entry_next = np.empty(capacity, dtype=np.int64)
+    head = np.full(span, -1, dtype=np.int64)
+    used = 0
+    live = 0
+    plane = ny * nx
+    dist = np.full((bins, ny, nx), -1, dtype=np.int32)
+    near = goal[2] + 0.5 * cell * math.sqrt(2.0)  # a pose in the cell may be in the circle
+    for iy in range(ny):
+        ay = oy + (iy + 0.5) * cell
+        for ix in range(nx):
+            ax = ox + (ix + 0.5) * cell
+            if math.sqrt((ax - goal[0]) ** 2 + (ay - goal[1]) ** 2) > near:
+                continue
+            for yb in range(bins):
+                if valid[yb, iy, ix]:
+                    dist[yb, iy, ix] = 0
+                    entry_state[used] = yb * plane + iy * nx + ix
+                    entry_cost[used] = 0
+                    entry_next[used] = head[0]
+                    head[0] = used
+                    used += 1
+                    live += 1
+    current = 0
+    while live > 0:
+        bucket = current % span
+        e = head[bucket]
+        head[bucket] = -1
+        while e >= 0:
+            nxt = entry_next[e]
+            live -= 1
+            k = entry_cost[e]
+            if k != current:  # belongs to a later round of this bucket
+                entry_next[e] = head[bucket]
+                head[bucket] = e
+                live += 1
+                e = nxt
+                continue
+            state = entry_state[e]
+            e = nxt
+            ix_b = state % nx
+            iy_b = (state // nx) % ny
+            yb_b = state // plane
+            if dist[yb_b, iy_b, ix_b] != k:
+                continue  # stale: reached more cheaply since
+            lo_b = lo[yb_b, iy_b, ix_b]
+            hi_b = hi[yb_b, iy_b, ix_b]
+            for t in range(turns.shape[0]):
+                yb_a = (yb_b - turns[t]) % bins
+                for m in range(move_count[yb_a, t]):
+                    ix = ix_b - moves[yb_a, t, m, 0]
+                    iy = iy_b - moves[yb_a, t, m, 1]
+                    if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
+                        continue
+                    if not valid[yb_a, iy, ix]:
+                        continue
+                    cost = k + move_cost[yb_a, t, m]
+                    old = dist[yb_a, iy, ix]
+                    if 0 <= old <= cost:
+                        continue
+                    rise = band if move_overlap[yb_a, t, m] else 2.0 * dz_max
+                    if (lo_b - hi[yb_a, iy, ix] > rise + _EPS
+                            or lo[yb_a, iy, ix] - hi_b > rise + _EPS):
+                        continue
+                    dist[yb_a, iy, ix] = cost
+                    if used == entry_state.shape[0]:  # grow the entry pool
+                        bigger = 2 * used
+                        es = np.empty(bigger, dtype=np.int64)
+                        ec = np.empty(bigger, dtype=np.int32)
+                        en = np.empty(bigger, dtype=np.int64)
+                        es[:used] = entry_state[:used]
+                        ec[:used] = entry_cost[:used]
+                        en[:used] = entry_next[:used]
+                        entry_state, entry_cost, entry_next = es, ec, en
+                    entry_state[used] = yb_a * plane + iy * nx + ix
+                    entry_cost[used] = cost
+                    entry_next[used] = head[cost % span]
+                    head[cost % span] = used
+                    used += 1
+                    live += 1
+        current += 1
+    return dist
+
+
+@njit
+def foot_cost(feet: np.ndarray, lattice: np.ndarray, x: float, y: float, yaw: float,
+              left: bool) -> float:
+    """Lower bound on the cost of the swings left to the foot at (x, y, yaw) (``feet[left]``).
+
+    ``lattice`` as for ``lattice_kernels.lattice_cost`` (its index 6: cost per
+    unit). 0 where the bound knows nothing (off the grid or the yaw lattice, or
+    no per-foot costs), -1 where the foot cannot reach the goal.
+    """
+    if lattice[5] <= 0.0 or feet.shape[1] == 1 or math.isnan(yaw):
+        return 0.0
+    k = (yaw - lattice[3]) / lattice[4]
+    kr = math.floor(k + 0.5)
+    if abs(k - kr) > 1e-6:
+        return 0.0
+    yb = int(kr) % feet.shape[1]
+    ix = int(math.floor((x - lattice[0]) / lattice[2]))
+    iy = int(math.floor((y - lattice[1]) / lattice[2]))
+    if ix < 0 or iy < 0 or iy >= feet.shape[2] or ix >= feet.shape[3]:
+        return 0.0
+    value = feet[1 if left else 0, yb, iy, ix]
+    if value < 0:
+        return -1.0
+    return value * lattice[6]
+
+
 # -- the search ------------------------------------------------------------------------------
 
 @njit
-def cost_to_go(x: float, y: float, yaw: float, placed_left: bool, dist: float,
-               goal: np.ndarray, reach: float, unit: float, hops: np.ndarray,
-               hops_geometry: np.ndarray, level: np.ndarray, lattice: np.ndarray) -> float:
+def cost_to_go(x: float, y: float, yaw: float, placed_left: bool, other: np.ndarray,
+               dist: float, goal: np.ndarray, reach: float, unit: float, hops: np.ndarray,
+               hops_geometry: np.ndarray, level: np.ndarray, feet: np.ndarray,
+               lattice: np.ndarray) -> float:
     """Admissible cost left once a foot is placed at (x, y, yaw); -1 when none can reach.
 
-    The largest of: the planar bound (one step moves the midpoint at most one
-    reach) and the foothold hops from the map block of (x, y) (``hops_geometry``
-    = (ox, oy, block size); -1 = unreachable, -2 = no foothold, no bound), both
-    in steps times ``unit`` (the cheapest step), and the oriented lattice's
-    cost (``kernels.lattice_cost``, which counts turning too).
+    ``other``: the pose of the other foot (the one that moves next). The largest
+    of: the planar bound (one step moves the midpoint at most one reach) and the
+    foothold hops from the map block of (x, y) (``hops_geometry`` = (ox, oy,
+    block size); -1 = unreachable, -2 = no foothold, no bound), both in steps
+    times ``unit`` (the cheapest step); the oriented lattice's cost
+    (``lattice_kernels.lattice_cost``, which counts turning too); and the sum of
+    both feet's own swings (:func:`foot_cost`: a foot changes level only by a
+    swing longer than its sole).
     """
     gap = dist - goal[2]
     steps = 0 if gap <= 0.0 else int(math.ceil(gap / reach - 1e-9))
@@ -182,7 +344,11 @@ def cost_to_go(x: float, y: float, yaw: float, placed_left: bool, dist: float,
     chain = lattice_cost(level, lattice, x, y, yaw, placed_left)
     if chain < 0.0:
         return -1.0
-    return max(unit * steps, chain)
+    placed = foot_cost(feet, lattice, x, y, yaw, placed_left)
+    moving = foot_cost(feet, lattice, other[0], other[1], other[3], not placed_left)
+    if placed < 0.0 or moving < 0.0:
+        return -1.0
+    return max(unit * steps, chain, placed + moving)
 
 
 @njit
@@ -221,8 +387,8 @@ def _add_vertex(tree: tuple, counters: np.ndarray, x: float, y: float, z: float,
 @njit
 def open_roots(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: np.ndarray,
                reach: float, hops: np.ndarray, hops_geometry: np.ndarray, level: np.ndarray,
-               lattice: np.ndarray, weight: float, bound: float, quantum: np.ndarray,
-               unit: float) -> None:
+               feet: np.ndarray, lattice: np.ndarray, weight: float, bound: float,
+               quantum: np.ndarray, unit: float) -> None:
     """Open every vertex already in the tree (the start, or a carried-over subtree).
 
     ``unit``: the cheapest step's cost (steps to go times it bound the cost to go).
@@ -234,8 +400,8 @@ def open_roots(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goa
     for i in range(counters[C_COUNT]):
         dist = math.sqrt((mid_x[i] - goal[0]) ** 2 + (mid_y[i] - goal[1]) ** 2)
         h = 0.0 if dist <= goal[2] else cost_to_go(
-            support[i, 0], support[i, 1], support[i, 3], support_left[i], dist, goal, reach,
-            unit, hops, hops_geometry, level, lattice)
+            support[i, 0], support[i, 1], support[i, 3], support_left[i], swing[i], dist, goal,
+            reach, unit, hops, hops_geometry, level, feet, lattice)
         if h < 0.0 or cost[i] + h >= bound - _EPS:
             continue
         state_key(key, support[i], swing[i], support_left[i], quantum[0], quantum[1])
@@ -253,7 +419,8 @@ def open_roots(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goa
 @njit
 def reopen(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: np.ndarray,
            reach: float, hops: np.ndarray, hops_geometry: np.ndarray, level: np.ndarray,
-           lattice: np.ndarray, weight: float, bound: float, unit: float) -> None:
+           feet: np.ndarray, lattice: np.ndarray, weight: float, bound: float,
+           unit: float) -> None:
     """Start a new pass over an earlier pass's states (restarting weighted A*, ARA*-style).
 
     Every state seen keeps its cost so far and becomes open again; the heap is
@@ -262,7 +429,7 @@ def reopen(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: n
     the earlier pass reached as cheaply are skipped before any terrain check:
     a new pass mostly re-walks known ground at the cost of table lookups.
     """
-    support, support_left = tree[0], tree[2]
+    support, swing, support_left = tree[0], tree[1], tree[2]
     mid_x, mid_y = tree[7], tree[8]
     slot_vertex, slot_g, slot_closed = table[1], table[2], table[3]
     counters[C_HEAP] = 0
@@ -274,8 +441,8 @@ def reopen(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: n
         g = slot_g[slot]
         dist = math.sqrt((mid_x[v] - goal[0]) ** 2 + (mid_y[v] - goal[1]) ** 2)
         h = 0.0 if dist <= goal[2] else cost_to_go(
-            support[v, 0], support[v, 1], support[v, 3], support_left[v], dist, goal, reach,
-            unit, hops, hops_geometry, level, lattice)
+            support[v, 0], support[v, 1], support[v, 3], support_left[v], swing[v], dist, goal,
+            reach, unit, hops, hops_geometry, level, feet, lattice)
         if h < 0.0 or g + h >= bound - _EPS:
             continue
         heap_push(heap, counters, g + weight * h, g, v)
@@ -284,8 +451,9 @@ def reopen(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: n
 @njit
 def expand(terrain: tuple, feas: np.ndarray, offsets_right_support: np.ndarray,
            offsets_left_support: np.ndarray, goal: np.ndarray, reach: float,
-           hops: np.ndarray, hops_geometry: np.ndarray, level: np.ndarray, lattice: np.ndarray,
-           weight: float, bound: float, quantum: np.ndarray, max_expansions: int,
+           hops: np.ndarray, hops_geometry: np.ndarray, level: np.ndarray, feet: np.ndarray,
+           lattice: np.ndarray, weight: float, bound: float, quantum: np.ndarray,
+           max_expansions: int,
            weights: np.ndarray, rules: np.ndarray, tree: tuple, heap: tuple, table: tuple,
            counters: np.ndarray, rejections: np.ndarray) -> tuple[int, int]:
     """Run (weighted) A* until a goal stance is expanded, the heap empties, or a limit.
@@ -353,9 +521,9 @@ def expand(terrain: tuple, feas: np.ndarray, offsets_right_support: np.ndarray,
             mx = 0.5 * (x + sx)
             my = 0.5 * (y + sy)
             dist = math.sqrt((mx - goal[0]) ** 2 + (my - goal[1]) ** 2)
-            h = 0.0 if dist <= goal[2] else cost_to_go(x, y, yaw, not sup_left, dist, goal,
-                                                       reach, unit, hops, hops_geometry, level,
-                                                       lattice)
+            h = 0.0 if dist <= goal[2] else cost_to_go(x, y, yaw, not sup_left, support[near],
+                                                       dist, goal, reach, unit, hops,
+                                                       hops_geometry, level, feet, lattice)
             if h < 0.0 or g_low + h >= bound - _EPS:
                 rejections[rejections.shape[0] - 1] += 1
                 continue
