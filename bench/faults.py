@@ -144,7 +144,8 @@ def fuzz_phase(out: Path, count: int, seed: int) -> dict[str, Any]:
         for target, kind, payload in fuzzer.stream(targets(keys), count):
             kinds[str(kind)] += 1
             sent[target.daemon] += 1
-            must_refuse[target.daemon] += expected_refusal(target, payload)
+            for name in target.counted_by(("planner", "gait", "sim")):
+                must_refuse[name] += expected_refusal(target, payload)
             if target.query:
                 queries_sent += 1
                 session.get(target.key, replies.append, payload=payload, timeout=5.0)

@@ -20,7 +20,7 @@ least (a daemon refuses more: an ack for no plan, a plan that is infeasible).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -90,6 +90,12 @@ class Target:
     key: str
     message_type: str
     query: bool = False  # the goal queryable: payloads go out as queries
+    also: tuple[str, ...] = ()  # other daemons subscribed to the same key (they count too)
+
+    def counted_by(self, present: Iterable[str]) -> list[str]:
+        """The daemons, of those ``present``, that decode and count what is sent here."""
+        names = set(present)
+        return [name for name in (self.daemon, *self.also) if name in names]
 
 
 def targets(keys: Keys) -> list[Target]:
@@ -100,7 +106,8 @@ def targets(keys: Keys) -> list[Target]:
         Target("planner", keys.execution_status, "ExecutionStatus"),
         Target("planner", keys.plan_ack, "PlanAck"),
         Target("planner", keys.goal, "Goal", query=True),
-        Target("gait", keys.robot_state, "RobotState"),
+        # the planner places depth frames by the robot's head joints (camera_pose base_pose)
+        Target("gait", keys.robot_state, "RobotState", also=("planner",)),
         Target("gait", keys.plan, "FootstepPlan"),
         Target("gait", keys.cancel, "Cancel"),
         Target("sim", keys.joint_command, "JointCommand"),

@@ -107,7 +107,8 @@ def test_every_undecodable_message_is_counted_once(stack):
         payload = b"\xc1" + rng.bytes(int(rng.integers(0, 200)))  # 0xc1: never msgpack
         assert expected_refusal(target, payload)
         send(stack, target, payload, replies)
-        sent[target.daemon] += 1
+        for name in target.counted_by(stack.daemons):
+            sent[name] += 1
     wait_until(lambda: all(stack.rejected()[n] - before[n] >= sent[n] for n in sent), 20,
                "every refusal counted")
     time.sleep(0.3)
@@ -132,7 +133,8 @@ def test_fuzzed_messages_on_every_key_crash_nothing_and_are_counted(stack):
     count = 3000
     for target, kind, payload in fuzzer.stream(ours, count):
         kinds[kind] += 1
-        must_refuse[target.daemon] += expected_refusal(target, payload)
+        for name in target.counted_by(stack.daemons):
+            must_refuse[name] += expected_refusal(target, payload)
         send(stack, target, payload, replies)
     wait_until(lambda: all(stack.rejected()[n] - before[n] >= must_refuse[n]
                            for n in must_refuse), 60, "the refusals counted")
@@ -150,7 +152,9 @@ def test_fuzzed_messages_on_every_key_crash_nothing_and_are_counted(stack):
     wait_until(lambda: commands, 10, "joint commands after the fuzz")
     answer = list(stack.session.get(stack.keys.goal, payload=encode(GoalMessage(x=50.0, y=0.0)),
                                     timeout=20.0))
-    assert answer and isinstance(decode(answer[0].ok.payload.to_bytes()), GoalReply)
+    assert answer and answer[0].ok is not None, [
+        r.err.payload.to_string() for r in answer if r.err is not None]
+    assert isinstance(decode(answer[0].ok.payload.to_bytes()), GoalReply)
     print(f"{count} fuzzed messages {dict(kinds)}; refused by the protocol "
           f"{dict(must_refuse)}; counted {({n: stack.rejected()[n] - before[n] for n in before})}")
 
