@@ -13,11 +13,11 @@ Three threads, so that mapping never blocks planning and neither stalls the bus:
   gait daemon's GaitState), plans, publishes the FootstepPlan and the tree,
   waits for the robot's PlanAck and replies with a GoalReply. It then follows
   the walk (``[replan]``): at each landing it replans from the stance a few
-  steps ahead when the landed foot is off its plan by the robot's estimate,
-  when the remaining steps break R1-R3 on the map as it is now, or when the
+  steps ahead when the remaining steps break R1-R3 on the map as it is now, or when the
   plan is a stage towards a goal not yet on the known map
-  (:mod:`runtime.planning.exploration`); the gait joins the new plan at a step
-  boundary.
+  (:mod:`runtime.planning.exploration`), or (``replan.on_landing``) when the
+  landed foot is off its plan by the robot's estimate; the gait joins the new
+  plan at a step boundary.
 
 Depth frames are placed by the robot's own estimate: the gait's BasePose and
 the head joints of the RobotState at the frame's capture stamp (robot clock),
@@ -105,6 +105,13 @@ class ReplanConfig:
     lead_steps: int = param(3, ge=1, le=10,
                             doc="a new plan starts this many steps after the one under way "
                                 "(the robot walks on while it is planned and checked)")
+    on_landing: bool = param(
+        False, doc="replan when a foot lands off its plan by the robot's estimate. Off: the "
+                   "gait places each step relative to where it believes its feet are (the "
+                   "plan), not where the estimate puts them, so a plan moved to the estimate "
+                   "lands as far off the plan as before (seeds 1016 and 1019 of "
+                   "bench/robustness: 12.7 and 13.9 mm with it); it needs the gait to take "
+                   "the estimate as its frame")
     landing_tolerance: float = param(0.01, unit="m", gt=0.0,
                                      doc="a foot landed this far from its planned pose "
                                          "(estimated: BasePose and the leg's kinematics): "
@@ -780,9 +787,10 @@ class PlannerDaemon(BusDaemon):
     def follow(self, walk: Walk) -> None:
         """Follow the walk to its end, replanning from a stance ahead when it is called for.
 
-        At each landing (the gait's first double support after a step): when the
-        landed foot is more than ``replan.landing_tolerance`` from its plan (by the
-        robot's estimate), when the remaining steps break R1-R3 or the capability on
+        At each landing (the gait's first double support after a step): with
+        ``replan.on_landing``, when the landed foot is more than
+        ``replan.landing_tolerance`` from its plan (by the robot's estimate); when
+        the remaining steps break R1-R3 or the capability on
         the map as it is now, or when the plan walked is a staging plan, a plan from
         the stance ``replan.lead_steps`` steps ahead is made, sent and (if the gait
         switches to it) followed instead. A new goal ends the following.
@@ -825,7 +833,7 @@ class PlannerDaemon(BusDaemon):
         """Why the walk needs a new plan after step ``landed`` ('' when it does not)."""
         steps = walk.result.footsteps
         step = steps[landed]
-        feet = self.estimated_feet()
+        feet = self.estimated_feet() if self.config.replan.on_landing else None
         if feet is not None:
             got = feet[0] if step.side == "left" else feet[1]
             offset = got[:2] - np.array([step.x, step.y])

@@ -18,7 +18,7 @@ RES = 0.01
 def daemon():
     config = load_config(PlannerDaemonConfig, "config/planner.toml",
                          ['bus.listen=["tcp/127.0.0.1:1"]', 'bus.zenoh_config=""',
-                          "planner.anytime.expansions=2000"])
+                          "planner.anytime.expansions=2000", "replan.on_landing=true"])
     return PlannerDaemon(config)
 
 
