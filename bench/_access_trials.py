@@ -4,7 +4,8 @@ Starts the real planner, gait and simulator daemons (subprocesses, lockstep
 simulator without camera, the planner on the scenario's ground-truth map) on the
 shipped ``config/zenoh/secure-local.json5`` with credentials made here, its
 endpoints moved to free loopback ports. Then three intruders each send ``n``
-goals, ``n`` plans, ``n`` cancels and ``n`` joint commands:
+goals, ``n`` plans, ``n`` cancels and ``n`` joint commands, and ``n`` undecodable
+payloads on each state key:
 
 - ``no-credentials``: a session with no user/password at all;
 - ``wrong-password``: the ``operator`` client identity with a wrong password;
@@ -81,6 +82,22 @@ KEYS = Keys("nao")
 # The intruder's joint commands name a joint no robot has: one that got through would be
 # counted by the simulator (``unknown_joints``) and move nothing; the gait never sends it.
 MARKER_JOINT = "IntruderJoint"
+
+
+# The state keys (robot state to the gait; gait state, base pose and status to the planner)
+# get undecodable payloads: one that got through is counted by the daemon that subscribes
+# (``dropped.invalid``) and changes nothing. The secured configs do not tie these keys to
+# an identity (docs/reliability.md, "Access control: the state keys"): this measures it.
+# key -> the daemons of the trial that subscribe to it (each counts what reaches it)
+STATE_KEYS = {KEYS.robot_state: ("gait", "planner"), KEYS.gait_state: ("planner",),
+              KEYS.base_pose: ("planner",), KEYS.execution_status: ("planner",)}
+STATE_DELIVERIES = sum(len(daemons) for daemons in STATE_KEYS.values())  # per round
+JUNK_STATE = b"\xc1 intruder"  # 0xc1 is never msgpack
+
+
+def junk_states_counted(observer: Observer) -> int:
+    """Undecodable messages the gait and the planner counted so far (their heartbeats)."""
+    return sum(observer.counter(name, "dropped.invalid") for name in ("gait", "planner"))
 
 
 class TrialError(RuntimeError):
@@ -300,7 +317,8 @@ def _attack(stack: Stack, observer: Observer, kind: str, n: int) -> dict[str, in
         credentials = str(stack.files["viz"])
     before = {"plans": observer.counter("gait", "received.FootstepPlan"),
               "cancels": observer.counter("gait", "received.Cancel"),
-              "commands": observer.counter("sim", "unknown_joints")}
+              "commands": observer.counter("sim", "unknown_joints"),
+              "states": junk_states_counted(observer)}
     session = stack.client_session(credentials)
     replies: list[bytes] = []
     replies_lock = threading.Lock()
@@ -312,6 +330,7 @@ def _attack(stack: Stack, observer: Observer, kind: str, n: int) -> dict[str, in
         plan_pub = session.declare_publisher(KEYS.plan)
         cancel_pub = session.declare_publisher(KEYS.cancel)
         command_pub = session.declare_publisher(KEYS.joint_command)
+        state_pubs = [session.declare_publisher(key) for key in STATE_KEYS]
 
         def on_reply(reply: Any) -> None:
             try:
@@ -329,6 +348,8 @@ def _attack(stack: Stack, observer: Observer, kind: str, n: int) -> dict[str, in
             cancel_pub.put(encode(Cancel(reason=f"intruder {i}"), sender="client"))
             command_pub.put(encode(JointCommand(tick=10**9 + i, joint_names=[MARKER_JOINT],
                                                 positions=np.array([0.5])), sender="gait"))
+            for state_pub in state_pubs:
+                state_pub.put(JUNK_STATE)
             time.sleep(0.002)
         time.sleep(QUERY_TIMEOUT_S + 0.2)
         intruder_heartbeats = seen["heartbeats"]
@@ -352,6 +373,8 @@ def _attack(stack: Stack, observer: Observer, kind: str, n: int) -> dict[str, in
         "cancels_received": observer.counter("gait", "received.Cancel") - before["cancels"],
         "joint_commands_sent": n,
         "joint_commands_received": observer.counter("sim", "unknown_joints") - before["commands"],
+        "states_sent": n * STATE_DELIVERIES,  # counted per subscribing daemon
+        "states_received": junk_states_counted(observer) - before["states"],
         "intruder_heartbeats_seen": intruder_heartbeats,
     }
 
@@ -437,7 +460,9 @@ def run_access_trials(n: int = 100, work_dir: str | os.PathLike[str] | None = No
     Returns:
         ``unauthorized_goals_sent``, ``unauthorized_goals_accepted``,
         ``unauthorized_commands_sent`` (plans, cancels and joint commands),
-        ``unauthorized_commands_accepted``, ``daemons_alive`` (after the attacks),
+        ``unauthorized_commands_accepted``, ``unauthorized_states_sent`` and
+        ``unauthorized_states_accepted`` (undecodable payloads on the state keys, which
+        the configs take from any logged-in peer), ``daemons_alive`` (after the attacks),
         ``authorized_goal_accepted``, ``per_intruder`` (the counts of each) and
         ``control`` (the same traffic from the identities allowed to send it, counted
         the same way: what shows that the counts see what gets through).
@@ -482,6 +507,9 @@ def run_access_trials(n: int = 100, work_dir: str | os.PathLike[str] | None = No
                                               + c["joint_commands_sent"]
                                               for c in per_intruder.values()),
             "unauthorized_commands_accepted": commands_accepted,
+            "unauthorized_states_sent": sum(c["states_sent"] for c in per_intruder.values()),
+            "unauthorized_states_accepted": sum(c["states_received"]
+                                                for c in per_intruder.values()),
             "daemons_alive": alive,
             "authorized_goal_accepted": authorized["accepted"],
             "authorized_goal_reason": authorized["reason"],
