@@ -377,20 +377,21 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
         summary["reason"] = str(exc)
     finally:
         stack.stop()
-    plan = plan_box[-1] if plan_box else None
+    by_id = {p.plan_id: p for p in plan_box}
+    # each landing is judged against the plan executing when the foot landed
+    walked, plans_walked = executed_plan(by_id, progress)
+    # the last plan the robot walked (a later one may have been refused or come too late)
+    last = next((by_id[pid] for pid, i in reversed(progress) if pid in by_id and i >= 0), None)
+    plan = last if last is not None else (plan_box[-1] if plan_box else None)
     if plan is not None:  # the last plan, as `stairs plan --json` prints one
         (out / "plan.json").write_text(json.dumps(plan_to_document(plan)) + "\n")
-    # each landing is judged against the plan executing when the foot landed
-    walked, plans_walked = executed_plan({p.plan_id: p for p in plan_box}, progress)
     if walked is not None and plans_walked > 1:
         (out / "executed_plan.json").write_text(json.dumps(plan_to_document(walked)) + "\n")
     judge = _read_judge(out / "judge.json")
-    judged = walked if walked is not None else plan
+    judged = walked if walked is not None and plans_walked > 1 else plan
     executed, error, yaw_error = footstep_errors(judged, judge.get("landings", []))
     planned = len(plan.footsteps) if plan is not None else 0
-    by_id = {p.plan_id: p for p in plan_box}
-    last = next((by_id[pid] for pid, i in reversed(progress) if pid in by_id and i >= 0), None)
-    if walked is not None and last is not None and plans_walked > 1:
+    if walked is not None and last is not None:
         # the steps walked under earlier plans, then the whole of the last plan walked
         under_last = max((i + 1 for pid, i in progress if pid == last.plan_id), default=0)
         planned = len(walked.footsteps) - under_last + len(last.footsteps)
