@@ -1,326 +1,41 @@
-"""Field kinds of the wire schema: how one message field is checked and (de)serialised.
+"""The wire schema: container kinds and how a message's fields are declared and walked.
 
-Every message field declares one kind (see ``protocol.messages``). A kind turns a
-Python value into its msgpack form (``to_wire``) and back (``from_wire``), checking
-type, range, shape, dtype and size on both ways. Every failure is a
-:class:`~protocol.errors.ProtocolError` whose ``field`` is the dotted path of the
-offending value (``FootstepPlan.footsteps[3].swing``), so that a receiver can log
-one line that names the problem.
+Every message field declares one kind (see ``protocol.messages``) with :func:`wire`.
+A kind turns a Python value into its msgpack form (``to_wire``) and back
+(``from_wire``), checking type, range, shape, dtype and size on both ways. Every
+failure is a :class:`~protocol.errors.ProtocolError` whose ``field`` is the
+dotted path of the offending value (``FootstepPlan.footsteps[3].swing``), so that
+a receiver can log one line that names the problem.
 
-Numeric arrays travel as ``[dtype, shape, data]``: ``dtype`` one of
-:data:`WIRE_DTYPES` (little-endian), ``shape`` a list of non-negative ints,
-``data`` a msgpack ``bin`` of exactly ``prod(shape) * itemsize`` bytes in C order.
+Scalar kinds are ``protocol.scalar_kinds``', the array kind ``protocol.array_kind``'s;
+here are the containers (``Nullable``, ``ListOf``, ``Counters``, ``Struct``) and the
+schema (:func:`wire`, :func:`schema_of`, :func:`struct_to_wire`,
+:func:`struct_from_wire`). Every kind is importable from here.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import enum
-import math
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
-from protocol.checks import finite_number, in_range, type_name
+from protocol.array_kind import WIRE_DTYPES, Array
+from protocol.checks import type_name
 from protocol.errors import ProtocolError
-
-# Wire name -> numpy dtype (always little-endian on the wire).
-WIRE_DTYPES: dict[str, np.dtype[Any]] = {
-    "uint8": np.dtype("<u1"),
-    "uint16": np.dtype("<u2"),
-    "int32": np.dtype("<i4"),
-    "int64": np.dtype("<i8"),
-    "float32": np.dtype("<f4"),
-    "float64": np.dtype("<f8"),
-}
-
-INT64_MIN = -(2**63)
-INT64_MAX = 2**63 - 1
-UINT64_MAX = 2**64 - 1
-UINT32_MAX = 2**32 - 1
-
-MAX_STR_LEN = 256  # [characters] default cap of a string field
-
-
-class Kind:
-    """How one field is validated and converted (base class)."""
-
-    def to_wire(self, value: Any, where: str, /) -> Any:
-        """Validate a Python value and return its msgpack form."""
-        raise NotImplementedError
-
-    def from_wire(self, raw: Any, where: str, /) -> Any:
-        """Validate a msgpack value and return its Python form."""
-        raise NotImplementedError
-
-    def describe(self) -> str:
-        """One-line wire description for SPEC.md."""
-        raise NotImplementedError
-
-
-class Float(Kind):
-    """A finite float64 scalar with optional bounds (ints on the wire are accepted)."""
-
-    def __init__(self, *, ge: float | None = None, gt: float | None = None,
-                 le: float | None = None, lt: float | None = None) -> None:
-        self.ge, self.gt, self.le, self.lt = ge, gt, le, lt
-        self.bounded = any(bound is not None for bound in (ge, gt, le, lt))
-
-    def _check(self, value: Any, where: str) -> float:
-        if type(value) is float and math.isfinite(value):  # the common case, inline
-            number = value
-        else:
-            number = finite_number(value, where, error=ProtocolError)
-        if self.bounded:
-            in_range(number, where, gt=self.gt, ge=self.ge, lt=self.lt, le=self.le,
-                     error=ProtocolError)
-        return number
-
-    to_wire = _check
-    from_wire = _check
-
-    def describe(self) -> str:
-        """One-line wire description."""
-        bounds = [f"{op} {v}" for op, v in ((">=", self.ge), (">", self.gt),
-                                            ("<=", self.le), ("<", self.lt)) if v is not None]
-        return "float64" + (f" ({', '.join(bounds)})" if bounds else "")
-
-
-class Int(Kind):
-    """An integer scalar within [ge, le] (bools refused)."""
-
-    def __init__(self, *, ge: int = INT64_MIN, le: int = INT64_MAX) -> None:
-        self.ge, self.le = ge, le
-
-    def _check(self, value: Any, where: str) -> int:
-        if type(value) is int:
-            if self.ge <= value <= self.le:
-                return value
-        elif isinstance(value, bool) or not isinstance(value, int | np.integer):
-            raise ProtocolError(f"must be an integer, got {type_name(value)}", field=where)
-        number = int(value)
-        if not self.ge <= number <= self.le:
-            raise ProtocolError(f"must be in [{self.ge}, {self.le}], got {number}", field=where)
-        return number
-
-    to_wire = _check
-    from_wire = _check
-
-    def describe(self) -> str:
-        """One-line wire description."""
-        return f"int in [{self.ge}, {self.le}]"
-
-
-class Bool(Kind):
-    """A msgpack boolean (ints refused)."""
-
-    def _check(self, value: Any, where: str) -> bool:
-        if not isinstance(value, bool | np.bool_):
-            raise ProtocolError(f"must be a boolean, got {type_name(value)}", field=where)
-        return bool(value)
-
-    to_wire = _check
-    from_wire = _check
-
-    def describe(self) -> str:
-        """One-line wire description."""
-        return "bool"
-
-
-class Str(Kind):
-    """A UTF-8 string of at most ``max_len`` code points, optionally non-empty or a key chunk.
-
-    Lengths count Unicode code points (Python's ``len``): not bytes, not UTF-16
-    units, not grapheme clusters ("é" written as one code point is 1, as "e" plus
-    a combining accent 2).
-    """
-
-    def __init__(self, *, max_len: int = MAX_STR_LEN, non_empty: bool = False,
-                 key_chunk: bool = False) -> None:
-        self.max_len, self.non_empty, self.key_chunk = max_len, non_empty, key_chunk
-
-    def _check(self, value: Any, where: str) -> str:
-        if not isinstance(value, str):
-            raise ProtocolError(f"must be a string, got {type_name(value)}", field=where)
-        if len(value) > self.max_len:
-            raise ProtocolError(f"longer than {self.max_len} code points ({len(value)})",
-                                field=where)
-        if self.non_empty and not value:
-            raise ProtocolError("must not be empty", field=where)
-        if self.key_chunk and value and not is_key_chunk(value):
-            raise ProtocolError(f"must match [A-Za-z0-9_.-]+, got {value!r}", field=where)
-        return value
-
-    to_wire = _check
-    from_wire = _check
-
-    def describe(self) -> str:
-        """One-line wire description."""
-        extra = ", non-empty" if self.non_empty else ""
-        extra += ", [A-Za-z0-9_.-]" if self.key_chunk else ""
-        return f"str (<= {self.max_len} code points{extra})"
-
-
-_KEY_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-")
-
-
-def is_key_chunk(text: str) -> bool:
-    """Whether ``text`` may stand as one chunk of a Zenoh key expression."""
-    return bool(text) and all(c in _KEY_CHARS for c in text)
-
-
-class Choice(Kind):
-    """A string enum: the member's value on the wire."""
-
-    def __init__(self, cls: type[enum.Enum]) -> None:
-        self.cls = cls
-        self.by_value = {member.value: member for member in cls}
-
-    def to_wire(self, value: Any, where: str) -> str:
-        """Accept a member or its string value."""
-        if isinstance(value, self.cls):
-            return str(value.value)
-        if isinstance(value, str) and value in self.by_value:
-            return value
-        return self._refuse(value, where)
-
-    def from_wire(self, raw: Any, where: str) -> enum.Enum:
-        """Return the member named by ``raw``."""
-        if isinstance(raw, str):
-            member = self.by_value.get(raw)
-            if member is not None:
-                return member
-        return self._refuse(raw, where)
-
-    def _refuse(self, value: Any, where: str) -> Any:
-        shown = repr(value)[:40] if isinstance(value, str) else type_name(value)
-        raise ProtocolError(f"must be one of {sorted(self.by_value)}, got {shown}", field=where)
-
-    def describe(self) -> str:
-        """One-line wire description."""
-        return "str, one of " + " | ".join(f'"{v}"' for v in self.by_value)
-
-
-class Array(Kind):
-    """A numeric array as ``[dtype, shape, bin]``; a name (str) in ``shape`` is a free dimension.
-
-    Attributes:
-        dtype: Wire dtype name (a key of :data:`WIRE_DTYPES`).
-        shape: Expected shape: an int is a fixed length, a name ("N", "H", ...) any length.
-        max_size: Cap on the number of elements.
-        nan_ok: Float arrays: NaN allowed (never infinity). Otherwise all finite.
-    """
-
-    def __init__(self, dtype: str, shape: tuple[int | str, ...], *, max_size: int,
-                 nan_ok: bool = False) -> None:
-        self.dtype_name = dtype
-        self.dtype = WIRE_DTYPES[dtype]
-        self.shape = shape
-        self.max_size = max_size
-        self.nan_ok = nan_ok
-        self.is_float = self.dtype.kind == "f"
-        self.ndim = len(shape)
-        self.fixed = tuple((axis, n) for axis, n in enumerate(shape) if isinstance(n, int))
-
-    def _check_shape(self, shape: tuple[int, ...], where: str) -> None:
-        if len(shape) != self.ndim:
-            raise ProtocolError(f"must have {self.ndim} dimensions, got shape {shape}",
-                                field=where)
-        for axis, want in self.fixed:
-            if shape[axis] != want:
-                raise ProtocolError(f"must have shape {self._shape_text()}, got {shape}",
-                                    field=where)
-        size = math.prod(shape)
-        if size > self.max_size:
-            raise ProtocolError(f"{size} elements exceed the limit of {self.max_size}",
-                                field=where)
-
-    def _check_values(self, array: np.ndarray, where: str) -> None:
-        if not self.is_float or array.size == 0:
-            return
-        if self.nan_ok:
-            if np.isinf(array).any():
-                raise ProtocolError("contains infinity (NaN is the unknown value)", field=where)
-        elif not _all_finite(array):
-            raise ProtocolError("contains NaN or infinity", field=where)
-
-    def to_wire(self, value: Any, where: str) -> list[Any]:
-        """Return ``[dtype, shape, memoryview]`` (no copy for a C-contiguous array)."""
-        if type(value) is np.ndarray or isinstance(value, np.ndarray):
-            array = value
-        else:
-            try:
-                array = np.asarray(value)
-            except (ValueError, TypeError, OverflowError) as exc:
-                raise ProtocolError(f"not an array ({exc})", field=where) from None
-        if array.dtype != self.dtype:
-            if array.dtype.kind not in "biuf" or (array.dtype.kind == "f" and not self.is_float):
-                raise ProtocolError(f"must be {self.dtype_name}, got {array.dtype}", field=where)
-            if array.dtype.kind in "iu" and array.size and not self.is_float:
-                info = np.iinfo(self.dtype)
-                if array.min() < info.min or array.max() > info.max:
-                    raise ProtocolError(f"values out of {self.dtype_name} range", field=where)
-            with np.errstate(over="ignore", invalid="ignore"):  # overflow -> inf, refused below
-                array = array.astype(self.dtype)
-        self._check_shape(array.shape, where)
-        self._check_values(array, where)
-        if not array.flags.c_contiguous:
-            array = np.ascontiguousarray(array)
-        return [self.dtype_name, list(array.shape), array.data.cast("B") if array.size else b""]
-
-    def from_wire(self, raw: Any, where: str) -> np.ndarray:
-        """Return a read-only array viewing the received bytes (no copy)."""
-        if not isinstance(raw, list) or len(raw) != 3:
-            raise ProtocolError("must be an array triple [dtype, shape, data]", field=where)
-        dtype_name, shape_raw, data = raw
-        if dtype_name != self.dtype_name:
-            shown = repr(dtype_name)[:40] if isinstance(dtype_name, str) else type_name(dtype_name)
-            raise ProtocolError(f"dtype must be {self.dtype_name!r}, got {shown}", field=where)
-        if type(shape_raw) is not list:
-            raise ProtocolError("shape must be a list of non-negative integers", field=where)
-        for n in shape_raw:
-            if type(n) is not int or not 0 <= n <= INT64_MAX:  # type(True) is bool, not int
-                raise ProtocolError("shape must be a list of non-negative integers", field=where)
-        shape = tuple(shape_raw)
-        self._check_shape(shape, where)
-        if not isinstance(data, bytes):
-            raise ProtocolError(f"data must be bin, got {type_name(data)}", field=where)
-        expected = math.prod(shape) * self.dtype.itemsize
-        if len(data) != expected:
-            raise ProtocolError(f"data has {len(data)} bytes, shape {shape} needs {expected}",
-                                field=where)
-        array = np.frombuffer(data, dtype=self.dtype).reshape(shape)
-        self._check_values(array, where)
-        return array
-
-    def _shape_text(self) -> str:
-        return "[" + ", ".join(str(n) for n in self.shape) + "]"
-
-    def describe(self) -> str:
-        """One-line wire description."""
-        notes = [] if all(isinstance(n, int) for n in self.shape) else \
-            [f"<= {self.max_size} elements"]
-        notes += ["NaN allowed"] if self.nan_ok else (["finite"] if self.is_float else [])
-        extra = f" ({', '.join(notes)})" if notes else ""
-        return f"array {self.dtype_name} {self._shape_text()}{extra}"
-
-
-def _all_finite(array: np.ndarray) -> bool:
-    """Whether a float array holds no NaN and no infinity.
-
-    A finite sum proves every element finite (NaN and infinity propagate); only
-    when the sum is not finite (which large finite values can also cause) do we
-    pay for the element-wise test. Small arrays are summed in Python, which is
-    quicker than a numpy reduction at that size.
-    """
-    if array.size <= 32:
-        total = sum(array.ravel().tolist())
-    else:
-        total = float(np.add.reduce(array, axis=None))
-    if math.isfinite(total):
-        return True
-    return bool(np.isfinite(array).all())
+from protocol.scalar_kinds import (
+    INT64_MAX,
+    INT64_MIN,
+    MAX_STR_LEN,
+    UINT32_MAX,
+    UINT64_MAX,
+    Bool,
+    Choice,
+    Float,
+    Int,
+    Kind,
+    Str,
+    is_key_chunk,
+)
 
 
 class Nullable(Kind):
@@ -504,3 +219,9 @@ def struct_from_wire(cls: type[Any], raw: Any, where: str) -> Any:
     obj = cls(**values)
     obj.validate(where)
     return obj
+
+
+__all__ = ["INT64_MAX", "INT64_MIN", "MAX_STR_LEN", "SCHEMA_ATTR", "UINT32_MAX", "UINT64_MAX",
+           "WIRE_DTYPES", "Array", "Bool", "Choice", "Counters", "FieldSpec", "Float", "Int",
+           "Kind", "ListOf", "Nullable", "Str", "Struct", "is_key_chunk", "schema_of",
+           "struct_from_wire", "struct_to_wire", "wire"]
