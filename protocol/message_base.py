@@ -1,17 +1,10 @@
 """What every message of the stairs bus shares: limits, common field kinds, enums, the record base.
 
 The messages themselves live by concept in ``plan_messages``, ``robot_messages`` and
-``sensing_messages``; ``protocol.messages`` gathers them (see SPEC.md).
-
-Each message is a keyword-only dataclass whose fields declare their wire kind
-(``protocol.fields``). Units: metres, radians, seconds, newtons, unless a field
-says otherwise; poses and positions are in the world frame (x forward, y left,
-z up, floor z = 0); quaternions are (x, y, z, w), unit norm.
-
-Arrays received from the wire are read-only views on the received bytes: copy
-one (``arr.copy()``) before writing into it.
-
-Equality (``==``) compares every field, arrays by value (NaN equal to NaN).
+``sensing_messages``; ``protocol.messages`` gathers them and states their
+conventions (units, frames, read-only arrays). :class:`Record` gives every schema
+dataclass value equality (arrays by value, NaN equal to NaN) and a cross-field
+``validate``; :func:`register` enters a top-level message in ``MESSAGE_TYPES``.
 """
 
 from __future__ import annotations
