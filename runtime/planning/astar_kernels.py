@@ -158,6 +158,9 @@ def table_rehash(old: tuple, new: tuple) -> None:
 
 # -- the per-foot bound ----------------------------------------------------------------------
 
+FOOT_NO_FOOTHOLD = -2  # foot_cost_to_go: no foothold in that cell at that yaw (no bound)
+
+
 @njit
 def foot_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float, oy: float,
                     cell: float, turns: np.ndarray, moves: np.ndarray, move_overlap: np.ndarray,
@@ -194,7 +197,9 @@ def foot_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float
         band: Largest height difference [m] of two footsteps over one cell.
 
     Returns:
-        int32 [bins, ny, nx]: cost units to the goal circle, -1 where none gets there.
+        int32 [bins, ny, nx]: cost units to the goal circle, -1 where none gets there,
+        :data:`FOOT_NO_FOOTHOLD` where no foothold is (a start stance may stand there:
+        the map under the robot's own feet may be unknown).
     """
     bins, ny, nx = valid.shape
     span = 1
@@ -210,7 +215,12 @@ def foot_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float
     used = 0
     live = 0
     plane = ny * nx
-    dist = np.full((bins, ny, nx), -1, dtype=np.int32)
+    dist = np.full((bins, ny, nx), FOOT_NO_FOOTHOLD, dtype=np.int32)
+    for yb in range(bins):
+        for iy in range(ny):
+            for ix in range(nx):
+                if valid[yb, iy, ix]:
+                    dist[yb, iy, ix] = -1
     near = goal[2] + 0.5 * cell * math.sqrt(2.0)  # a pose in the cell may be in the circle
     for iy in range(ny):
         ay = oy + (iy + 0.5) * cell
@@ -294,8 +304,8 @@ def foot_cost(feet: np.ndarray, lattice: np.ndarray, x: float, y: float, yaw: fl
     """Lower bound on the cost of the swings left to the foot at (x, y, yaw) (``feet[left]``).
 
     ``lattice`` as for ``lattice_kernels.lattice_cost`` (its index 6: cost per
-    unit). 0 where the bound knows nothing (off the grid or the yaw lattice, or
-    no per-foot costs), -1 where the foot cannot reach the goal.
+    unit). 0 where the bound knows nothing (off the grid or the yaw lattice, no
+    foothold there, or no per-foot costs), -1 where the foot cannot reach the goal.
     """
     if lattice[5] <= 0.0 or feet.shape[1] == 1 or math.isnan(yaw):
         return 0.0
@@ -309,6 +319,8 @@ def foot_cost(feet: np.ndarray, lattice: np.ndarray, x: float, y: float, yaw: fl
     if ix < 0 or iy < 0 or iy >= feet.shape[2] or ix >= feet.shape[3]:
         return 0.0
     value = feet[1 if left else 0, yb, iy, ix]
+    if value == FOOT_NO_FOOTHOLD:
+        return 0.0
     if value < 0:
         return -1.0
     return value * lattice[6]
