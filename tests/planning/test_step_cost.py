@@ -53,7 +53,10 @@ def test_reversals_cost_a_step_each():
 
 def _plan(name, algorithm, seed=0, overrides=()):
     sc = load(name)
-    config = load_config(PlannerConfig, None, ["catalogue.preset=thesis", *overrides])
+    # the counted budgets decide the plan; the wall-clock cap (a safety net) must not cut it
+    # on a loaded host (it did at load 12: a plan of the RRT's raw first answer)
+    config = load_config(PlannerConfig, None, ["catalogue.preset=thesis", "anytime.time_cap=600",
+                                               *overrides])
     planner = Planner(sc.rasterise(), config)
     start = planner.start_stance(*sc.start)
     return planner.plan(start, Goal(*sc.goal_position, sc.goal_radius), seed=seed,
