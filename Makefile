@@ -34,7 +34,7 @@ test: lint unit
 
 bench: $(STAMP)
 	# bench/protocol.py is DESIGN 4.4's name for bench/codec.py: run it once
-	for b in $(filter-out bench/codec.py,$(wildcard bench/[!_]*.py)); do $(BIN)/python $$b --quick || exit 1; done
+	for b in $(filter-out bench/codec.py,$(wildcard bench/*.py)); do $(BIN)/python $$b --quick || exit 1; done
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache
