@@ -86,7 +86,13 @@ from robot_sim.commands.scenario import (
 from runtime.bus import Bus
 from runtime.launch import DaemonSpec, LaunchError, Stack
 from runtime.service import BusConfig, open_session
-from runtime.stack import GOAL_TOLERANCE, daemon_overrides, footstep_errors, match_landings
+from runtime.stack import (
+    GOAL_TOLERANCE,
+    daemon_overrides,
+    executed_plan,
+    footstep_errors,
+    match_landings,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config"
@@ -210,7 +216,10 @@ def judge(run: Run, keep_recording: bool) -> None:
     run.kinds = classify(run.summary, run.timed_out)
     run.ok = not run.kinds
     run.kind = run.kinds[0] if run.kinds else ""
-    plan_doc = _read_json(run.directory / "plan.json") or None
+    # a replanned walk: each landing against the plan executing when it landed (the stack
+    # writes those steps to executed_plan.json; plan.json is the last plan alone)
+    plan_doc = (_read_json(run.directory / "executed_plan.json")
+                or _read_json(run.directory / "plan.json") or None)
     landings = _read_json(run.directory / "judge.json").get("landings", [])
     run.landing_errors_m, run.step_times_s = landing_details(plan_doc, landings)
     run.stairs = plan_climbs(plan_doc)
@@ -314,6 +323,7 @@ def run_live(run: Run, timeout_s: float, keep_recording: bool) -> Run:
                                "fell": False, "steps_planned": 0, "steps_executed": 0,
                                "plan_status": "", "reason": ""}
     plans: list[FootstepPlan] = []
+    progress: list[tuple[str, int]] = []  # the gait's (plan_id, step_index) as it changed
     heartbeats: dict[str, dict[str, int]] = {}
     wall0 = time.monotonic()
     stack = Stack(specs, run.directory / "logs")
@@ -326,6 +336,13 @@ def run_live(run: Run, timeout_s: float, keep_recording: bool) -> Run:
             bus = Bus(session, keys, "bench")
             gait = bus.latest(keys.gait_state, GaitState)
             bus.subscribe(keys.plan, FootstepPlan, lambda _e, p: plans.append(p))
+
+            def on_gait(_envelope: Any, state: GaitState) -> None:
+                here = (state.plan_id, state.step_index)
+                if state.plan_id and (not progress or progress[-1] != here):
+                    progress.append(here)
+
+            bus.subscribe(keys.gait_state, GaitState, on_gait)
             bus.subscribe(keys.heartbeats, Heartbeat,
                           lambda _e, hb: heartbeats.__setitem__(hb.sender, dict(hb.counters)))
             deadline = time.monotonic() + 120.0
@@ -352,11 +369,25 @@ def run_live(run: Run, timeout_s: float, keep_recording: bool) -> Run:
         stack.stop(grace_s=10.0)  # the sim writes judge.json as it stops
     goal_log = (run.directory / "goal.log").read_text() if (
         run.directory / "goal.log").exists() else ""
-    plan = plans[-1] if plans else None
+    # as `stairs sim run` judges (runtime.stack): each landing against the plan executing
+    # when the foot landed, the steps planned = those walked under earlier plans + the last
+    by_id = {p.plan_id: p for p in plans}
+    walked, plans_walked = executed_plan(by_id, progress)
+    last = next((by_id[pid] for pid, i in reversed(progress) if pid in by_id and i >= 0), None)
+    plan = last if last is not None else (plans[-1] if plans else None)
     if plan is not None:
         (run.directory / "plan.json").write_text(json.dumps(plan_to_document(plan)) + "\n")
+    replanned = walked is not None and plans_walked > 1
+    if replanned:
+        (run.directory / "executed_plan.json").write_text(
+            json.dumps(plan_to_document(walked)) + "\n")
     judged = _read_json(judge_path)
-    executed, error, yaw_error = footstep_errors(plan, judged.get("landings", []))
+    executed, error, yaw_error = footstep_errors(walked if replanned else plan,
+                                                 judged.get("landings", []))
+    steps_planned = len(plan.footsteps) if plan is not None else 0
+    if walked is not None and last is not None:
+        under_last = max((i + 1 for pid, i in progress if pid == last.plan_id), default=0)
+        steps_planned = len(walked.footsteps) - under_last + len(last.footsteps)
     final = judged.get("final_midpoint")
     distance = math.dist(final[:2], scenario.goal_position) if final is not None else math.inf
     if goal_code == 3:
@@ -374,8 +405,10 @@ def run_live(run: Run, timeout_s: float, keep_recording: bool) -> Run:
                              and not judged.get("fell", False)),
         "fell": bool(judged.get("fell", False)),
         "fall_reason": judged.get("fall_reason", ""),
-        "steps_planned": len(plan.footsteps) if plan is not None else 0,
+        "steps_planned": steps_planned,
         "steps_executed": executed,
+        "plans_walked": plans_walked,
+        "replans": max(0, plans_walked - 1),
         "max_torso_tilt_deg": round(float(judged.get("max_torso_tilt_deg", 0.0)), 3),
         "max_footstep_error_m": round(error, 5),
         "max_footstep_yaw_error_deg": round(yaw_error, 3),
