@@ -39,7 +39,9 @@ def test_the_shipped_target_starts_four_daemons_as_their_unit_files_say():
     for unit in services:
         assert unit.type == "notify" and unit.notify_access == "main"
         assert unit.watchdog_s == 5.0 and unit.restart == "on-failure"
-        assert unit.restart_s == 1.0 and unit.start_timeout_s == 60.0
+        # the planner is READY after its kernels compile (up to 105 s cold on a loaded PC)
+        start_timeout_s = 180.0 if unit.name == "stairs-planner.service" else 60.0
+        assert unit.restart_s == 1.0 and unit.start_timeout_s == start_timeout_s
         assert unit.stop_timeout_s == 5.0 and unit.kill_signal == signal.SIGTERM
         assert unit.working_directory == str(ROOT)  # /opt/stairs stands for the checkout
         assert unit.exec_words[0] == str(ROOT / ".venv" / "bin" / "stairs")
