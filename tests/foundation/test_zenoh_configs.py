@@ -24,8 +24,9 @@ def test_two_host_pair_points_at_each_other():
     robot = zenoh.Config.from_file(str(ROOT / "config/zenoh/robot.json5"))
     assert json.loads(pc.get_json("connect/endpoints")) == json.loads(
         robot.get_json("listen/endpoints"))
-    assert json.loads(robot.get_json("connect/endpoints")) == json.loads(
-        pc.get_json("listen/endpoints"))
+    # only the PC dials: a robot-side peer that dialled across lost its own loopback peers
+    # for 8-10 s after a cable pull in 3 of 5 runs (docs/reliability.md, "The link cut")
+    assert json.loads(robot.get_json("connect/endpoints")) == []
 
 
 def test_peers_on_loopback_exchange_messages(free_port):
