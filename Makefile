@@ -33,8 +33,7 @@ unit: $(STAMP)
 test: lint unit
 
 bench: $(STAMP)
-	# bench/protocol.py is DESIGN 4.4's name for bench/codec.py: run it once
-	for b in $(filter-out bench/codec.py,$(wildcard bench/*.py)); do $(BIN)/python $$b --quick || exit 1; done
+	for b in bench/*.py; do $(BIN)/python $$b --quick || exit 1; done
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache
