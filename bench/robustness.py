@@ -75,7 +75,6 @@ if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
 
 from protocol import FootstepPlan, GaitState, Heartbeat, Keys
 from protocol.errors import InputError
-from protocol.plan_json import plan_to_document
 from protocol.scenario import load_scenario
 from robot_sim.commands.scenario import (
     check_capability,
@@ -89,8 +88,8 @@ from runtime.service import BusConfig, open_session
 from runtime.stack import (
     GOAL_TOLERANCE,
     daemon_overrides,
-    executed_plan,
     footstep_errors,
+    judge_walk,
     match_landings,
 )
 
@@ -369,25 +368,11 @@ def run_live(run: Run, timeout_s: float, keep_recording: bool) -> Run:
         stack.stop(grace_s=10.0)  # the sim writes judge.json as it stops
     goal_log = (run.directory / "goal.log").read_text() if (
         run.directory / "goal.log").exists() else ""
-    # as `stairs sim run` judges (runtime.stack): each landing against the plan executing
-    # when the foot landed, the steps planned = those walked under earlier plans + the last
-    by_id = {p.plan_id: p for p in plans}
-    walked, plans_walked = executed_plan(by_id, progress)
-    last = next((by_id[pid] for pid, i in reversed(progress) if pid in by_id and i >= 0), None)
-    plan = last if last is not None else (plans[-1] if plans else None)
-    if plan is not None:
-        (run.directory / "plan.json").write_text(json.dumps(plan_to_document(plan)) + "\n")
-    replanned = walked is not None and plans_walked > 1
-    if replanned:
-        (run.directory / "executed_plan.json").write_text(
-            json.dumps(plan_to_document(walked)) + "\n")
+    # as `stairs sim run` judges: each landing against the plan executing when it landed
+    walk = judge_walk(plans, progress, run.directory)
+    plan, plans_walked, steps_planned = walk.plan, walk.plans_walked, walk.steps_planned
     judged = _read_json(judge_path)
-    executed, error, yaw_error = footstep_errors(walked if replanned else plan,
-                                                 judged.get("landings", []))
-    steps_planned = len(plan.footsteps) if plan is not None else 0
-    if walked is not None and last is not None:
-        under_last = max((i + 1 for pid, i in progress if pid == last.plan_id), default=0)
-        steps_planned = len(walked.footsteps) - under_last + len(last.footsteps)
+    executed, error, yaw_error = footstep_errors(walk.judged, judged.get("landings", []))
     final = judged.get("final_midpoint")
     distance = math.dist(final[:2], scenario.goal_position) if final is not None else math.inf
     if goal_code == 3:

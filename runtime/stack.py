@@ -241,6 +241,43 @@ def footstep_errors(plan: FootstepPlan | None, landings: list[dict[str, Any]],
     return len(matched), worst, worst_yaw
 
 
+@dataclass(frozen=True)
+class WalkedPlans:
+    """The plans of one walk as the judge sees them (:func:`judge_walk`)."""
+
+    plan: FootstepPlan | None  # the last plan the robot walked (else the last one sent)
+    judged: FootstepPlan | None  # each step from the plan executing when it was walked
+    steps_planned: int  # steps walked under earlier plans + the whole of the last one
+    plans_walked: int  # plans that walked a step (replans = plans_walked - 1)
+
+
+def judge_walk(plans: list[FootstepPlan], progress: list[tuple[str, int]],
+               out: Path) -> WalkedPlans:
+    """What a walk is judged against; writes ``out/plan.json`` (and ``executed_plan.json``).
+
+    ``plans`` as they were sent, ``progress`` the gait's (plan_id, step_index) as
+    it changed (:func:`executed_plan`). ``plan.json`` is the last plan walked, as
+    ``stairs plan --json`` prints one; a replanned walk also gets
+    ``executed_plan.json``, the steps each landing is judged against.
+    """
+    by_id = {p.plan_id: p for p in plans}
+    walked, plans_walked = executed_plan(by_id, progress)
+    # the last plan the robot walked (a later one may have been refused or come too late)
+    last = next((by_id[pid] for pid, i in reversed(progress) if pid in by_id and i >= 0), None)
+    plan = last if last is not None else (plans[-1] if plans else None)
+    if plan is not None:
+        (out / "plan.json").write_text(json.dumps(plan_to_document(plan)) + "\n")
+    replanned = walked is not None and plans_walked > 1
+    if replanned:
+        (out / "executed_plan.json").write_text(json.dumps(plan_to_document(walked)) + "\n")
+    planned = len(plan.footsteps) if plan is not None else 0
+    if walked is not None and last is not None:
+        under_last = max((i + 1 for pid, i in progress if pid == last.plan_id), default=0)
+        planned = len(walked.footsteps) - under_last + len(last.footsteps)
+    return WalkedPlans(plan=plan, judged=walked if replanned else plan, steps_planned=planned,
+                       plans_walked=plans_walked)
+
+
 def executed_plan(plans: dict[str, FootstepPlan], progress: list[tuple[str, int]]
                   ) -> tuple[FootstepPlan | None, int]:
     """The steps the robot walked, each from the plan it was executing when it walked it.
@@ -377,24 +414,11 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
         summary["reason"] = str(exc)
     finally:
         stack.stop()
-    by_id = {p.plan_id: p for p in plan_box}
-    # each landing is judged against the plan executing when the foot landed
-    walked, plans_walked = executed_plan(by_id, progress)
-    # the last plan the robot walked (a later one may have been refused or come too late)
-    last = next((by_id[pid] for pid, i in reversed(progress) if pid in by_id and i >= 0), None)
-    plan = last if last is not None else (plan_box[-1] if plan_box else None)
-    if plan is not None:  # the last plan, as `stairs plan --json` prints one
-        (out / "plan.json").write_text(json.dumps(plan_to_document(plan)) + "\n")
-    if walked is not None and plans_walked > 1:
-        (out / "executed_plan.json").write_text(json.dumps(plan_to_document(walked)) + "\n")
+    walk = judge_walk(plan_box, progress, out)
+    plans_walked = walk.plans_walked
     judge = _read_judge(out / "judge.json")
-    judged = walked if walked is not None and plans_walked > 1 else plan
-    executed, error, yaw_error = footstep_errors(judged, judge.get("landings", []))
-    planned = len(plan.footsteps) if plan is not None else 0
-    if walked is not None and last is not None:
-        # the steps walked under earlier plans, then the whole of the last plan walked
-        under_last = max((i + 1 for pid, i in progress if pid == last.plan_id), default=0)
-        planned = len(walked.footsteps) - under_last + len(last.footsteps)
+    executed, error, yaw_error = footstep_errors(walk.judged, judge.get("landings", []))
+    planned = walk.steps_planned
     final = judge.get("final_midpoint")
     goal_distance = (math.dist(final[:2], scenario.goal_position) if final is not None
                      else math.inf)
@@ -456,5 +480,13 @@ def _read_judge(path: Path) -> dict[str, Any]:
     return data if isinstance(data, dict) else {}
 
 
-__all__ = ["LandingMatch", "RunOptions", "executed_plan", "footstep_errors", "match_landings",
-           "run_scenario"]
+__all__ = [
+    "LandingMatch",
+    "RunOptions",
+    "WalkedPlans",
+    "executed_plan",
+    "footstep_errors",
+    "judge_walk",
+    "match_landings",
+    "run_scenario",
+]
