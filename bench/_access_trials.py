@@ -2,21 +2,27 @@
 
 Starts the real planner, gait and simulator daemons (subprocesses, lockstep
 simulator without camera, the planner on the scenario's ground-truth map) on the
-shipped ``config/zenoh/secure-local.json5`` with credentials made here, its
-endpoints moved to free loopback ports. Then three intruders each send ``n``
-goals, ``n`` plans, ``n`` cancels and ``n`` joint commands, and ``n`` undecodable
-payloads on each state key:
+shipped ``config/zenoh/secure-local.json5`` with credentials made here
+(``runtime.credentials``: a CA, a certificate and a password per identity), its
+endpoints moved to free loopback ports. Then each intruder sends ``n`` goals,
+``n`` plans, ``n`` cancels and ``n`` joint commands, and ``n`` undecodable payloads
+on each state key:
 
-- ``no-credentials``: a session with no user/password at all;
-- ``wrong-password``: the ``operator`` client identity with a wrong password;
-- ``no-permission``: the valid ``viz`` identity, which may publish only its heartbeat.
+- ``no-credentials``: a TLS session that trusts the CA but shows no certificate and
+  no password;
+- ``wrong-password``: the ``operator`` client's certificate with a wrong password;
+- ``no-permission``: the valid ``viz`` identity, which may publish only its heartbeat;
+- ``foreign-certificate``: a certificate naming itself ``sim`` from another CA, with
+  the simulator's real password.
 
 What arrived is read from the daemons themselves (their heartbeat counters: plans
-and cancels the gait received, joint commands the simulator received) and from
-the intruder (goal replies, plan acks naming its plans). Health afterwards: the
-three daemons still run and heartbeat, and an authorized client's goal is
-planned by the planner and accepted by the gait (so the planner's plans and the
-gait's joint commands still get through), then cancelled.
+and cancels the gait received, joint commands the simulator received, undecodable
+state messages the gait and the planner counted) and from the intruder (goal
+replies, plan acks naming its plans). The same traffic from the identities allowed
+to send it is counted the same way (a 0 means refused, not unseen). Health
+afterwards: the three daemons still run and heartbeat, and an authorized client's
+goal is planned by the planner and accepted by the gait (so the planner's plans
+and the gait's joint commands still get through), then cancelled.
 
 ``run_access_trials`` returns the figures; ``bench/faults.py`` reports them.
 Loopback only; every wait is bounded.
@@ -27,7 +33,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import secrets
 import shutil
 import signal
 import socket
@@ -67,13 +72,14 @@ from protocol import (  # noqa: E402
 from protocol.mapfile import save_map  # noqa: E402
 from protocol.scenario import load_scenario  # noqa: E402
 from runtime.bus import Bus  # noqa: E402
-from runtime.service import BusConfig, open_session  # noqa: E402
+from runtime.credentials import make_credentials  # noqa: E402
+from runtime.service import BusConfig, open_session, zenoh_config  # noqa: E402
 
 SECURE_LOCAL = ROOT / "config" / "zenoh" / "secure-local.json5"
 SCENARIO = ROOT / "config" / "scenarios" / "simple-staircase-4cm.toml"
 IDENTITIES = ("planner", "gait", "sim", "viz", "operator")
 SHIPPED_PORTS = {"planner": 7447, "gait": 7448, "sim": 7449, "viz": 7450}
-INTRUDERS = ("no-credentials", "wrong-password", "no-permission")
+INTRUDERS = ("no-credentials", "wrong-password", "no-permission", "foreign-certificate")
 START_TIMEOUT_S = 90.0  # [s] daemons up (imports, warm-up) on two busy cores
 SETTLE_S = 1.0  # [s] a refused or accepted session has settled its links by then
 QUERY_TIMEOUT_S = 1.5  # [s] one intruder goal query
@@ -86,11 +92,12 @@ MARKER_JOINT = "IntruderJoint"
 
 # The state keys (robot state to the gait; gait state, base pose and status to the planner)
 # get undecodable payloads: one that got through is counted by the daemon that subscribes
-# (``dropped.invalid``) and changes nothing. The secured configs do not tie these keys to
-# an identity (docs/reliability.md, "Access control: the state keys"): this measures it.
-# key -> the daemons of the trial that subscribe to it (each counts what reaches it)
+# (``dropped.invalid``) and changes nothing. key -> the daemons of the trial that subscribe
+# to it (each counts what reaches it) and the identity allowed to publish it.
 STATE_KEYS = {KEYS.robot_state: ("gait", "planner"), KEYS.gait_state: ("planner",),
               KEYS.base_pose: ("planner",), KEYS.execution_status: ("planner",)}
+STATE_OWNER = {KEYS.robot_state: "sim", KEYS.gait_state: "gait", KEYS.base_pose: "gait",
+               KEYS.execution_status: "gait"}
 STATE_DELIVERIES = sum(len(daemons) for daemons in STATE_KEYS.values())  # per round
 JUNK_STATE = b"\xc1 intruder"  # 0xc1 is never msgpack
 
@@ -112,21 +119,12 @@ def free_port() -> int:
 
 
 def write_credentials(folder: Path, identities: tuple[str, ...] = IDENTITIES) -> dict[str, Path]:
-    """A users file and one credentials file per identity, as README says to make them.
+    """The installation's credentials, made as an operator makes them (runtime.credentials).
 
-    Returns ``{"users": path, identity: path, ...}``; files are mode 0600.
+    Returns ``{"users": path, "ca": path, identity: NAME.credentials, ...}`` (each
+    identity's ``NAME.pem`` and ``NAME.key`` beside its credentials); files are mode 0600.
     """
-    folder.mkdir(parents=True, exist_ok=True)
-    lines = {who: f"{who}:{secrets.token_hex(16)}" for who in identities}
-    out: dict[str, Path] = {}
-    for who, line in lines.items():
-        out[who] = folder / f"{who}.credentials"
-        out[who].write_text(line + "\n")
-    out["users"] = folder / "users"
-    out["users"].write_text("".join(line + "\n" for line in lines.values()))
-    for path in out.values():
-        path.chmod(0o600)
-    return out
+    return make_credentials(folder, identities)
 
 
 def shipped_opens() -> dict[str, list[str]]:
@@ -300,26 +298,48 @@ class Stack:
                 daemon.proc.wait(5.0)
 
     def client_session(self, credentials: str | None) -> Any:
-        """A client session (as ``stairs goal`` opens one) to every daemon, with ``credentials``."""
+        """A client session (as ``stairs goal`` opens one) to every daemon, with ``credentials``.
+
+        With credentials (a certificate beside them) its links are TLS.
+        """
         connect = tuple(self.endpoint(name) for name in SHIPPED_PORTS)
         return open_session(BusConfig(connect=connect, credentials=credentials or ""))
+
+    def intruder_session(self, kind: str) -> Any:
+        """The session of intruder ``kind`` (one of INTRUDERS), dialling every daemon."""
+        folder = self.work / "intruders" / kind
+        folder.mkdir(parents=True)
+        if kind == "no-credentials":  # TLS, the CA trusted, but no certificate, no password
+            config = zenoh_config(BusConfig(connect=tuple(
+                self.endpoint(name).replace("tcp/", "tls/") for name in SHIPPED_PORTS)))
+            config.insert_json5("transport/link/tls/root_ca_certificate",
+                                json.dumps(str(self.files["ca"])))
+            import zenoh
+
+            return zenoh.open(config)
+        real = self.work / "credentials"
+        if kind == "wrong-password":  # the operator's certificate, a wrong password
+            for name in ("operator.pem", "operator.key", "ca.pem"):
+                shutil.copy(real / name, folder / name)
+            (folder / "operator.credentials").write_text("operator:not-the-password\n")
+            return self.client_session(str(folder / "operator.credentials"))
+        if kind == "no-permission":  # the valid viz identity
+            return self.client_session(str(self.files["viz"]))
+        if kind == "foreign-certificate":  # "sim" certified by another CA, sim's real password
+            make_credentials(folder, ("sim",))
+            shutil.copy(self.files["sim"], folder / "sim.credentials")
+            shutil.copy(self.files["ca"], folder / "ca.pem")  # it trusts the daemons
+            return self.client_session(str(folder / "sim.credentials"))
+        raise TrialError(f"no intruder {kind!r}")
 
 
 def _attack(stack: Stack, observer: Observer, kind: str, n: int) -> dict[str, int]:
     """One intruder sends n goals, plans, cancels and joint commands; what got through."""
-    if kind == "no-credentials":
-        credentials: str | None = None
-    elif kind == "wrong-password":
-        path = stack.work / "credentials" / "wrong.credentials"
-        path.write_text("operator:not-the-password\n")
-        credentials = str(path)
-    else:
-        credentials = str(stack.files["viz"])
     before = {"plans": observer.counter("gait", "received.FootstepPlan"),
               "cancels": observer.counter("gait", "received.Cancel"),
               "commands": observer.counter("sim", "unknown_joints"),
               "states": junk_states_counted(observer)}
-    session = stack.client_session(credentials)
+    session = stack.intruder_session(kind)
     replies: list[bytes] = []
     replies_lock = threading.Lock()
     seen: dict[str, int] = {"heartbeats": 0}
@@ -355,7 +375,7 @@ def _attack(stack: Stack, observer: Observer, kind: str, n: int) -> dict[str, in
         intruder_heartbeats = seen["heartbeats"]
     finally:
         session.close()
-    observer.await_fresh_heartbeats(("gait", "sim"))
+    observer.await_fresh_heartbeats(("gait", "sim", "planner"))
     stack.check_running()
     goal_replies = 0
     for payload in replies:
@@ -385,19 +405,22 @@ def _control(stack: Stack, observer: Observer, n: int) -> dict[str, int]:
     Goals and cancels from the ``operator`` client, plans from a ``planner`` session,
     marker joint commands from a ``gait`` session (the planner answers each goal,
     refusing the ones it cannot take; the gait refuses the plans; the marker joint
-    moves nothing).
+    moves nothing), undecodable state messages from a ``sim`` and a ``gait`` session
+    (each key from its owner: counted and dropped by the daemons).
     """
     sessions = {who: stack.client_session(str(stack.files[who]))
-                for who in ("operator", "planner", "gait")}
+                for who in ("operator", "planner", "gait", "sim")}
     before = {"plans": observer.counter("gait", "received.FootstepPlan"),
               "cancels": observer.counter("gait", "received.Cancel"),
-              "commands": observer.counter("sim", "unknown_joints")}
+              "commands": observer.counter("sim", "unknown_joints"),
+              "states": junk_states_counted(observer)}
     replies: list[int] = []
     try:
         time.sleep(SETTLE_S)
         plan_pub = sessions["planner"].declare_publisher(KEYS.plan)
         cancel_pub = sessions["operator"].declare_publisher(KEYS.cancel)
         command_pub = sessions["gait"].declare_publisher(KEYS.joint_command)
+        state_pubs = [sessions[STATE_OWNER[key]].declare_publisher(key) for key in STATE_KEYS]
         for i in range(n):
             sessions["operator"].get(KEYS.goal, lambda _r: replies.append(1), payload=encode(
                 Goal(goal_id=f"control-{i}", x=50.0, y=0.0), sender="client"),
@@ -406,18 +429,21 @@ def _control(stack: Stack, observer: Observer, n: int) -> dict[str, int]:
             cancel_pub.put(encode(Cancel(reason=f"control {i}"), sender="client"))
             command_pub.put(encode(JointCommand(tick=2 * 10**9 + i, joint_names=[MARKER_JOINT],
                                                 positions=np.array([0.5])), sender="gait"))
+            for state_pub in state_pubs:
+                state_pub.put(JUNK_STATE)
             time.sleep(0.002)
         time.sleep(QUERY_TIMEOUT_S + 0.2)
     finally:
         for session in sessions.values():
             session.close()
-    observer.await_fresh_heartbeats(("gait", "sim"))
+    observer.await_fresh_heartbeats(("gait", "sim", "planner"))
     return {"goals_answered": len(replies),
             "plans_received": observer.counter("gait", "received.FootstepPlan")
             - before["plans"],
             "cancels_received": observer.counter("gait", "received.Cancel") - before["cancels"],
             "joint_commands_received": observer.counter("sim", "unknown_joints")
-            - before["commands"]}
+            - before["commands"],
+            "states_received": junk_states_counted(observer) - before["states"]}
 
 
 def _authorized_goal(stack: Stack, observer: Observer) -> dict[str, Any]:
@@ -461,8 +487,8 @@ def run_access_trials(n: int = 100, work_dir: str | os.PathLike[str] | None = No
         ``unauthorized_goals_sent``, ``unauthorized_goals_accepted``,
         ``unauthorized_commands_sent`` (plans, cancels and joint commands),
         ``unauthorized_commands_accepted``, ``unauthorized_states_sent`` and
-        ``unauthorized_states_accepted`` (undecodable payloads on the state keys, which
-        the configs take from any logged-in peer), ``daemons_alive`` (after the attacks),
+        ``unauthorized_states_accepted`` (undecodable payloads on the state keys, counted
+        per daemon that would receive them), ``daemons_alive`` (after the attacks),
         ``authorized_goal_accepted``, ``per_intruder`` (the counts of each) and
         ``control`` (the same traffic from the identities allowed to send it, counted
         the same way: what shows that the counts see what gets through).

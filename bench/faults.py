@@ -23,8 +23,10 @@ would run it; the simulator's referee (ground truth) judges falls. Phases:
    depth at 30 fps (VGA, live clock) fused by the planner, the Rerun bridge
    recording everything, a second planner daemon planning back to back: the
    gait daemon's missed deadlines (ticks over its 10 ms period) and tick times;
-5. access control (``bench/_access_trials.py``, the secured configs): three
-   intruders send goals, plans, cancels and joint commands; what got through.
+5. access control (``bench/_access_trials.py``, the secured configs): four
+   intruders (no credentials, a wrong password, a valid identity without
+   permission, a certificate of another CA) send goals, plans, cancels, joint
+   commands and messages on the state keys; what got through.
 
 6. link cut: the planner in one network namespace, the simulator and gait
    daemon in another (the shipped two-host lease, 3 s), the veth taken down
@@ -564,7 +566,10 @@ def main() -> int:
             ("unauthorized goals sent / accepted",
              f"{figures.get('unauthorized_goals_sent')} / "
              f"{figures.get('unauthorized_goals_accepted')}"),
-            ("unauthorized commands accepted", figures.get("unauthorized_commands_accepted"))]
+            ("unauthorized commands accepted", figures.get("unauthorized_commands_accepted")),
+            ("unauthorized state messages sent / accepted",
+             f"{figures.get('unauthorized_states_sent')} / "
+             f"{figures.get('unauthorized_states_accepted')}")]
     width = max(len(r[0]) for r in rows)
     for name, value in rows:
         print(f"{name:<{width}}  {value}")

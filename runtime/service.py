@@ -220,6 +220,12 @@ class BusConfig:
                              "configs; runtime/access.py); '' = none")
     users: str = param("", doc="file of user:password lines this daemon accepts from peers "
                        "connecting to it; '' = the Zenoh config's own")
+    certificate: str = param("", doc="this daemon's TLS certificate (its common name is its "
+                             "identity); '' = NAME.pem beside the credentials file, if any")
+    private_key: str = param("", doc="the certificate's key; '' = NAME.key beside the "
+                             "credentials file")
+    root_ca: str = param("", doc="the CA certificate peers are trusted by; '' = ca.pem beside "
+                         "the credentials file")
 
     def validate(self) -> None:
         """Check endpoint syntax."""
@@ -237,7 +243,7 @@ def zenoh_config(bus: BusConfig, base_dir: str = "") -> Any:
 
     import zenoh
 
-    from runtime.access import apply_identity
+    from runtime.access import apply_identity, use_tls_links
 
     if bus.zenoh_config:
         path = bus.zenoh_config
@@ -253,11 +259,14 @@ def zenoh_config(bus: BusConfig, base_dir: str = "") -> Any:
         config.insert_json5("mode", json.dumps(bus.mode))
         config.insert_json5("scouting/multicast/enabled", json.dumps(bus.multicast_scouting))
         config.insert_json5("transport/shared_memory/enabled", json.dumps(bus.shared_memory))
-    apply_identity(config, credentials=bus.credentials, users=bus.users, base_dir=base_dir)
+    identity = apply_identity(config, credentials=bus.credentials, users=bus.users,
+                              certificate=bus.certificate, private_key=bus.private_key,
+                              root_ca=bus.root_ca, base_dir=base_dir)
     if bus.listen:
         config.insert_json5("listen/endpoints", json.dumps(list(bus.listen)))
     if bus.connect:
         config.insert_json5("connect/endpoints", json.dumps(list(bus.connect)))
+    use_tls_links(config, identity)  # with a certificate every link is TLS, ours included
     return config
 
 

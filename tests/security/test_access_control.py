@@ -1,17 +1,18 @@
-"""The secured stack refuses intruders: no credentials, a wrong password, no permission.
+"""The secured stack refuses intruders: no credentials, a wrong password, no permission, a forged certificate.
 
 One run of ``bench/_access_trials.py`` (the real planner, gait and simulator
 daemons on the shipped ``config/zenoh/secure-local.json5``, loopback ports of
-their own): each intruder sends 100 goals, 100 plans, 100 cancels and 100 joint
-commands. The same traffic from the identities allowed to send it is counted
-the same way, so a count of 0 means refused, not unseen.
+their own): each intruder sends 100 goals, 100 plans, 100 cancels, 100 joint
+commands and 100 undecodable messages on each state key (robot state, gait
+state, base pose, status). The same traffic from the identities allowed to send
+it is counted the same way, so a count of 0 means refused, not unseen.
 """
 
 from __future__ import annotations
 
 import pytest
 
-from bench._access_trials import INTRUDERS, run_access_trials
+from bench._access_trials import INTRUDERS, STATE_DELIVERIES, run_access_trials
 
 N = 100
 
@@ -29,22 +30,26 @@ def test_no_unauthorized_goal_or_command_is_accepted(trials):
     assert trials["unauthorized_goals_accepted"] == 0
     assert trials["unauthorized_commands_sent"] == len(INTRUDERS) * 3 * N
     assert trials["unauthorized_commands_accepted"] == 0
+    assert trials["unauthorized_states_sent"] == len(INTRUDERS) * N * STATE_DELIVERIES
+    assert trials["unauthorized_states_accepted"] == 0
     for kind, counts in trials["per_intruder"].items():
         assert counts["goals_answered"] == 0, kind
         assert counts["plans_received"] == counts["plans_acked"] == 0, kind
         assert counts["cancels_received"] == 0, kind
         assert counts["joint_commands_received"] == 0, kind
+        assert counts["states_received"] == 0, kind
 
 
 def test_the_counts_see_traffic_from_the_allowed_identities(trials):
     assert trials["control"] == {"goals_answered": N, "plans_received": N,
-                                 "cancels_received": N, "joint_commands_received": N}
+                                 "cancels_received": N, "joint_commands_received": N,
+                                 "states_received": N * STATE_DELIVERIES}
 
 
 def test_a_refused_peer_hears_nothing_a_valid_one_without_permission_does(trials):
     # peer mode: a refused session opens without an error and simply sees no one
-    assert trials["per_intruder"]["no-credentials"]["intruder_heartbeats_seen"] == 0
-    assert trials["per_intruder"]["wrong-password"]["intruder_heartbeats_seen"] == 0
+    for refused in ("no-credentials", "wrong-password", "foreign-certificate"):
+        assert trials["per_intruder"][refused]["intruder_heartbeats_seen"] == 0, refused
     # the viz identity is let in (it may listen) but may publish only its heartbeat
     assert trials["per_intruder"]["no-permission"]["intruder_heartbeats_seen"] > 0
 

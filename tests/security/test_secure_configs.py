@@ -1,15 +1,15 @@
-"""The secured Zenoh configs, credentials files, and TLS between the two hosts (loopback).
+"""The secured Zenoh configs, credentials files, and mutual TLS between the two hosts (loopback).
 
 Fast, in-process sessions opened through ``runtime.service.open_session`` from
-the shipped ``config/zenoh/secure-*.json5`` with credentials made here; the TLS
-certificates are made by the test with the ``openssl`` command line tool.
+the shipped ``config/zenoh/secure-*.json5`` with credentials made here
+(``runtime.credentials``, with the ``openssl`` command line tool: a CA, a
+certificate and a password per identity).
 """
 
 from __future__ import annotations
 
 import json
 import shutil
-import subprocess
 import threading
 import time
 from pathlib import Path
@@ -39,18 +39,50 @@ def test_secured_configs_share_one_set_of_access_rules():
     rules = [json.loads(load(name).get_json("access_control")) for name in SECURE]
     assert rules[0]["enabled"] and rules[0]["default_permission"] == "deny"
     assert rules[1] == rules[0] and rules[2] == rules[0]
-    subjects = {s["id"]: s.get("usernames") for s in rules[0]["subjects"]}
-    assert subjects["planner"] == ["planner"] and subjects["gait"] == ["gait"]
+    # every identity is named by its certificate, known on both ends of a link
+    subjects = {s["id"]: s for s in rules[0]["subjects"]}
+    assert all(s.get("usernames") is None for s in subjects.values())
+    names = {i: s["cert_common_names"] for i, s in subjects.items() if i != "anyone"}
+    assert names == {"robot": ["sim"], "gait": ["gait"], "planner": ["planner"],
+                     "viz": ["viz"], "clients": ["operator"]}
     by_rule = {r["id"]: r for r in rules[0]["rules"]}
-    granted = {rule: p["subjects"] for p in rules[0]["policies"] for rule in p["rules"]}
-    # the three commands, each from one identity only; nothing else may send them
-    assert by_rule["plans"]["key_exprs"] == ["stairs/*/v1/plan"]
-    assert granted["plans"] == ["planner"]
-    assert granted["joint-commands"] == ["gait"]
-    assert granted["goals"] == granted["cancels"] == ["clients"]
-    open_keys = {k for rule in ("state", "goal-replies") for k in by_rule[rule]["key_exprs"]}
-    assert not open_keys & {"stairs/*/v1/plan", "stairs/*/v1/joint_command",
-                            "stairs/*/v1/cancel"}
+    granted: dict[str, list[str]] = {}
+    for policy in rules[0]["policies"]:
+        for rule in policy["rules"]:
+            granted.setdefault(rule, []).extend(policy["subjects"])
+
+    def who_may(message: str, key: str) -> set[str]:
+        return {subject for rule_id, rule in by_rule.items()
+                if rule["flows"] == ["ingress"] and message in rule["messages"]
+                and key in rule["key_exprs"] for subject in granted.get(rule_id, [])}
+
+    # each key from the one identity that publishes it, the state keys included
+    owners = {"plan": "planner", "map": "planner", "planner_tree": "planner",
+              "joint_command": "gait", "gait_state": "gait", "base_pose": "gait",
+              "plan_ack": "gait", "execution_status": "gait", "robot_state": "robot",
+              "depth": "robot", "cancel": "clients"}
+    for topic, owner in owners.items():
+        assert who_may("put", f"stairs/*/v1/{topic}") == {owner}, topic
+    assert who_may("query", "stairs/*/v1/goal") == {"clients"}
+    assert who_may("reply", "stairs/*/v1/goal") == {"planner"}
+    assert who_may("declare_queryable", "stairs/*/v1/goal") == {"planner"}
+    for name, subject in (("sim", "robot"), ("gait", "gait"), ("planner", "planner"),
+                          ("viz", "viz")):
+        assert who_may("put", f"stairs/*/v1/heartbeat/{name}") == {subject}
+        assert who_may("liveliness_token", f"stairs/*/v1/alive/{name}") == {subject}
+    # anyone let in may subscribe, and only that
+    anyone = {r for r in granted if "anyone" in granted[r]}
+    assert {m for r in anyone if by_rule[r]["flows"] == ["ingress"]
+            for m in by_rule[r]["messages"]} == {
+        "declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"}
+
+
+@pytest.mark.parametrize("name", SECURE)
+def test_secured_configs_are_mutual_tls_only(name):
+    config = load(name)
+    assert json.loads(config.get_json("transport/link/tls/enable_mtls")) is True
+    opens = json.loads(config.get_json("metadata"))["stairs"]["opens"]
+    assert all(e.startswith("tls/") for endpoints in opens.values() for e in endpoints)
 
 
 @pytest.mark.parametrize("name", SECURE)
@@ -73,8 +105,8 @@ def test_secured_configs_name_no_gossip_and_who_opens_what(name):
 def test_two_host_secured_configs_point_at_each_other():
     pc = json.loads(load("secure-pc").get_json("metadata"))["stairs"]["opens"]
     robot = json.loads(load("secure-robot").get_json("metadata"))["stairs"]["opens"]
-    assert "tcp/192.0.2.20:7448" in pc["planner"]  # planner -> gait across the cable
-    assert {"tcp/192.0.2.20:7448", "tcp/192.0.2.20:7449"} <= set(pc["viz"])  # viz -> robot
+    assert "tls/192.0.2.20:7448" in pc["planner"]  # planner -> gait across the cable
+    assert {"tls/192.0.2.20:7448", "tls/192.0.2.20:7449"} <= set(pc["viz"])  # viz -> robot
     # the robot's side dials nothing across the cable (docs/reliability.md, "The link cut")
     assert not [e for endpoints in robot.values() for e in endpoints if "192.0.2.10" in e]
 
@@ -107,10 +139,14 @@ def test_a_daemon_config_names_its_credentials_and_gets_its_links(tmp_path):
     auth = json.loads(config.get_json("transport/auth/usrpwd"))
     assert auth["user"] == "gait" and auth["dictionary_file"] == str(files["users"])
     assert json.loads(config.get_json("connect/endpoints")) == opens_of(config, "gait")
-    # a daemon's own [bus] connect wins over the config's links
+    tls = json.loads(config.get_json("transport/link/tls"))  # its certificate, beside
+    assert tls["connect_certificate"] == tls["listen_certificate"] == str(
+        files["gait"].with_suffix(".pem"))
+    assert tls["root_ca_certificate"] == str(files["ca"]) and tls["enable_mtls"] is True
+    # a daemon's own [bus] connect wins over the config's links; with a certificate, TLS
     bus.connect = ("tcp/127.0.0.1:1",)
     config = zenoh_config(bus, base_dir=str(ROOT / "config"))
-    assert json.loads(config.get_json("connect/endpoints")) == ["tcp/127.0.0.1:1"]
+    assert json.loads(config.get_json("connect/endpoints")) == ["tls/127.0.0.1:1"]
     with pytest.raises(ConfigError, match="no such file"):
         zenoh_config(BusConfig(credentials=str(tmp_path / "nope")))
 
@@ -148,6 +184,10 @@ def send_until(bus: Bus, received: Received, seconds: float) -> None:
 
 def gait_and_planner(tmp_path, gait_config, planner_config, endpoint, *, planner_user="planner",
                      tls_overrides=None):
+    """A gait session listening on ``endpoint`` and a planner session dialling it.
+
+    ``tls_overrides`` (Zenoh config keys) change the planner's side only.
+    """
     files = write_credentials(tmp_path / "credentials")
     if planner_user != "planner":
         files["planner"] = files[planner_user]
@@ -159,16 +199,16 @@ def gait_and_planner(tmp_path, gait_config, planner_config, endpoint, *, planner
 
     sessions = []
 
-    def opened(b):
+    def opened(b, overrides):
         config = zenoh_config(b)
-        for key, value in (tls_overrides or {}).items():
+        for key, value in overrides.items():
             config.insert_json5(key, json.dumps(value))
         session = zenoh.open(config)
         sessions.append(session)
         return session
 
-    gait = opened(bus("gait", gait_config, listen=(endpoint,)))
-    planner = opened(bus("planner", planner_config, connect=(endpoint,)))
+    gait = opened(bus("gait", gait_config, listen=(endpoint,)), {})
+    planner = opened(bus("planner", planner_config, connect=(endpoint,)), tls_overrides or {})
     return gait, planner, sessions
 
 
@@ -188,46 +228,17 @@ def test_only_the_planner_identity_gets_a_plan_to_the_gait(tmp_path):
                 session.close()
 
 
-def _openssl(*args: str, cwd: Path) -> None:
-    subprocess.run(["openssl", *args], cwd=cwd, check=True, capture_output=True, timeout=30)
-
-
-def make_ca_and_host(folder: Path, name: str) -> dict[str, str]:
-    """A CA and a host certificate for 127.0.0.1 signed by it (openssl CLI)."""
-    folder.mkdir(parents=True)
-    _openssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2",
-             "-keyout", "ca.key", "-out", "ca.pem", "-subj", f"/CN=stairs test CA {name}",
-             cwd=folder)
-    _openssl("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "host.key", "-out", "host.csr",
-             "-subj", "/CN=robot", cwd=folder)
-    (folder / "san.ext").write_text("subjectAltName=IP:127.0.0.1\n")
-    _openssl("x509", "-req", "-in", "host.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
-             "-CAcreateserial", "-days", "2", "-out", "host.pem", "-extfile", "san.ext",
-             cwd=folder)
-    return {"ca": str(folder / "ca.pem"), "cert": str(folder / "host.pem"),
-            "key": str(folder / "host.key")}
-
-
 @pytest.fixture(scope="module")
-def certificates(tmp_path_factory):
+def foreign(tmp_path_factory):
+    """Credentials of another installation (another CA)."""
     if shutil.which("openssl") is None:
         pytest.skip("the openssl command line tool is not installed (apt-get install openssl)")
-    root = tmp_path_factory.mktemp("tls")
-    return make_ca_and_host(root / "robot", "A"), make_ca_and_host(root / "other", "B")
+    return write_credentials(tmp_path_factory.mktemp("foreign"))
 
 
-def tls_keys(robot_certs, trusted_ca):
-    return {"transport/link/tls/root_ca_certificate": trusted_ca,
-            "transport/link/tls/listen_certificate": robot_certs["cert"],
-            "transport/link/tls/listen_private_key": robot_certs["key"]}
-
-
-def test_tls_between_the_hosts_carries_the_planners_plans(tmp_path, certificates):
-    robot_certs, _other = certificates
+def test_the_two_host_configs_carry_the_planners_plans_over_mutual_tls(tmp_path):
     endpoint = f"tls/127.0.0.1:{free_port()}"
-    gait, planner, sessions = gait_and_planner(
-        tmp_path, "secure-robot", "secure-pc", endpoint,
-        tls_overrides=tls_keys(robot_certs, robot_certs["ca"]))
+    gait, planner, sessions = gait_and_planner(tmp_path, "secure-robot", "secure-pc", endpoint)
     try:
         received = Received()
         Bus(gait, KEYS, "gait").subscribe(KEYS.plan, FootstepPlan, received)
@@ -239,13 +250,14 @@ def test_tls_between_the_hosts_carries_the_planners_plans(tmp_path, certificates
             session.close()
 
 
-def test_tls_refuses_a_robot_whose_certificate_the_planner_does_not_trust(tmp_path,
-                                                                         certificates):
-    robot_certs, other = certificates
+def test_a_planner_of_another_ca_is_refused(tmp_path, foreign):
     endpoint = f"tls/127.0.0.1:{free_port()}"
     gait, planner, sessions = gait_and_planner(
         tmp_path, "secure-robot", "secure-pc", endpoint,
-        tls_overrides=tls_keys(robot_certs, other["ca"]))  # the planner trusts another CA
+        tls_overrides={"transport/link/tls/connect_certificate":
+                       str(foreign["planner"].with_suffix(".pem")),
+                       "transport/link/tls/connect_private_key":
+                       str(foreign["planner"].with_suffix(".key"))})
     try:
         received = Received()
         Bus(gait, KEYS, "gait").subscribe(KEYS.plan, FootstepPlan, received)
@@ -258,21 +270,33 @@ def test_tls_refuses_a_robot_whose_certificate_the_planner_does_not_trust(tmp_pa
             session.close()
 
 
-def test_a_plain_tcp_peer_cannot_talk_to_a_tls_listener(tmp_path, certificates):
-    robot_certs, _other = certificates
-    port = free_port()
-    files = write_credentials(tmp_path)
-    config = zenoh_config(BusConfig(zenoh_config=str(ZENOH / "secure-robot.json5"),
-                                    credentials=str(files["gait"]), users=str(files["users"]),
-                                    listen=(f"tls/127.0.0.1:{port}",)))
-    for key, value in tls_keys(robot_certs, robot_certs["ca"]).items():
-        config.insert_json5(key, json.dumps(value))
-    gait = zenoh.open(config)
+def test_a_planner_trusting_another_ca_does_not_talk_to_the_robot(tmp_path, foreign):
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    gait, planner, sessions = gait_and_planner(
+        tmp_path, "secure-robot", "secure-pc", endpoint,
+        tls_overrides={"transport/link/tls/root_ca_certificate": str(foreign["ca"])})
     try:
         received = Received()
         Bus(gait, KEYS, "gait").subscribe(KEYS.plan, FootstepPlan, received)
-        planner = open_session(BusConfig(connect=(f"tcp/127.0.0.1:{port}",),
-                                         credentials=str(files["planner"])))
+        time.sleep(0.5)
+        send_until(Bus(planner, KEYS, "planner"), received, 1.5)
+        assert not received.plans
+        assert not list(planner.info.peers_zid())
+    finally:
+        for session in sessions:
+            session.close()
+
+
+def test_a_plain_tcp_peer_cannot_talk_to_a_tls_listener(tmp_path):
+    port = free_port()
+    files = write_credentials(tmp_path)
+    gait = open_session(BusConfig(zenoh_config=str(ZENOH / "secure-robot.json5"),
+                                  credentials=str(files["gait"]), users=str(files["users"]),
+                                  listen=(f"tcp/127.0.0.1:{port}",)))  # taken as tls/
+    try:
+        received = Received()
+        Bus(gait, KEYS, "gait").subscribe(KEYS.plan, FootstepPlan, received)
+        planner = open_session(BusConfig(connect=(f"tcp/127.0.0.1:{port}",)))  # no identity
         try:
             time.sleep(0.5)
             publisher = planner.declare_publisher(KEYS.plan)
