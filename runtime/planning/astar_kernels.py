@@ -29,6 +29,7 @@ import numpy as np
 from runtime.angles import wrap_angle
 from runtime.capability import OK, step_violation
 from runtime.jit import njit
+from runtime.planning.bucket_queue import queue_new, queue_pop, queue_push
 from runtime.planning.feasibility_kernels import CODE_CAPABILITY, CODE_OK, check_packed
 from runtime.planning.lattice_kernels import lattice_cost
 from runtime.planning.step_cost import W_STEP, step_cost
@@ -207,13 +208,7 @@ def foot_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float
         for t in range(turns.shape[0]):
             for m in range(move_count[b, t]):
                 span = max(span, move_cost[b, t, m] + 1)
-    capacity = bins * ny * nx + 16
-    entry_state = np.empty(capacity, dtype=np.int64)
-    entry_cost = np.empty(capacity, dtype=np.int32)
-    entry_next = np.empty(capacity, dtype=np.int64)
-    head = np.full(span, -1, dtype=np.int64)
-    used = 0
-    live = 0
+    queue, queued = queue_new(bins * ny * nx + 16, span)
     plane = ny * nx
     dist = np.full((bins, ny, nx), FOOT_NO_FOOTHOLD, dtype=np.int32)
     for yb in range(bins):
@@ -231,70 +226,37 @@ def foot_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float
             for yb in range(bins):
                 if valid[yb, iy, ix]:
                     dist[yb, iy, ix] = 0
-                    entry_state[used] = yb * plane + iy * nx + ix
-                    entry_cost[used] = 0
-                    entry_next[used] = head[0]
-                    head[0] = used
-                    used += 1
-                    live += 1
-    current = 0
-    while live > 0:
-        bucket = current % span
-        e = head[bucket]
-        head[bucket] = -1
-        while e >= 0:
-            nxt = entry_next[e]
-            live -= 1
-            k = entry_cost[e]
-            if k != current:  # belongs to a later round of this bucket
-                entry_next[e] = head[bucket]
-                head[bucket] = e
-                live += 1
-                e = nxt
-                continue
-            state = entry_state[e]
-            e = nxt
-            ix_b = state % nx
-            iy_b = (state // nx) % ny
-            yb_b = state // plane
-            if dist[yb_b, iy_b, ix_b] != k:
-                continue  # stale: reached more cheaply since
-            lo_b = lo[yb_b, iy_b, ix_b]
-            hi_b = hi[yb_b, iy_b, ix_b]
-            for t in range(turns.shape[0]):
-                yb_a = (yb_b - turns[t]) % bins
-                for m in range(move_count[yb_a, t]):
-                    ix = ix_b - moves[yb_a, t, m, 0]
-                    iy = iy_b - moves[yb_a, t, m, 1]
-                    if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
-                        continue
-                    if not valid[yb_a, iy, ix]:
-                        continue
-                    cost = k + move_cost[yb_a, t, m]
-                    old = dist[yb_a, iy, ix]
-                    if 0 <= old <= cost:
-                        continue
-                    rise = band if move_overlap[yb_a, t, m] else 2.0 * dz_max
-                    if (lo_b - hi[yb_a, iy, ix] > rise + _EPS
-                            or lo[yb_a, iy, ix] - hi_b > rise + _EPS):
-                        continue
-                    dist[yb_a, iy, ix] = cost
-                    if used == entry_state.shape[0]:  # grow the entry pool
-                        bigger = 2 * used
-                        es = np.empty(bigger, dtype=np.int64)
-                        ec = np.empty(bigger, dtype=np.int32)
-                        en = np.empty(bigger, dtype=np.int64)
-                        es[:used] = entry_state[:used]
-                        ec[:used] = entry_cost[:used]
-                        en[:used] = entry_next[:used]
-                        entry_state, entry_cost, entry_next = es, ec, en
-                    entry_state[used] = yb_a * plane + iy * nx + ix
-                    entry_cost[used] = cost
-                    entry_next[used] = head[cost % span]
-                    head[cost % span] = used
-                    used += 1
-                    live += 1
-        current += 1
+                    queue = queue_push(queue, queued, yb * plane + iy * nx + ix, 0)
+    while True:
+        state, k = queue_pop(queue, queued)
+        if state < 0:
+            break
+        ix_b = state % nx
+        iy_b = (state // nx) % ny
+        yb_b = state // plane
+        if dist[yb_b, iy_b, ix_b] != k:
+            continue  # stale: reached more cheaply since
+        lo_b = lo[yb_b, iy_b, ix_b]
+        hi_b = hi[yb_b, iy_b, ix_b]
+        for t in range(turns.shape[0]):
+            yb_a = (yb_b - turns[t]) % bins
+            for m in range(move_count[yb_a, t]):
+                ix = ix_b - moves[yb_a, t, m, 0]
+                iy = iy_b - moves[yb_a, t, m, 1]
+                if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
+                    continue
+                if not valid[yb_a, iy, ix]:
+                    continue
+                cost = k + move_cost[yb_a, t, m]
+                old = dist[yb_a, iy, ix]
+                if 0 <= old <= cost:
+                    continue
+                rise = band if move_overlap[yb_a, t, m] else 2.0 * dz_max
+                if (lo_b - hi[yb_a, iy, ix] > rise + _EPS
+                        or lo[yb_a, iy, ix] - hi_b > rise + _EPS):
+                    continue
+                dist[yb_a, iy, ix] = cost
+                queue = queue_push(queue, queued, yb_a * plane + iy * nx + ix, cost)
     return dist
 
 

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from runtime.jit import njit
+from runtime.planning.bucket_queue import queue_new, queue_pop, queue_push
 from runtime.planning.terrain_kernels import footprint_range, region_summary
 
 LATTICE_UNREACHABLE = -1.0  # lattice_cost: no foothold chain reaches the goal from here
@@ -199,14 +200,9 @@ def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: fl
     for j in range(n):
         reach = max(reach, math.sqrt(prims[0, j, 0] ** 2 + prims[0, j, 1] ** 2))
         span = max(span, edge_cost[0, j] + 1, edge_cost[1, j] + 1)
-    # bucket queue: entries (state, cost) linked per cost modulo span; stale ones skipped
-    capacity = 2 * yaw_bins * ny * nx + 16  # grown when a state improves more than once
-    entry_state = np.empty(capacity, dtype=np.int64)
-    entry_cost = np.empty(capacity, dtype=np.int32)
-    entry_next = np.empty(capacity, dtype=np.int64)
-    head = np.full(span, -1, dtype=np.int64)
-    used = 0
-    live = 0
+    # Dial's bucket queue; stale entries (a state reached more cheaply since) skipped
+    # (room for every state once; it grows when a state improves more than once)
+    queue, queued = queue_new(2 * yaw_bins * ny * nx + 16, span)
     plane = ny * nx
     # cost of one step that puts the midpoint (support + successor) / 2 in the goal
     near = goal[2] + slack + 0.5 * reach
@@ -242,71 +238,39 @@ def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: fl
                                 break
                     if best >= 0:
                         dist[side, yb, iy, ix] = best
-                        state = (side * yaw_bins + yb) * plane + iy * nx + ix
-                        entry_state[used] = state
-                        entry_cost[used] = best
-                        entry_next[used] = head[best % span]
-                        head[best % span] = used
-                        used += 1
-                        live += 1
+                        queue = queue_push(queue, queued,
+                                           (side * yaw_bins + yb) * plane + iy * nx + ix, best)
     # Dial: costs in increasing order; A precedes B when A's successor square overlaps B
-    current = 0
-    while live > 0:
-        bucket = current % span
-        e = head[bucket]
-        head[bucket] = -1
-        while e >= 0:
-            nxt = entry_next[e]
-            live -= 1
-            k = entry_cost[e]
-            if k != current:  # belongs to a later round of this bucket
-                entry_next[e] = head[bucket]
-                head[bucket] = e
-                live += 1
-                e = nxt
-                continue
-            state = entry_state[e]
-            e = nxt
-            ix_b = state % nx
-            iy_b = (state // nx) % ny
-            yb_b = (state // plane) % yaw_bins
-            side_b = state // (plane * yaw_bins)
-            if dist[side_b, yb_b, iy_b, ix_b] != k:
-                continue  # stale: reached more cheaply since
-            side_a = 1 - side_b
-            lo_b = lo[yb_b, iy_b, ix_b]
-            hi_b = hi[yb_b, iy_b, ix_b]
-            for j in range(n):
-                yb_a = (yb_b - int(prims[side_a, j, 2])) % yaw_bins
-                cost = k + edge_cost[side_a, j]
-                for q in range(4):
-                    ix = ix_b - shifts[side_a, yb_a, j, q, 0]
-                    iy = iy_b - shifts[side_a, yb_a, j, q, 1]
-                    if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
-                        continue
-                    if not valid[yb_a, iy, ix]:
-                        continue
-                    old = dist[side_a, yb_a, iy, ix]
-                    if 0 <= old <= cost:
-                        continue
-                    if (lo_b - hi[yb_a, iy, ix] > dz_max + _EPS
-                            or lo[yb_a, iy, ix] - hi_b > dz_max + _EPS):
-                        continue
-                    dist[side_a, yb_a, iy, ix] = cost
-                    if used == entry_state.shape[0]:  # grow the entry pool
-                        bigger = 2 * used
-                        es = np.empty(bigger, dtype=np.int64)
-                        ec = np.empty(bigger, dtype=np.int32)
-                        en = np.empty(bigger, dtype=np.int64)
-                        es[:used] = entry_state[:used]
-                        ec[:used] = entry_cost[:used]
-                        en[:used] = entry_next[:used]
-                        entry_state, entry_cost, entry_next = es, ec, en
-                    entry_state[used] = (side_a * yaw_bins + yb_a) * plane + iy * nx + ix
-                    entry_cost[used] = cost
-                    entry_next[used] = head[cost % span]
-                    head[cost % span] = used
-                    used += 1
-                    live += 1
-        current += 1
+    while True:
+        state, k = queue_pop(queue, queued)
+        if state < 0:
+            break
+        ix_b = state % nx
+        iy_b = (state // nx) % ny
+        yb_b = (state // plane) % yaw_bins
+        side_b = state // (plane * yaw_bins)
+        if dist[side_b, yb_b, iy_b, ix_b] != k:
+            continue  # stale: reached more cheaply since
+        side_a = 1 - side_b
+        lo_b = lo[yb_b, iy_b, ix_b]
+        hi_b = hi[yb_b, iy_b, ix_b]
+        for j in range(n):
+            yb_a = (yb_b - int(prims[side_a, j, 2])) % yaw_bins
+            cost = k + edge_cost[side_a, j]
+            for q in range(4):
+                ix = ix_b - shifts[side_a, yb_a, j, q, 0]
+                iy = iy_b - shifts[side_a, yb_a, j, q, 1]
+                if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
+                    continue
+                if not valid[yb_a, iy, ix]:
+                    continue
+                old = dist[side_a, yb_a, iy, ix]
+                if 0 <= old <= cost:
+                    continue
+                if (lo_b - hi[yb_a, iy, ix] > dz_max + _EPS
+                        or lo[yb_a, iy, ix] - hi_b > dz_max + _EPS):
+                    continue
+                dist[side_a, yb_a, iy, ix] = cost
+                queue = queue_push(queue, queued,
+                                   (side_a * yaw_bins + yb_a) * plane + iy * nx + ix, cost)
     return dist

@@ -39,6 +39,39 @@ def box_window(ox: float, oy: float, res: float, x: float, y: float, yaw: float,
 
 
 @njit
+def box_cells(elevation: np.ndarray, ox: float, oy: float, res: float, x: float, y: float,
+              yaw: float, half_length: float, half_width: float,
+              stop_at_unknown: bool) -> tuple[float, float, bool]:
+    """(min, max) height [m] of the known cells under a box, and whether it covers unknown ones.
+
+    Cells off the map count as unknown. ``stop_at_unknown`` returns at the first
+    unknown cell (the range is then partial): for callers that need no more.
+    """
+    c, s, reach_u, reach_v, ix0, ix1, iy0, iy1 = box_window(ox, oy, res, x, y, yaw,
+                                                            half_length, half_width)
+    ny, nx = elevation.shape
+    lo = math.inf
+    hi = -math.inf
+    unknown = False
+    for iy in range(iy0, iy1 + 1):
+        dy = oy + (iy + 0.5) * res - y
+        for ix in range(ix0, ix1 + 1):
+            dx = ox + (ix + 0.5) * res - x
+            u = c * dx + s * dy
+            v = -s * dx + c * dy
+            if abs(u) < reach_u and abs(v) < reach_v:
+                if iy < 0 or ix < 0 or iy >= ny or ix >= nx or math.isnan(elevation[iy, ix]):
+                    unknown = True
+                    if stop_at_unknown:
+                        return lo, hi, True
+                    continue
+                h = elevation[iy, ix]
+                lo = min(lo, h)
+                hi = max(hi, h)
+    return lo, hi, unknown
+
+
+@njit
 def footprint_range(elevation: np.ndarray, ox: float, oy: float, res: float, x: float,
                     y: float, yaw: float, half_length: float,
                     half_width: float) -> tuple[float, float]:
@@ -46,25 +79,10 @@ def footprint_range(elevation: np.ndarray, ox: float, oy: float, res: float, x: 
 
     Returns (nan, nan) when a cell under the box is unknown or off the map.
     """
-    c, s, reach_u, reach_v, ix0, ix1, iy0, iy1 = box_window(ox, oy, res, x, y, yaw,
-                                                            half_length, half_width)
-    ny, nx = elevation.shape
-    lo = math.inf
-    hi = -math.inf
-    for iy in range(iy0, iy1 + 1):
-        dy = oy + (iy + 0.5) * res - y
-        for ix in range(ix0, ix1 + 1):
-            dx = ox + (ix + 0.5) * res - x
-            u = c * dx + s * dy
-            v = -s * dx + c * dy
-            if abs(u) < reach_u and abs(v) < reach_v:
-                if iy < 0 or ix < 0 or iy >= ny or ix >= nx:
-                    return math.nan, math.nan
-                h = elevation[iy, ix]
-                if math.isnan(h):
-                    return math.nan, math.nan
-                lo = min(lo, h)
-                hi = max(hi, h)
+    lo, hi, unknown = box_cells(elevation, ox, oy, res, x, y, yaw, half_length, half_width,
+                                True)
+    if unknown:
+        return math.nan, math.nan
     return lo, hi
 
 
@@ -72,27 +90,10 @@ def footprint_range(elevation: np.ndarray, ox: float, oy: float, res: float, x: 
 def box_max(elevation: np.ndarray, ox: float, oy: float, res: float, x: float, y: float,
             yaw: float, half_length: float, half_width: float, unknown_blocks: bool) -> float:
     """Highest terrain [m] under a box; +inf if it covers unknown cells and they block."""
-    c, s, reach_u, reach_v, ix0, ix1, iy0, iy1 = box_window(ox, oy, res, x, y, yaw,
-                                                            half_length, half_width)
-    ny, nx = elevation.shape
-    hi = -math.inf
-    for iy in range(iy0, iy1 + 1):
-        dy = oy + (iy + 0.5) * res - y
-        for ix in range(ix0, ix1 + 1):
-            dx = ox + (ix + 0.5) * res - x
-            u = c * dx + s * dy
-            v = -s * dx + c * dy
-            if abs(u) < reach_u and abs(v) < reach_v:
-                if iy < 0 or ix < 0 or iy >= ny or ix >= nx:
-                    if unknown_blocks:
-                        return math.inf
-                    continue
-                h = elevation[iy, ix]
-                if math.isnan(h):
-                    if unknown_blocks:
-                        return math.inf
-                    continue
-                hi = max(hi, h)
+    _, hi, unknown = box_cells(elevation, ox, oy, res, x, y, yaw, half_length, half_width,
+                               unknown_blocks)
+    if unknown and unknown_blocks:
+        return math.inf
     return hi
 
 
