@@ -209,8 +209,7 @@ class SimDaemon(BusDaemon):
             self._write_findings(self.config.judge_out)
         if self.worker is not None:
             if self.worker.busy:
-                # the child blocks sending its last frame (a pipe holds less than one VGA
-                # frame) and never reads the stop sentinel: take the frame first
+                # a frame in flight: take it, so the child is back reading the sentinel
                 self.worker.poll(min(0.5, self.stop_time_left()))
             self.worker.close()
         if self.sim is not None:
@@ -410,7 +409,7 @@ class SimDaemon(BusDaemon):
         result = self.worker.poll(timeout)
         if result is None:
             return
-        frame_id, depth = result
+        frame_id, depth = result  # in the worker's shared memory: encoded (copied) below
         estimate, stamp = self._pending.pop(frame_id)
         k = self.camera.intrinsics
         # the pose published is what the robot believes (kinematics + IMU + leg odometry)

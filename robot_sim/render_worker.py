@@ -7,6 +7,13 @@ the world (the scenario's terrain and a kinematic copy of NAO, posed each
 frame as the simulated robot really stands) and returns noisy Xtion frames.
 The mirror never steps physics; the ray caster reads the mirror robot's
 collision shapes where its links are posed.
+
+Frames come back through shared memory (:class:`FrameSlots`), not the pipe:
+a VGA frame is 600 KB and a pipe holds 64 KB, so through the pipe each frame
+was pickled, written in ten pieces (each a wake-up of the reader on these
+shared cores) and unpickled. The child writes the image into one of two
+slots of a shared segment and sends only ``(frame_id, slot)``; the parent
+reads the slot in place.
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ import multiprocessing as mp
 import multiprocessing.connection
 import os
 from dataclasses import dataclass
+from multiprocessing import shared_memory
 from typing import Any
 
 import numpy as np
@@ -36,6 +44,66 @@ class RenderRequest:
     q: np.ndarray  # [rad] joint angles, JOINT_NAMES order
     camera_position: np.ndarray  # [m] optical frame, world
     camera_rotation: np.ndarray  # world from optical frame
+
+
+FRAME_SLOTS = 2  # the frame handed out stays intact while the next one renders
+
+
+class FrameSlots:
+    """Depth images (uint16, ``shape``) in a shared-memory segment of ``slots`` slots.
+
+    The parent creates the segment (``name=None``) and unlinks it on
+    :meth:`close`; the child attaches to it by name. Slot ``frame_id % slots``
+    holds frame ``frame_id``.
+    """
+
+    def __init__(self, shape: tuple[int, int], slots: int = FRAME_SLOTS,
+                 name: str | None = None) -> None:
+        """Create (``name`` None) or attach to the segment."""
+        self.shape = shape
+        self.slots = slots
+        nbytes = slots * shape[0] * shape[1] * np.dtype(np.uint16).itemsize
+        self._owner = name is None
+        self._segment = shared_memory.SharedMemory(name=name, create=self._owner, size=nbytes)
+        self._images: np.ndarray | None = np.ndarray((slots, *shape), dtype=np.uint16,
+                                                     buffer=self._segment.buf)
+
+    @property
+    def name(self) -> str:
+        """The segment's name (what the child attaches to)."""
+        return self._segment.name
+
+    def slot_of(self, frame_id: int) -> int:
+        """The slot that holds ``frame_id``."""
+        return frame_id % self.slots
+
+    def write(self, frame_id: int, image: np.ndarray) -> int:
+        """Copy ``image`` into the slot of ``frame_id``; return the slot."""
+        if image.shape != self.shape:
+            raise ValueError(f"frame {frame_id} is {image.shape}, slots are {self.shape}")
+        assert self._images is not None, "closed"
+        slot = self.slot_of(frame_id)
+        np.copyto(self._images[slot], image, casting="unsafe")
+        return slot
+
+    def image(self, slot: int) -> np.ndarray:
+        """The image in ``slot``, read-only, in place (valid until that slot is reused)."""
+        assert self._images is not None, "closed"
+        view = self._images[slot]
+        view.flags.writeable = False
+        return view
+
+    def close(self) -> None:
+        """Detach; the creator also removes the segment. Closing twice is harmless."""
+        if self._images is None:
+            return
+        self._images = None  # the segment cannot close while an array exports its buffer
+        self._segment.close()
+        if self._owner:
+            try:
+                self._segment.unlink()
+            except FileNotFoundError:
+                pass
 
 
 class MirrorWorld:
@@ -79,8 +147,10 @@ class MirrorWorld:
 
 
 def _worker_main(conn: multiprocessing.connection.Connection, scenario: Scenario,
-                 camera: XtionCamera) -> None:
+                 camera: XtionCamera, slots_name: str) -> None:
     camera.warm_up()  # the camera came pickled: compile or load its kernels before frame 1
+    k = camera.intrinsics
+    slots = FrameSlots((k.height, k.width), name=slots_name)
     world = MirrorWorld(scenario, camera)
     try:
         conn.send(("ready", None))
@@ -88,11 +158,13 @@ def _worker_main(conn: multiprocessing.connection.Connection, scenario: Scenario
             request = conn.recv()
             if request is None:
                 break
-            conn.send((request.frame_id, world.render(request)))
+            slot = slots.write(request.frame_id, world.render(request))
+            conn.send((request.frame_id, slot))
     except (EOFError, KeyboardInterrupt, BrokenPipeError):
         pass
     finally:
         world.close()
+        slots.close()
     conn.close()
     # nothing is left to flush: skip the interpreter's finalisation (about 1 s with numba
     # loaded), which the daemon's shutdown would otherwise wait for
@@ -106,8 +178,12 @@ class RenderWorker:
                  ) -> None:
         """Start the child and wait until its world is built."""
         context = mp.get_context("spawn")
+        k = camera.intrinsics
+        self.slots = FrameSlots((k.height, k.width))
         self._conn, child = context.Pipe()
-        self.process = context.Process(target=_worker_main, args=(child, scenario, camera),
+        self.busy = False
+        self.process = context.Process(target=_worker_main,
+                                       args=(child, scenario, camera, self.slots.name),
                                        name="sim-render", daemon=True)
         self.process.start()
         child.close()
@@ -115,7 +191,6 @@ class RenderWorker:
             self.close()
             raise RuntimeError("render worker did not start")
         self._conn.recv()
-        self.busy = False
 
     def request(self, request: RenderRequest) -> None:
         """Ask for one frame (call only when not busy)."""
@@ -123,12 +198,17 @@ class RenderWorker:
         self.busy = True
 
     def poll(self, timeout: float = 0.0) -> tuple[int, np.ndarray] | None:
-        """The finished frame (frame_id, depth) if one is ready within ``timeout`` [s]."""
+        """The finished frame (frame_id, depth) if one is ready within ``timeout`` [s].
+
+        ``depth`` (uint16 mm) is read-only and in place in shared memory: it stays
+        intact while the next frame renders, and is overwritten by the one after.
+        """
         if not self.busy or not self._conn.poll(timeout):
             return None
         result: Any = self._conn.recv()
         self.busy = False
-        return int(result[0]), result[1]
+        frame_id, slot = int(result[0]), int(result[1])
+        return frame_id, self.slots.image(slot)
 
     def close(self) -> None:
         """Stop the child (it exits on the sentinel; terminated if it does not)."""
@@ -141,3 +221,4 @@ class RenderWorker:
             self.process.terminate()
             self.process.join(2.0)
         self._conn.close()
+        self.slots.close()
