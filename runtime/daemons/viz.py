@@ -45,6 +45,7 @@ from runtime.viz.viewer import VIEWER_MODES, Viewer, ViewerError, grpc_url
 
 ROBOT_URDF = Path(__file__).resolve().parents[2] / "config" / "robots" / "nao_v5.urdf"
 CONTROL_PERIOD_S = 0.01  # [s] one RobotState tick (100 Hz, DESIGN 3)
+FLUSH_PERIOD_S = 0.1  # [s] wall time between sends of the buffered states (RerunLog.flush)
 
 
 @dataclass
@@ -112,6 +113,13 @@ class VizBridge(BusDaemon):
                       f", live to {self.viewer.url}" if self.viewer.url else "")
         if self.viewer.page:
             self.log.info("web viewer: open %s", self.viewer.page)
+
+    def step(self) -> None:
+        """Send the buffered states ten times a second (a live viewer lags by at most that)."""
+        self.stop_event.wait(FLUSH_PERIOD_S)
+        with self._lock:
+            if self.rr is not None:
+                self.rr.flush()
 
     def _is_due(self, kind: str, rate_hz: float) -> bool:
         return self._sim_time - self._last_logged.get(kind, -1e9) >= 1.0 / rate_hz

@@ -16,6 +16,12 @@ Entity paths:
 - ``world/camera``: depth camera pose, pinhole and depth image
 - ``plots/...``: time series (CoM/ZMP per axis, torso tilt, tick time)
 - ``log``: text events (goal, plan, ack, status, falls)
+
+The states that come at 50 Hz (the robot's joints and tilt, CoM, ZMP, feet
+and their plots) are buffered (:mod:`runtime.viz.columns`) and sent a chunk
+per entity by :meth:`RerunLog.flush` (the bridge calls it ten times a
+second; a buffer also goes out by itself once it holds
+:data:`FLUSH_TIMES`); :meth:`RerunLog.close` sends what is left.
 """
 
 from __future__ import annotations
@@ -29,12 +35,16 @@ import rerun as rr
 
 from protocol.mapfile import GridMap
 from runtime.viz.blueprint import SIM_TIMELINE, default_blueprint
+from runtime.viz.columns import ColumnBuffer
 from runtime.viz.robot_model import RobotModel
 
 SOLE_SIZE = (0.15, 0.075)  # [m] NAO sole length, width (reference A5)
 SOLE_THICKNESS = 0.005  # [m] drawn thickness of a footprint box
 LEFT_COLOR = (60, 140, 230)
 RIGHT_COLOR = (230, 120, 50)
+COM_RADIUS, COM_COLOR = 0.012, (230, 60, 60)  # [m], RGB
+ZMP_RADIUS, ZMP_COLOR = 0.008, (60, 60, 230)  # [m], RGB
+FLUSH_TIMES = 50  # a buffered entity goes out once it holds this many states (1 s at 50 Hz)
 
 
 def _height_colors(z: np.ndarray) -> np.ndarray:
@@ -45,6 +55,10 @@ def _height_colors(z: np.ndarray) -> np.ndarray:
     u = (z - lo) / max(hi - lo, 1e-6)
     rgb = np.stack([40 + 200 * u, 80 + 150 * u, 200 - 170 * u], axis=-1)
     return rgb.astype(np.uint8)
+
+
+def _sole_half_size() -> list[float]:
+    return [SOLE_SIZE[0] / 2, SOLE_SIZE[1] / 2, SOLE_THICKNESS / 2]
 
 
 def _yaw_quaternions(yaw: np.ndarray) -> np.ndarray:
@@ -77,8 +91,41 @@ class RerunLog:
                             ("plots/com/z", (60, 60, 230)), ("plots/zmp/z", (160, 160, 250))):
             self.stream.log(name, rr.SeriesLines(colors=[color], names=[name.split("/", 1)[1]]),
                             static=True)
+        self.stream.log("world/robot/com", rr.Points3D.from_fields(
+            radii=COM_RADIUS, colors=COM_COLOR), static=True)
+        self.stream.log("world/robot/zmp", rr.Points3D.from_fields(
+            radii=ZMP_RADIUS, colors=ZMP_COLOR), static=True)
+        self.stream.log("world/robot/feet/footsteps", rr.Boxes3D.from_fields(
+            half_sizes=[_sole_half_size()] * 2, colors=[LEFT_COLOR, RIGHT_COLOR],
+            labels=["0", "1"]), static=True)
+        self._com = ColumnBuffer("world/robot/com", rr.Points3D.columns)
+        self._zmp = ColumnBuffer("world/robot/zmp", rr.Points3D.columns)
+        self._feet = ColumnBuffer("world/robot/feet/footsteps", rr.Boxes3D.columns,
+                                  instances_per_row=2)
+        self._series: dict[str, ColumnBuffer] = {}  # plots/<name> -> its buffer
+        self._joints: ColumnBuffer | None = None
         if robot is not None:
             robot.tree.log_urdf_to_recording(self.stream)
+            # one row per frame (the torso in the world, then each movable joint's child
+            # link in its parent) at each time, the way a ROS /tf message carries them
+            joints = robot.joints
+            self._joints = ColumnBuffer(
+                "world/robot/joints", rr.Transform3D.columns,
+                rows_per_time=1 + len(joints.child_frames),
+                fixed={"parent_frame": ["tf#/world", *joints.parent_frames],
+                       "child_frame": [robot.root_frame, *joints.child_frames]},
+                prepare=self._robot_frames)
+
+    def _robot_frames(self, base_position: np.ndarray, base_quaternion: np.ndarray,
+                      joint_values: np.ndarray) -> dict[str, np.ndarray]:
+        """The robot's frames at each buffered state [states, ...]: torso first, then joints."""
+        assert self.robot is not None
+        translation, quaternion = self.robot.joints.transforms(joint_values)
+        frames = 1 + translation.shape[1]
+        return {"translation": np.concatenate([base_position[:, None], translation],
+                                              axis=1).reshape(-1, 3),
+                "quaternion": np.concatenate([base_quaternion[:, None], quaternion],
+                                             axis=1).reshape(len(joint_values) * frames, 4)}
 
     def set_time(self, sim_time_s: float) -> None:
         """Set the ``sim_time`` timeline for what is logged next."""
@@ -104,8 +151,7 @@ class RerunLog:
         if poses.size:
             centers = poses[:, :3].copy()
             centers[:, 2] += SOLE_THICKNESS / 2
-            half = np.tile([SOLE_SIZE[0] / 2, SOLE_SIZE[1] / 2, SOLE_THICKNESS / 2],
-                           (len(poses), 1))
+            half = np.tile(_sole_half_size(), (len(poses), 1))
             colors = [LEFT_COLOR if s == "left" else RIGHT_COLOR for s in sides]
             self.stream.log(f"{path}/footsteps", rr.Boxes3D(
                 centers=centers, half_sizes=half, quaternions=_yaw_quaternions(poses[:, 3]),
@@ -126,16 +172,23 @@ class RerunLog:
 
     def log_gait(self, com: np.ndarray, zmp: np.ndarray, left: np.ndarray,
                  right: np.ndarray) -> None:
-        """Log CoM and ZMP [3] points, feet poses [4] and their time series."""
+        """Log CoM and ZMP [3] points, feet poses [4] (x, y, z, yaw) and their time series.
+
+        Buffered: sent by :meth:`flush`.
+        """
         com = np.asarray(com, dtype=np.float64)
         zmp = np.asarray(zmp, dtype=np.float64)
-        self.stream.log("world/robot/com", rr.Points3D([com], radii=0.012, colors=(230, 60, 60)))
-        self.stream.log("world/robot/zmp", rr.Points3D([zmp], radii=0.008, colors=(60, 60, 230)))
+        t = self._sim_time
+        self._com.add(t, positions=com[None])
+        self._zmp.add(t, positions=zmp[None])
         feet = np.stack([np.asarray(left, dtype=np.float64), np.asarray(right, dtype=np.float64)])
-        self.log_footsteps(feet, ["left", "right"], path="world/robot/feet")
+        centers = feet[:, :3].copy()
+        centers[:, 2] += SOLE_THICKNESS / 2
+        self._feet.add(t, centers=centers, quaternions=_yaw_quaternions(feet[:, 3]))
         for axis, i in (("x", 0), ("y", 1), ("z", 2)):
-            self.stream.log(f"plots/com/{axis}", rr.Scalars([com[i]]))
-            self.stream.log(f"plots/zmp/{axis}", rr.Scalars([zmp[i]]))
+            self.log_scalar(f"com/{axis}", com[i])
+            self.log_scalar(f"zmp/{axis}", zmp[i])
+        self._flush_full()
 
     def log_robot(self, base_position: np.ndarray, base_quaternion_xyzw: np.ndarray,
                   joint_names: list[str], joint_positions: np.ndarray) -> None:
@@ -143,23 +196,16 @@ class RerunLog:
 
         One row per frame (the torso in the world, then each movable joint's
         child link in its parent), all on one entity at the present time, the
-        way a ROS ``/tf`` topic carries them: one call instead of 25 logs.
+        way a ROS ``/tf`` topic carries them. Buffered: sent by :meth:`flush`.
         """
         robot = self.robot
-        if robot is None:
+        if robot is None or self._joints is None:
             return
-        joints = robot.joints
-        translation, quaternion = joints.transforms(joints.values(joint_names, joint_positions))
-        translation = np.vstack([np.asarray(base_position, dtype=np.float64)[None], translation])
-        quaternion = np.vstack([np.asarray(base_quaternion_xyzw, dtype=np.float64)[None],
-                                quaternion])
-        parents = ["tf#/world", *joints.parent_frames]
-        children = [robot.root_frame, *joints.child_frames]
-        self.stream.send_columns(
-            "world/robot/joints",
-            indexes=[rr.TimeColumn(SIM_TIMELINE, duration=np.full(len(parents), self._sim_time))],
-            columns=rr.Transform3D.columns(translation=translation, quaternion=quaternion,
-                                           parent_frame=parents, child_frame=children))
+        self._joints.add(self._sim_time,
+                         base_position=np.asarray(base_position, dtype=np.float64),
+                         base_quaternion=np.asarray(base_quaternion_xyzw, dtype=np.float64),
+                         joint_values=robot.joints.values(joint_names, joint_positions))
+        self._flush_full()
 
     def log_skeleton(self, segments: np.ndarray) -> None:
         """Log the robot's stick figure (segments [n, 2, 3], see viz.skeleton)."""
@@ -167,8 +213,26 @@ class RerunLog:
             list(np.asarray(segments, dtype=np.float64)), radii=0.006, colors=(90, 90, 90)))
 
     def log_scalar(self, name: str, value: float) -> None:
-        """Log one value of the time series ``plots/<name>``."""
-        self.stream.log(f"plots/{name}", rr.Scalars([float(value)]))
+        """Log one value of the time series ``plots/<name>`` (buffered: sent by :meth:`flush`)."""
+        series = self._series.get(name)
+        if series is None:
+            series = self._series[name] = ColumnBuffer(f"plots/{name}", rr.Scalars.columns)
+        series.add(self._sim_time, scalars=float(value))
+        if len(series) >= FLUSH_TIMES:
+            series.flush(self.stream)
+
+    def _buffers(self) -> list[ColumnBuffer]:
+        out = [self._com, self._zmp, self._feet, *self._series.values()]
+        return out if self._joints is None else [self._joints, *out]
+
+    def _flush_full(self) -> None:
+        for buffer in self._buffers():
+            if len(buffer) >= FLUSH_TIMES:
+                buffer.flush(self.stream)
+
+    def flush(self) -> int:
+        """Send every buffered state (a chunk per entity); return the chunks sent."""
+        return sum(1 for buffer in self._buffers() if buffer.flush(self.stream))
 
     def log_camera(self, position: np.ndarray, quaternion_xyzw: np.ndarray,
                    fx: float, fy: float, cx: float, cy: float, depth_mm: np.ndarray | None,
@@ -189,6 +253,7 @@ class RerunLog:
         self.stream.log("log", rr.TextLog(text, level=level))
 
     def close(self) -> None:
-        """Flush and close the recording."""
+        """Send the buffered states, flush and close the recording."""
+        self.flush()
         self.stream.flush()
         self.stream.disconnect()

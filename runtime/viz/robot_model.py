@@ -43,10 +43,10 @@ def rpy_quaternions(rpy: np.ndarray) -> np.ndarray:
 
 
 def axis_angle_quaternions(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Quaternions [n, 4] of rotations by ``angles`` [n] [rad] about unit ``axes`` [n, 3]."""
+    """Quaternions [..., n, 4]: rotations by ``angles`` [..., n] [rad] about ``axes`` [n, 3]."""
     half = 0.5 * np.asarray(angles, dtype=np.float64)
-    return np.concatenate([np.asarray(axes, dtype=np.float64) * np.sin(half)[:, None],
-                           np.cos(half)[:, None]], axis=-1)
+    sines = np.asarray(axes, dtype=np.float64) * np.sin(half)[..., None]
+    return np.concatenate([sines, np.cos(half)[..., None]], axis=-1)
 
 
 @dataclass(frozen=True)
@@ -121,25 +121,29 @@ class MovableJoints:
         return values
 
     def transforms(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Child link poses in their parent links at joint ``values`` [n].
+        """Child link poses in their parent links at joint ``values`` [..., n].
+
+        Any leading dimensions are states (the viewer computes a batch at once).
 
         Returns:
-            translation [n, 3] [m] and quaternion [n, 4] of each child frame.
+            translation [..., n, 3] [m] and quaternion [..., n, 4] of each child frame.
         """
         values = np.asarray(values, dtype=np.float64)
         turn = np.where(self.prismatic, 0.0, values)
-        slide = np.where(self.prismatic, values, 0.0)
         quaternion = quaternion_multiply(self.origin_quaternion,
                                          axis_angle_quaternions(self.axis, turn))
+        if not self.prismatic.any():  # NAO: the origins do not move
+            return np.broadcast_to(self.origin_xyz, (*values.shape, 3)).copy(), quaternion
+        slide = np.where(self.prismatic, values, 0.0)
         translation = self.origin_xyz + _rotate(self.origin_quaternion,
-                                                self.axis * slide[:, None])
+                                                self.axis * slide[..., None])
         return translation, quaternion
 
 
 def _rotate(quaternion: np.ndarray, vectors: np.ndarray) -> np.ndarray:
-    """Vectors [n, 3] rotated by quaternions [n, 4]."""
+    """Vectors [..., 3] rotated by quaternions [..., 4] (broadcast)."""
     q = np.asarray(quaternion, dtype=np.float64)
-    u, w = q[:, :3], q[:, 3:4]
+    u, w = q[..., :3], q[..., 3:4]
     t = 2.0 * np.cross(u, vectors)
     return vectors + w * t + np.cross(u, t)
 
