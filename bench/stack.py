@@ -24,8 +24,10 @@ measures from a client process on the bus:
   ``sim_cpu_<section>_ms`` its CPU; ``wait`` is the bus round trip and the
   gait's tick), the CPU every process used per control period
   (``cpu_<process>_ms``) and ``realtime_factor_cpu_bound``, the factor those
-  CPU figures allow on two free cores (the sim-gait chain runs one after the
-  other; all processes share the cores); see docs/performance.md;
+  CPU figures allow on two free cores, the lower of
+  ``realtime_factor_chain_bound`` (the sim-gait chain runs one after the
+  other) and ``realtime_factor_cores_bound`` (all processes share the two
+  cores); see docs/performance.md;
 - ``gait_tick_p99_under_load_ms``: the gait daemon's own tick time p99
   (its heartbeat), with the hog running and the planner fusing depth.
 
@@ -63,6 +65,8 @@ from runtime.client import TERMINAL_STATES, send_goal
 from runtime.launch import Stack
 from runtime.service import BusConfig, open_session
 from runtime.stack import RunOptions, daemon_specs
+
+CORES = 2  # the machine the figures are for (realtime_factor_cores_bound)
 
 
 def _hog(stop_at: float) -> None:
@@ -283,9 +287,13 @@ def main() -> int:
         figures[f"cpu_{name}_ms"] = round(ms, 3)
     if {"sim", "gait"} <= per_period.keys():
         # what these CPU figures allow on 2 free cores: the lockstep chain (sim, then gait)
-        # runs one after the other, and all processes share 2 cores
-        bound = max(per_period["sim"] + per_period["gait"], sum(per_period.values()) / 2)
-        figures["realtime_factor_cpu_bound"] = round(10.0 / bound, 3)
+        # runs one after the other, and all processes share 2 cores; the lower one binds
+        chain = 10.0 / (per_period["sim"] + per_period["gait"])
+        cores = 10.0 * CORES / sum(per_period.values())
+        figures["realtime_factor_chain_bound"] = round(chain, 3)
+        figures["realtime_factor_cores_bound"] = round(cores, 3)
+        figures["realtime_factor_cpu_bound"] = round(min(chain, cores), 3)
+    figures["niceness"] = os.nice(0)  # the stack's (inherited): others' work at 0 comes first
     print(f"stack benchmark on {scenario.name} (lockstep, camera 30 Hz; walking alone, "
           "then beside a CPU hog)")
     print(f"{'figure':38s} value")
