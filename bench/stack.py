@@ -11,10 +11,12 @@ measures from a client process on the bus:
   gait's start-up phase), and ``goal_to_liftoff_ms``, the same in wall time;
 - ``depth_latency_p99_ms``: send-to-receive latency of 640x480 DepthFrames
   (from the sender's encode to the decoded frame in another process, as the
-  planner receives them), with its median, p95, p99 while standing and while
-  walking (the hog running), the fraction that came through shared memory,
-  and ``robot_state_latency_p99_ms`` of the small RobotState beside it (the
-  same tail for both says it is the host's scheduling, not the frame's size);
+  planner receives them) with all daemons running, the hog not yet started;
+  its median and p95, its p99 while standing (before the goal), while walking
+  and under load (``_under_load``: the hog running), the fraction that came
+  through shared memory, and ``robot_state_latency_p99_ms`` of the small
+  RobotState beside it (the same tail for both says it is the host's
+  scheduling, not the frame's size);
 - ``lockstep_realtime_factor``: simulated seconds per wall second while the
   robot walks, the hog not yet started (the whole loop: physics, depth
   rendering at 30 Hz, RobotState, gait tick, JointCommand), and
@@ -160,8 +162,9 @@ def main() -> int:
     stack = Stack(specs, out / "logs")
     depth_latency_ms: list[float] = []
     depth_shared: list[bool] = []  # came as a shared-memory buffer
-    depth_walking: list[bool] = []  # arrived while the hog ran
+    depth_phase: list[str] = []  # standing (before the goal), walking, loaded (the hog ran)
     state_latency_ms: list[float] = []
+    state_phase: list[str] = []
     ticks: list[tuple[float, int]] = []
     heartbeats: dict[str, Heartbeat] = {}
     sim_beats: list[tuple[float, Heartbeat]] = []  # (monotonic arrival, heartbeat)
@@ -174,18 +177,22 @@ def main() -> int:
         keys = Keys("nao")
         bus = Bus(session, keys, "bench")
 
+        def current_phase() -> str:
+            return "loaded" if hog is not None else "walking" if goal_tick else "standing"
+
         def on_depth(sample: Any) -> None:  # decoded as Bus.subscribe does, plus how it came
             shared = sample.payload.as_shm() is not None
             envelope, frame = decode_envelope(sample.payload.to_bytes())
             if isinstance(frame, DepthFrame):
                 depth_latency_ms.append((time.time_ns() - envelope.stamp_ns) / 1e6)
                 depth_shared.append(shared)
-                depth_walking.append(hog is not None)
+                depth_phase.append(current_phase())
 
         def on_state(envelope: Envelope, state: RobotState) -> None:
             now = time.monotonic()
             ticks.append((now, state.tick))
             state_latency_ms.append((time.time_ns() - envelope.stamp_ns) / 1e6)
+            state_phase.append(current_phase())
             if goal_tick and not liftoff and state.tick > goal_tick[0] and not (
                     state.left_contact and state.right_contact):
                 liftoff.append((now, state.tick))
@@ -245,8 +252,10 @@ def main() -> int:
     gait = heartbeats.get("gait")
     tick_p99_ms = gait.counters.get("tick_us_p99", 0) / 1000 if gait else float("nan")
     overruns = gait.counters.get("overruns", 0) if gait else -1
-    lat = np.asarray(depth_latency_ms)
-    walking = np.asarray(depth_walking, dtype=bool)
+    lat_all = np.asarray(depth_latency_ms)
+    phases_of_frames = np.asarray(depth_phase)
+    lat = lat_all[phases_of_frames != "loaded"]  # all daemons running, nothing else of ours
+    state_lat = np.asarray(state_latency_ms)
 
     def p99(values: np.ndarray) -> float | None:
         return round(float(np.percentile(values, 99)), 2) if values.size else None
@@ -265,12 +274,15 @@ def main() -> int:
         "depth_latency_median_ms": round(float(np.median(lat)), 2) if lat.size else None,
         "depth_latency_p95_ms": round(float(np.percentile(lat, 95)), 2) if lat.size else None,
         "depth_latency_p99_ms": p99(lat),
-        "depth_latency_p99_standing_ms": p99(lat[~walking]),
-        "depth_latency_p99_walking_ms": p99(lat[walking]),
-        "depth_frames": int(lat.size),
-        "depth_shared_memory_fraction": round(float(np.mean(depth_shared)), 3) if lat.size
+        "depth_latency_p99_standing_ms": p99(lat_all[phases_of_frames == "standing"]),
+        "depth_latency_p99_walking_ms": p99(lat_all[phases_of_frames == "walking"]),
+        "depth_latency_p99_under_load_ms": p99(lat_all[phases_of_frames == "loaded"]),
+        "depth_frames": int(lat_all.size),
+        "depth_shared_memory_fraction": round(float(np.mean(depth_shared)), 3) if lat_all.size
         else None,
-        "robot_state_latency_p99_ms": p99(np.asarray(state_latency_ms)),
+        "robot_state_latency_p99_ms": p99(state_lat[np.asarray(state_phase) != "loaded"]),
+        "robot_state_latency_p99_under_load_ms": p99(
+            state_lat[np.asarray(state_phase) == "loaded"]),
         "lockstep_realtime_factor": realtime_factor("alone"),
         "lockstep_realtime_factor_under_load": realtime_factor("loaded"),
         "gait_tick_p99_under_load_ms": round(tick_p99_ms, 3),
