@@ -22,6 +22,11 @@ def wrap_angle(angle: float) -> float:
     return angle - 2.0 * math.pi * math.floor((angle + math.pi) / (2.0 * math.pi))
 
 
+def mean_angle(a: float, b: float) -> float:
+    """The angle halfway from ``a`` to ``b`` [rad] the short way round (not wrapped)."""
+    return float(a) + 0.5 * wrap_angle(float(b) - float(a))
+
+
 def rz(yaw: float) -> np.ndarray:
     """Rotation matrix [3, 3] about z by ``yaw`` [rad]."""
     c, s = math.cos(yaw), math.sin(yaw)
@@ -43,4 +48,4 @@ def quaternion_matrix(q: npt.ArrayLike) -> np.ndarray:
         [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
-__all__ = ["quaternion_matrix", "rz", "wrap_angle", "yaw_of"]
+__all__ = ["mean_angle", "quaternion_matrix", "rz", "wrap_angle", "yaw_of"]

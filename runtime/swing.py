@@ -50,7 +50,8 @@ def peak_speed_factor(start: Pose, end: Pose) -> float:
 Pose = npt.ArrayLike  # (x [m], y [m], z [m], yaw [rad])
 
 
-def _smoothstep5(u: np.ndarray) -> np.ndarray:
+def smoothstep5(u: npt.ArrayLike) -> np.ndarray:
+    """Quintic smoothstep of ``u`` clipped to [0, 1]: zero slope and curvature at both ends."""
     u = np.clip(u, 0.0, 1.0)
     return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
 
@@ -82,11 +83,11 @@ def swing_path(start: Pose, end: Pose, apex: float, s: npt.ArrayLike) -> np.ndar
     phase = np.clip(np.atleast_1d(np.asarray(s, dtype=np.float64)), 0.0, 1.0)
     z_top = apex_height(p0, p1, apex)
     lift = lift_fraction(p0, p1)
-    horizontal = _smoothstep5((phase - lift) / (1.0 - 2.0 * lift))
+    horizontal = smoothstep5((phase - lift) / (1.0 - 2.0 * lift))
     rising = phase < 0.5
     z = np.where(rising,
-                 p0[2] + (z_top - p0[2]) * _smoothstep5(phase / 0.5),
-                 z_top + (p1[2] - z_top) * _smoothstep5((phase - 0.5) / 0.5))
+                 p0[2] + (z_top - p0[2]) * smoothstep5(phase / 0.5),
+                 z_top + (p1[2] - z_top) * smoothstep5((phase - 0.5) / 0.5))
     dyaw = wrap_angle(float(p1[3] - p0[3]))
     out = np.empty((phase.size, 4))
     out[:, 0] = p0[0] + (p1[0] - p0[0]) * horizontal

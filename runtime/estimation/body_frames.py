@@ -11,13 +11,15 @@ Pure: numpy in, numpy out.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
+from runtime.angles import quaternion_matrix, yaw_of
 from runtime.kinematics.ik import DEFAULT_URDF, SOLE_FRAMES, urdf_joint_order
+
+__all__ = ["CAMERA_FRAME", "BodyFrames", "Placement", "in_world", "quaternion_matrix"]
 
 CAMERA_FRAME = "xtion_optical"  # the URDF's depth camera optical frame (x right, y down, z ahead)
 
@@ -36,18 +38,7 @@ class Placement:
 
     def xyz_yaw(self) -> np.ndarray:
         """(x, y, z, yaw of the x axis) [m, rad]."""
-        yaw = math.atan2(float(self.rotation[1, 0]), float(self.rotation[0, 0]))
-        return np.array([*self.position, yaw])
-
-
-def quaternion_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = (float(v) for v in np.asarray(q, dtype=np.float64) / np.linalg.norm(q))
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+        return np.array([*self.position, yaw_of(self.rotation)])
 
 
 def in_world(torso: Placement, local: Placement) -> Placement:

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from runtime.angles import mean_angle, quaternion_matrix, rz, wrap_angle, yaw_of
 from runtime.config import load_config, param
 from runtime.gait.balance import BalanceEstimate, BalanceEstimator, BalanceParams
 from runtime.gait.generator import GaitGenerator, GaitReference
@@ -35,7 +36,9 @@ from runtime.gait.mpc import MpcState
 from runtime.gait.params import SIMULATED_NAO_GAIT, GaitParams
 from runtime.gait.plan import FootstepPlan, align_heights
 from runtime.gait.stabilizer import Stabilizer, StabilizerOutput, StabilizerParams
+from runtime.gait.toe_off import ToeOffParams, toe_off_steps, toe_pivot
 from runtime.kinematics.ik import KinematicsParams, WholeBodyIk
+from runtime.swing import smoothstep5
 
 
 @dataclass(frozen=True)
@@ -46,6 +49,7 @@ class ControllerParams:
     kinematics: KinematicsParams = param(default_factory=KinematicsParams)
     balance: BalanceParams = param(default_factory=BalanceParams)
     stabilizer: StabilizerParams = param(default_factory=StabilizerParams)
+    toe_off: ToeOffParams = param(default_factory=ToeOffParams)
     prepare_time: float = param(1.0, unit="s", ge=0.0,
                                 doc="(ours) longest time to bring the CoM to the MPC start")
     prepare_speed: float = param(
@@ -111,10 +115,6 @@ def simulated_nao_params(overrides: tuple[str, ...] = ()) -> ControllerParams:
     return load_config(ControllerParams, None, (*SIMULATED_NAO, *overrides))
 
 
-def _smooth(u: float) -> float:
-    u = min(max(u, 0.0), 1.0)
-    return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
-
 
 @dataclass(frozen=True)
 class TickOutput:
@@ -151,8 +151,7 @@ class WalkingController:
         dt = params.gait.timing.control_period
         if stance_midpoint is None:
             mid = 0.5 * (plan.start_left + plan.start_right)
-            mid[3] = plan.start_left[3] + 0.5 * math.remainder(
-                float(plan.start_right[3] - plan.start_left[3]), 2 * math.pi)
+            mid[3] = mean_angle(float(plan.start_left[3]), float(plan.start_right[3]))
             stance_midpoint = mid
         self.ik = WholeBodyIk(params.kinematics, joint_positions, stance_midpoint, dt)
         self.generator = GaitGenerator(plan, params.gait)
@@ -181,6 +180,15 @@ class WalkingController:
         self._heading_rate = heading_rate or 0.0  # [rad/s] IMU heading drift (gyro bias)
         self._heading_rate_known = heading_rate is not None
         self._heading_samples: list[tuple[float, float]] = []
+        self._toe_off_plan: FootstepPlan | None = None
+        self._toe_off_cache: frozenset[int] = frozenset()
+
+    def _toe_off_steps(self) -> frozenset[int]:
+        """Footsteps whose foot toes off (cached per plan: a stop or a splice replaces it)."""
+        if self._toe_off_plan is not self.plan:
+            self._toe_off_plan = self.plan
+            self._toe_off_cache = toe_off_steps(self.plan, self.params.toe_off.behind)
+        return self._toe_off_cache
 
     def _prepare_duration_ticks(self, heading_known: bool) -> int:
         """Prepare-phase length [periods]: the CoM's way to the MPC start at prepare_speed.
@@ -301,7 +309,7 @@ class WalkingController:
         """
         self.ticks += 1
         if self.ticks <= self._prepare_ticks:
-            u = _smooth(self.ticks / max(self._prepare_ticks, 1))
+            u = smoothstep5(self.ticks / max(self._prepare_ticks, 1))
             com = self._com_start + u * (self._com_goal - self._com_start)
             left, right = self.plan.start_left, self.plan.start_right
             reference = None
@@ -347,7 +355,9 @@ class WalkingController:
                 self.last_balance = estimate
                 self.last_correction = correction
                 damping = correction
-        targets = self.ik.solve(com, left, right, contacts=contacts)
+        pivot = (toe_pivot(self.generator.schedule, reference.t, self._toe_off_steps(),
+                           self.params.toe_off) if reference is not None else None)
+        targets = self.ik.solve(com, left, right, contacts=contacts, toe_pivot=pivot)
         if damping is not None and np.any(damping.ankle != 0.0):
             # ankle damping on the commands only: the IK keeps its own configuration
             targets = targets.copy()
@@ -373,15 +383,15 @@ class WalkingController:
         drifts with the gyro's yaw bias (about 0.2 deg/s on NAO): its rate is fitted
         while the robot stands in the prepare phase and taken out of every reading.
         """
-        torso = _quaternion_matrix(quaternion)
+        torso = quaternion_matrix(quaternion)
         out = {}
         for side, (position, rotation) in self.ik.relative_sole_poses(joints).items():
-            out[side] = np.array([*(torso @ position), _yaw(torso @ rotation)])
-        seen = _mean_angle(out["left"][3], out["right"][3])
+            out[side] = np.array([*(torso @ position), yaw_of(torso @ rotation)])
+        seen = mean_angle(out["left"][3], out["right"][3])
         if self._heading_offset is None:
-            believed = _mean_angle(self._foot_estimate["left"][3],
+            believed = mean_angle(self._foot_estimate["left"][3],
                                    self._foot_estimate["right"][3])
-            self._heading_offset = math.remainder(float(believed - seen), 2 * math.pi)
+            self._heading_offset = wrap_angle(float(believed - seen))
             self._heading_samples = []
         if self.ticks <= self._prepare_ticks:
             # standing still on the start stance: the heading's drift rate is the gyro's
@@ -396,7 +406,7 @@ class WalkingController:
                 self._heading_offset -= self._heading_rate * self.dt
         else:
             self._heading_offset -= self._heading_rate * self.dt
-        turn = _rz(self._heading_offset)  # the offset turns the relative positions too
+        turn = rz(self._heading_offset)  # the offset turns the relative positions too
         for side in out:
             out[side][:3] = turn @ out[side][:3]
             out[side][3] = out[side][3] + self._heading_offset
@@ -447,12 +457,11 @@ class WalkingController:
                     if measured is not None:
                         estimate[support][3] = measured[support][3]
                     offset = estimate[side] - swing.start
-                    offset[3] = math.remainder(float(offset[3]), 2 * math.pi)
+                    offset[3] = wrap_angle(float(offset[3]))
                     self._lift_offset[side] = offset
                 elif measured is not None and p.support_yaw_gain > 0.0:
                     # the support foot's yaw is observable (gyro + encoders), its position not
-                    error = math.remainder(float(measured[support][3] - estimate[support][3]),
-                                           2 * math.pi)
+                    error = wrap_angle(float(measured[support][3] - estimate[support][3]))
                     estimate[support][3] += p.support_yaw_gain * error
                 phase = (reference.t - swing.t_lift) / (swing.t_land - swing.t_lift)
                 out[side] = planned[side] + (1.0 - phase) * self._lift_offset[side]
@@ -486,7 +495,7 @@ class WalkingController:
             target[3] = measured[side][3]
             est[anchor][3] = measured[anchor][3]
             shift = float(np.linalg.norm(target[:2] - est[side][:2]))
-            turn = abs(math.remainder(float(target[3] - est[side][3]), 2 * math.pi))
+            turn = abs(wrap_angle(float(target[3] - est[side][3])))
             self._anchor_pending[side] = False
             if shift <= p.reanchor_max_shift and turn <= p.reanchor_max_turn:
                 self._anchor_target[side] = target  # else: a bad reading, keep the plan
@@ -505,7 +514,7 @@ class WalkingController:
         est[:2] += delta
         dz = float(target[2] - est[2])
         est[2] += max(-step, min(step, dz))
-        dyaw = math.remainder(float(target[3] - est[3]), 2 * math.pi)
+        dyaw = wrap_angle(float(target[3] - est[3]))
         max_turn = step / 0.05  # [rad] the same speed at the sole's 5 cm lever
         est[3] += max(-max_turn, min(max_turn, dyaw))
         if dist <= step and abs(dyaw) <= max_turn and abs(dz) <= step:
@@ -527,9 +536,6 @@ def _valid(joints: np.ndarray | None, quaternion: np.ndarray | None, n: int) -> 
             and bool(np.all(np.isfinite(q))) and float(np.linalg.norm(q)) > 0.5)
 
 
-def _mean_angle(a: float, b: float) -> float:
-    return float(a) + 0.5 * math.remainder(float(b) - float(a), 2 * math.pi)
-
 
 def _valid_vector(values: np.ndarray | None, size: int) -> bool:
     if values is None:
@@ -542,19 +548,3 @@ def _valid_fsr(values: np.ndarray | None) -> bool:
     return _valid_vector(values, 4)
 
 
-def _rz(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _yaw(rotation: np.ndarray) -> float:
-    return math.atan2(float(rotation[1, 0]), float(rotation[0, 0]))
-
-
-def _quaternion_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = q / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])

@@ -3,7 +3,11 @@
 Tasks, weighted in one least-squares problem (thesis Ch. 1.3: a pseudo-inverse
 kinematic controller turns CoM and foot references into joint commands):
 
-- both soles (``l_sole`` / ``r_sole``): full pose, 6 rows each;
+- both soles (``l_sole`` / ``r_sole``): full pose, 6 rows each; a sole on a
+  *toe pivot* (:meth:`WholeBodyIk.solve`'s ``toe_pivot``) tracks its toe edge's
+  centre instead of its centre, with its pitch about the sole's own lateral
+  axis partly or wholly free: the heel rises where the leg cannot reach a flat
+  foot (the trailing foot of a long stride or of a stair), as a human's does;
 - the whole-body CoM: 3 rows;
 - the torso orientation (upright, heading = mean foot yaw): 3 rows.
 
@@ -38,6 +42,8 @@ from runtime.config import param
 DEFAULT_URDF = str(Path(__file__).resolve().parents[2] / "config" / "robots" / "nao_v5.urdf")
 SOLE_FRAMES = {"left": "l_sole", "right": "r_sole"}
 TORSO_FRAME = "torso"
+TOE_OFFSET = 0.075  # [m] toe edge ahead of the sole centre: half NAO's 0.15 m sole box
+#   (robot_sim/model/urdf_gen.py SOLE_SIZE; the l_sole/r_sole frames are its centre)
 LEG_PREFIXES = ("LHip", "LKnee", "LAnkle", "RHip", "RKnee", "RAnkle")
 
 
@@ -111,6 +117,32 @@ def _ry(pitch: float) -> np.ndarray:
 def pose_to_se3(pose: np.ndarray) -> pin.SE3:
     """(x, y, z, yaw) -> SE3 with zero roll and pitch."""
     return pin.SE3(rz(float(pose[3])), np.asarray(pose[:3], dtype=np.float64))
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _toe_pivot_task(jacobian: np.ndarray, target: pin.SE3, current: pin.SE3,
+                    rotation_error: np.ndarray, pitch_share: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A sole's 6 task rows pivoting on its toe edge.
+
+    ``jacobian`` is the sole frame's (LOCAL_WORLD_ALIGNED: linear velocity of
+    its origin, angular velocity, world axes). The toe point ``o + R t`` moves
+    with ``v + w x (R t)``; the pitch about the sole's lateral axis ``a`` (its
+    y axis) is kept by ``pitch_share`` of its error and rows.
+    """
+    toe = np.array([TOE_OFFSET, 0.0, 0.0])
+    lever = current.rotation @ toe  # [m] sole centre -> toe, world axes
+    out = jacobian.copy()
+    out[:3] = jacobian[:3] - _skew(lever) @ jacobian[3:]
+    axis = current.rotation[:, 1]
+    drop = 1.0 - min(max(pitch_share, 0.0), 1.0)
+    out[3:] = jacobian[3:] - drop * np.outer(axis, axis @ jacobian[3:])
+    position_error = (target.translation + target.rotation @ toe) - (current.translation + lever)
+    rotation_error = rotation_error - drop * float(axis @ rotation_error) * axis
+    return out, position_error, rotation_error
 
 
 class WholeBodyIk:
@@ -230,7 +262,8 @@ class WholeBodyIk:
 
     def solve(self, com: np.ndarray, left_foot: np.ndarray, right_foot: np.ndarray,
               torso_yaw: float | None = None,
-              contacts: tuple[str, ...] = ("left", "right")) -> np.ndarray:
+              contacts: tuple[str, ...] = ("left", "right"),
+              toe_pivot: dict[str, float] | None = None) -> np.ndarray:
         """Track the references; returns the joint position targets [rad] (URDF order).
 
         Args:
@@ -240,6 +273,11 @@ class WholeBodyIk:
             torso_yaw: Torso heading [rad]; default the mean of the feet yaws.
             contacts: Feet on the ground ("left", "right"): weighted
                 ``contact_weight`` instead of ``foot_weight``.
+            toe_pivot: Soles on a toe pivot, side -> share in [0, 1] of their pitch
+                task kept (0: the pitch about the sole's lateral axis is free; 1: the
+                full pose). Their position task is on the toe edge's centre (the
+                target's toe, :data:`TOE_OFFSET` ahead of its centre), so with a flat
+                target and a flat sole the two tasks are the same.
         """
         p = self.params
         m, d = self.model, self.data
@@ -261,10 +299,17 @@ class WholeBodyIk:
             errors = []
             for side in ("left", "right"):
                 current = d.oMf[self.frame[side]]
-                errors.append(targets[side].translation - current.translation)
-                errors.append(pin.log3(targets[side].rotation @ current.rotation.T))
-                rows.append(pin.getFrameJacobian(m, d, self.frame[side],
-                                                 pin.LOCAL_WORLD_ALIGNED))
+                jac_side = pin.getFrameJacobian(m, d, self.frame[side], pin.LOCAL_WORLD_ALIGNED)
+                rotation_error = pin.log3(targets[side].rotation @ current.rotation.T)
+                if toe_pivot is not None and side in toe_pivot:
+                    jac_side, position_error, rotation_error = _toe_pivot_task(
+                        jac_side, targets[side], current, rotation_error,
+                        float(toe_pivot[side]))
+                    errors.append(position_error)
+                else:
+                    errors.append(targets[side].translation - current.translation)
+                errors.append(rotation_error)
+                rows.append(jac_side)
             jcom = pin.jacobianCenterOfMass(m, d, self.q, False)
             errors.append(np.asarray(com, dtype=np.float64) - d.com[0])
             rows.append(jcom)

@@ -78,3 +78,49 @@ def test_same_model_as_pinocchio_mimic_build():
     assert mimic == {"RHipYawPitch": "LHipYawPitch"}
     model = pin.buildModelFromUrdf(DEFAULT_URDF, mimic=True)
     assert model.nq == len(names) - 1
+
+
+def _stretched_trailing_stance(ik):
+    """CoM moved 6 cm ahead over the right foot, left foot 13 cm behind it: a flat left
+    foot cannot be reached by NAO's 0.203 m leg (the trailing foot of a stair crossing)."""
+    right = ik.sole_pose("right")
+    left = ik.sole_pose("left") + np.array([-0.13, 0.0, 0.0, 0.0])
+    com = np.array([right[0] + 0.01, right[1] + 0.01, ik.com()[2]])
+    return com, left, right
+
+
+def _toe(ik, side):
+    placement = ik.data.oMf[ik.frame[side]]
+    return placement.translation + placement.rotation @ np.array([0.075, 0.0, 0.0])
+
+
+def test_a_toe_pivot_reaches_what_a_flat_foot_cannot(ik):
+    from runtime.kinematics.ik import TOE_OFFSET
+    names, _ = urdf_joint_order(DEFAULT_URDF)
+    com, left, right = _stretched_trailing_stance(ik)
+    flat = WholeBodyIk(KinematicsParams(), stand_posture(names), np.zeros(4))
+    for _ in range(150):
+        flat.solve(com, left, right, contacts=("right",))
+        ik.solve(com, left, right, contacts=("right",), toe_pivot={"left": 0.0})
+    wanted_toe = left[:3] + np.array([TOE_OFFSET, 0.0, 0.0])
+    flat_miss = np.linalg.norm(flat.com() - com) + np.linalg.norm(_toe(flat, "left") - wanted_toe)
+    pivot_miss = np.linalg.norm(ik.com() - com) + np.linalg.norm(_toe(ik, "left") - wanted_toe)
+    assert flat_miss > 0.01  # the flat foot's leg is out of reach
+    assert pivot_miss < 0.5 * flat_miss
+    # the heel rose: the sole pitched toe-down, its toe stays on its target
+    rotation = ik.data.oMf[ik.frame["left"]].rotation
+    assert rotation[2, 0] < -0.1  # the sole x axis points down: heel up
+    assert np.linalg.norm(_toe(ik, "left") - wanted_toe) < 0.01
+    assert np.allclose(ik.sole_pose("right"), right, atol=1e-3)
+
+
+def test_a_full_pitch_share_is_the_flat_foot(ik):
+    names, _ = urdf_joint_order(DEFAULT_URDF)
+    other = WholeBodyIk(KinematicsParams(), stand_posture(names), np.zeros(4))
+    com = ik.com() + np.array([0.01, -0.02, -0.01])
+    left = ik.sole_pose("left") + np.array([0.03, 0.0, 0.02, 0.1])
+    right = ik.sole_pose("right")
+    for _ in range(30):
+        a = ik.solve(com, left, right, contacts=("right",), toe_pivot={"left": 1.0})
+        b = other.solve(com, left, right, contacts=("right",))
+    assert np.allclose(a, b, atol=1e-4)  # the same solution (its rows weigh the toe, not the centre)
