@@ -66,7 +66,7 @@ from runtime.bus import Bus
 from runtime.client import TERMINAL_STATES, send_goal
 from runtime.launch import Stack
 from runtime.service import BusConfig, open_session
-from runtime.stack import RunOptions, daemon_specs
+from runtime.stack import READY_TIMEOUT_S, RunOptions, daemon_specs
 
 CORES = 2  # the machine the figures are for (realtime_factor_cores_bound)
 
@@ -171,7 +171,7 @@ def main() -> int:
     goal_tick: list[int] = []  # the robot's tick when the goal went out
     liftoff: list[tuple[float, int]] = []  # (monotonic, tick): first foot off the ground
     hog = None
-    stack.start()
+    stack.start(READY_TIMEOUT_S)  # as stairs sim run: the planner warms its kernels up
     session = open_session(BusConfig(connect=tuple(s.endpoint for s in specs)))
     try:
         keys = Keys("nao")
