@@ -34,7 +34,8 @@ from runtime.gait.balance import BalanceEstimate, BalanceEstimator, BalanceParam
 from runtime.gait.generator import GaitGenerator, GaitReference
 from runtime.gait.mpc import MpcState
 from runtime.gait.params import SIMULATED_NAO_GAIT, GaitParams
-from runtime.gait.plan import FootstepPlan, align_heights
+from runtime.gait.plan import Footstep, FootstepPlan, align_heights
+from runtime.gait.schedule import GaitSchedule
 from runtime.gait.stabilizer import Stabilizer, StabilizerOutput, StabilizerParams
 from runtime.gait.toe_off import ToeOffParams, toe_off_steps, toe_pivot
 from runtime.kinematics.ik import KinematicsParams, WholeBodyIk
@@ -267,6 +268,28 @@ class WalkingController:
         self.generator.schedule = probe.schedule
         self._done_after = self.generator.schedule.duration + self.params.settle_time
         return keep
+
+    def splice(self, keep: int, footsteps: tuple[Footstep, ...]) -> None:
+        """Continue the plan with ``footsteps`` in place of its footsteps from ``keep`` on.
+
+        As :meth:`stop_after` cuts a plan, this continues it: the phases up to
+        footstep ``keep``'s lift-off are unchanged (the caller joins where the new
+        plan's start is a stance still ahead), and the ZMP preview and the schedule
+        run on into the new footsteps without stopping. The new footsteps on the
+        start stance's level are aligned to it as the whole plan was
+        (:func:`~runtime.gait.plan.align_heights`).
+        """
+        old = self.plan
+        if not 0 <= keep <= len(old.footsteps):
+            raise ValueError(f"keep must be in [0, {len(old.footsteps)}], got {keep}")
+        joined = FootstepPlan(start_left=old.start_left, start_right=old.start_right,
+                              footsteps=old.footsteps[:keep] + tuple(footsteps))
+        aligned = align_heights(joined, self.params.level_tolerance)
+        self.plan = FootstepPlan(start_left=old.start_left, start_right=old.start_right,
+                                 footsteps=old.footsteps[:keep] + aligned.footsteps[keep:])
+        self.generator.schedule = GaitSchedule(self.plan, self.params.gait.timing,
+                                               self.params.gait.reach)
+        self._done_after = self.generator.schedule.duration + self.params.settle_time
 
     def _stop_probe(self, keep: int) -> GaitGenerator:
         """The MPC alone on footsteps 0..keep-1, rolled out from now for STOP_PREVIEW_S.

@@ -126,3 +126,15 @@ def test_a_robot_already_at_walking_height_starts_at_once():
     while again.tick().reference is None:
         ticks += 1
     assert ticks == again._prepare_ticks
+
+
+def test_a_splice_outside_the_plan_is_refused_and_changes_nothing():
+    import pytest
+    ctrl = controller()
+    before = ctrl.plan
+    for keep in (-1, len(before.footsteps) + 1):
+        with pytest.raises(ValueError, match="keep must be in"):
+            ctrl.splice(keep, before.footsteps)
+    assert ctrl.plan is before
+    ctrl.splice(len(before.footsteps), ())  # joining at the end with nothing: the same walk
+    assert ctrl.plan.footsteps == before.footsteps
