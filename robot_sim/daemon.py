@@ -60,6 +60,7 @@ from protocol.errors import ConfigError
 from protocol.scenario import Scenario, load_scenario
 from robot_sim import model
 from robot_sim.camera import RENDERERS, RESOLUTIONS, CameraPose, XtionCamera
+from robot_sim.command_loss import CommandLoss, CommandLossParams, DriverMode
 from robot_sim.estimator import LegOdometry, matrix_quaternion
 from robot_sim.judge import RunJudge
 from robot_sim.nao import NaoSim, SensorReading, SimParams
@@ -120,6 +121,9 @@ class SimDaemonConfig:
             "(wake-up jitter); later, the schedule restarts from the start")
     physics: SimParams = field(default_factory=SimParams)
     camera: CameraConfig = field(default_factory=CameraConfig)
+    command_loss: CommandLossParams = param(
+        default_factory=CommandLossParams,
+        doc="live: what the robot's driver does when JointCommands stop (robot_sim.command_loss)")
     judge_out: str = param("", doc="write the referee's findings (ground truth: falls, tilt, "
                                    "landings) to this JSON file at exit; '' = no referee")
     bus: BusConfig = field(default_factory=lambda: BusConfig(listen=("tcp/127.0.0.1:7449",)))
@@ -161,6 +165,10 @@ class SimDaemon(BusDaemon):
         self.pacer = PacedLockstep(config.physics.control_period, config.live_command_wait_s,
                                    config.live_jitter_s)
         self._targets = model.STAND_POSTURE.copy()
+        # live: a controller that goes quiet mid-swing does not leave the robot on one foot
+        self.command_loss = CommandLoss(model.JOINT_NAMES, config.command_loss,
+                                        config.physics.control_period)
+        self._driver_mode = DriverMode.FOLLOWING
         self._name_index = {name: i for i, name in enumerate(model.JOINT_NAMES)}
         self._count: collections.Counter[str] = collections.Counter()
         self._next_frame_t = 0.0
@@ -236,6 +244,8 @@ class SimDaemon(BusDaemon):
         out.update(self.clock.totals_us())
         if self.config.clock == "live":
             c = self.pacer.counters
+            out.update({"command_losses": self.command_loss.engagements,
+                        "commands_refused_after_loss": self.command_loss.refused})
             out.update({"commands_late": c.late, "periods_missing": c.missing,
                         "overruns": c.overruns,
                         "command_late_max_us": round(1e6 * c.late_max_s),
@@ -260,6 +270,11 @@ class SimDaemon(BusDaemon):
 
     def _apply(self, command: JointCommand) -> None:
         self._count["commands"] += 1
+        self._targets = self._merged(command)
+
+    def _merged(self, command: JointCommand) -> np.ndarray:
+        """The targets once ``command`` is applied (the joints it names; unknown ones counted)."""
+        targets = self._targets.copy()
         for name, value in zip(command.joint_names, command.positions, strict=True):
             index = self._name_index.get(name)
             if index is None:
@@ -268,10 +283,42 @@ class SimDaemon(BusDaemon):
                     self.log.warning("JointCommand names an unknown joint %r (ignored)", name)
                 continue
             if math.isfinite(float(value)):
-                self._targets[index] = float(value)
+                targets[index] = float(value)
         # one motor drives both HipYawPitch joints: the left one's value wins
         for slave, (master, _, _) in model.MIMIC_JOINTS.items():
-            self._targets[self._name_index[slave]] = self._targets[self._name_index[master]]
+            targets[self._name_index[slave]] = targets[self._name_index[master]]
+        return targets
+
+    def _follow_live(self, command: JointCommand | None) -> None:
+        """Live: apply the period's command, unless the driver has taken over (command loss)."""
+        assert self.state is not None
+        followed = False
+        if command is not None:
+            self._count["commands"] += 1
+            targets = self._merged(command)
+            followed = self.command_loss.accept(targets, self.state_q())
+            if followed:
+                self._targets = targets
+            elif self.command_loss.refused == 1 or self.command_loss.refused % 100 == 0:
+                self.log.warning("JointCommand refused after a command loss (%d so far): its "
+                                 "targets do not start from where the robot stands",
+                                 self.command_loss.refused)
+        if not followed:
+            self._targets = self.command_loss.targets(self._targets, self.state.foot_force)
+        mode = self.command_loss.mode
+        if mode != self._driver_mode:
+            self._driver_mode = mode
+            if mode == DriverMode.FOLLOWING:
+                self.state_word = f"running ({self.config.clock})"
+                self.log.info("a controller starts from the held posture: following its "
+                              "commands again")
+            else:
+                # (a heartbeat's state word holds 64 code points)
+                self.state_word = (f"safe posture ({mode}): no command for "
+                                   f"{self.config.command_loss.timeout_s:.2f} s")
+                self.log.warning("no JointCommand for %.2f s: %s", self.config.command_loss
+                                 .timeout_s, "lowering the lifted foot" if mode ==
+                                 DriverMode.LOWERING else "holding (double support)")
 
     # -- main loop ----------------------------------------------------------------------
 
@@ -326,8 +373,7 @@ class SimDaemon(BusDaemon):
             arrival, self._latest_arrival = self._latest_arrival, None
             start = self.pacer.begin(time.monotonic(), arrival)
         self.clock.lap("wait")
-        if command is not None:
-            self._apply(command)
+        self._follow_live(command)
         self.clock.lap("apply")
         if start.kind == PeriodKind.MISSING and self.pacer.counters.missing == 1:
             self.log.warning("no JointCommand within %.0f ms of a period's due time: "
