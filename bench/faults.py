@@ -28,7 +28,13 @@ would run it; the simulator's referee (ground truth) judges falls. Phases:
    permission, a certificate of another CA) send goals, plans, cancels, joint
    commands and messages on the state keys; what got through.
 
-6. link cut: the planner in one network namespace, the simulator and gait
+6. stalls (offline, pybullet): the walking controller goes quiet at moments
+   spread over a flat walk and the 4 cm staircase; each later period runs on
+   what the robot's driver makes of the silence (``robot_sim.command_loss``,
+   the simulator daemon's): falls, and whether the robot stands on both feet
+   within its stop time; against the driver holding the last targets;
+
+7. link cut: the planner in one network namespace, the simulator and gait
    daemon in another (the shipped two-host lease, 3 s), the veth taken down
    mid-walk: the robot must stop in double support; back up, a new goal must
    complete (needs root and iproute2; skipped with the reason otherwise).
@@ -466,7 +472,41 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0) -> dict[str, Any]:
             child.close()
 
 
-PHASES = ("fuzz", "infeasible", "kills", "cuts", "load", "access")
+def stalls_phase(quick: bool) -> dict[str, Any]:
+    """Stops spread over two walks, under the shipped driver and (full run) holding."""
+    from robot_sim.command_loss import CommandLossParams
+    from tests.reliability.gait_stall_trials import FLAT_WALK as FLAT
+    from tests.reliability.gait_stall_trials import STAIRCASE, stall_trial
+
+    walks = {"flat": (FLAT, 1.0, 3.4, 0.3 if quick else 0.05),
+             "stairs": (STAIRCASE, 1.0, 8.5, 0.75 if quick else 0.1)}
+    drivers = {"driver": CommandLossParams()}
+    if not quick:  # the motion board's default: the last targets held for ever
+        drivers["hold"] = CommandLossParams(timeout_s=0.0)
+    out: dict[str, Any] = {}
+    for name, driver in drivers.items():
+        trials = []
+        for walk, (scenario, first, last, every) in walks.items():
+            for stop in np.arange(first, last, every):
+                trial = stall_trial(scenario, float(stop), driver)
+                trials.append(trial)
+                log(f"stall {name} {walk} {trial.stop_s:.2f} s: lifted {trial.lifted or '-'}, "
+                    f"fell {trial.fell}, both feet after {trial.double_support_after_s}, "
+                    f"tilt max {trial.max_tilt_deg:.1f} deg")
+        key = "stall" if name == "driver" else "stall_hold"
+        lifted = [t for t in trials if t.lifted]
+        out[f"{key}_trials"] = len(trials)
+        out[f"{key}_mid_swing"] = len(lifted)
+        out[f"{key}_falls"] = sum(t.fell for t in trials)
+        out[f"{key}_not_on_both_feet"] = sum(t.double_support_after_s is None for t in trials)
+        out[f"{key}_on_both_feet_max_s"] = max(
+            (t.double_support_after_s for t in trials if t.double_support_after_s is not None),
+            default=None)
+        out[f"{key}_tilt_max_deg"] = round(max(t.max_tilt_deg for t in trials), 1)
+    return out
+
+
+PHASES = ("fuzz", "infeasible", "kills", "cuts", "load", "access", "stalls")
 
 
 def main() -> int:
@@ -530,6 +570,9 @@ def main() -> int:
         log("load: depth 30 fps, viz, walks")
         figures.update(load_phase(out / "load", walks=2 if args.quick else 4,
                                   rt_priority=args.gait_rt_priority))
+    if "stalls" in phases:
+        log("stalls: the walking controller goes quiet mid-walk (offline)")
+        figures.update(stalls_phase(args.quick))
     if "access" in phases:
         log("access control: intruders against the secured stack")
         from bench._access_trials import run_access_trials
@@ -567,6 +610,11 @@ def main() -> int:
              f"{figures.get('unauthorized_goals_sent')} / "
              f"{figures.get('unauthorized_goals_accepted')}"),
             ("unauthorized commands accepted", figures.get("unauthorized_commands_accepted")),
+            ("stalls: trials / mid-swing / falls / not on both feet",
+             f"{figures.get('stall_trials')} / {figures.get('stall_mid_swing')} / "
+             f"{figures.get('stall_falls')} / {figures.get('stall_not_on_both_feet')}"),
+            ("stalls, the driver holding: falls / not on both feet",
+             f"{figures.get('stall_hold_falls')} / {figures.get('stall_hold_not_on_both_feet')}"),
             ("unauthorized state messages sent / accepted",
              f"{figures.get('unauthorized_states_sent')} / "
              f"{figures.get('unauthorized_states_accepted')}")]

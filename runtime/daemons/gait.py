@@ -32,7 +32,13 @@ died, or the link to it is cut) the robot finishes the step in progress and
 stops in double support, as on a cancel. A robot state that is not this
 robot's (other joints) is refused and counted, never a fatal error; the
 watchdog is fed only while the control loop and the validation thread make
-progress.
+progress. A control loop that stalled mid-walk (the robot's clock ran on for
+``command_gap_s`` between two ticks: no command for that long) finds the
+robot's driver in its safe posture (``robot_sim.command_loss``): the walk is
+failed, and the gait commands nothing until the joints are still, then holds
+them where they are: the foot that stood stays where the walk had it, the
+other is placed from it by the legs' kinematics, and the base estimate
+restarts on them (one update over the stall's seconds would throw it off).
 """
 
 from __future__ import annotations
@@ -78,6 +84,8 @@ from runtime.kinematics.ik import preload as ik_preload
 from runtime.service import BusConfig
 
 SUPPORT_NAMES = {0: Support.DOUBLE, 1: Support.LEFT, 2: Support.RIGHT}
+STILL_RAD = 0.01  # [rad] after a stall, joints that move less than this (7 encoder steps)...
+STILL_S = 0.3  # [s] ...for this long (robot time) are at rest: the driver's posture is taken
 IDLE_BEAT_S = 0.1  # [s] longest the validation thread goes without reporting progress
 VALIDATION_STALL_S = 2.0  # [s] validating one plan (<= 0.1 s at 1024 steps) past this: hung
 LOG_EVERY = 100  # log the 1st, then every 100th refusal of the same kind
@@ -103,6 +111,12 @@ class GaitDaemonConfig:
     estimator: EstimatorParams = param(
         default_factory=EstimatorParams,
         doc="the on-board base pose estimate published on base_pose (runtime.estimation)")
+    command_gap_s: float = param(
+        0.3, unit="s", gt=0.0,
+        doc="the robot's clock ran this long between two ticks while walking (the control "
+            "loop stalled: no command for that long): the robot's driver has taken its safe "
+            "posture (robot_sim: command_loss.timeout_s); the walk is failed and the joints "
+            "held where they come to rest")
     stop_when_planner_lost: bool = param(
         True, doc="the planner's liveliness token gone mid-walk (planner dead, link cut): "
                   "finish the step in progress and stop in double support")
@@ -239,7 +253,7 @@ class GaitDaemon(BusDaemon):
                                      "plans_refused", "plans_superseded", "tick_us_max",
                                      "state_timeouts", "states_refused", "cancels_dropped",
                                      "planner_lost_stops", "estimates_refused",
-                                     "plan_switches"))
+                                     "plan_switches", "control_stalls"))
         self.estimator: BaseEstimator | None = None  # from the first robot state on
         self._estimated_tick = -1
         self._validation_thread: threading.Thread | None = None
@@ -251,6 +265,12 @@ class GaitDaemon(BusDaemon):
         self._state_seen = 0
         self._cancelled = False
         self._state_lost = False  # no robot state for state_timeout_s while walking
+        self._commanded_tick: int | None = None  # robot tick the last command answered
+        # after a stall: the robot tick the joints came to rest, and where they were then
+        self._still_since: tuple[int, np.ndarray] | None = None
+        # after a stall: the feet as the walk had them, and the support then (0, 1 left, 2)
+        self._stall_feet: tuple[np.ndarray, np.ndarray, int] | None = None
+        self._settling = False  # after a stall: no command until the joints are still
         self._last_reported: tuple[ExecutionState, int] = (ExecutionState.IDLE, -2)
 
     # --- bus -------------------------------------------------------------
@@ -459,6 +479,15 @@ class GaitDaemon(BusDaemon):
             self._init_from_state(state)
         assert self.hold is not None and self.left is not None and self.right is not None
         self.stats.add("ticks")
+        last = self._commanded_tick
+        gap_s = 0.0 if last is None else (state.tick - last) * self.dt  # [s] robot time
+        if self.exec_state == ExecutionState.EXECUTING and gap_s > self.config.command_gap_s:
+            self._on_stalled(gap_s)
+        if self._settling and not self._settled(state):
+            self._estimate_base(state)
+            self._publish_gait_state(state, None)
+            self._publish_status()
+            return
         if state.fallen and self.exec_state != ExecutionState.FALLEN:
             self._finish(ExecutionState.FALLEN, "the robot reports a fall")
         self._handle_requests(state)
@@ -489,6 +518,7 @@ class GaitDaemon(BusDaemon):
         if self.exec_state != ExecutionState.FALLEN:
             self.command_pub.put(JointCommand(tick=self.stats["ticks"],
                                               joint_names=self.joint_names, positions=targets))
+            self._commanded_tick = state.tick
         self._estimate_base(state)
         self._publish_gait_state(state, reference)
         self._publish_status()
@@ -561,6 +591,9 @@ class GaitDaemon(BusDaemon):
         if self.exec_state == ExecutionState.FALLEN:
             self._refuse(plan.plan_id, "the robot has fallen", "busy")
             return
+        if self._settling:
+            self._refuse(plan.plan_id, "busy: the robot comes to rest after a stall", "busy")
+            return
         if not np.array_equal(feet, np.concatenate([self.left, self.right])):
             self._refuse(plan.plan_id, "busy: the feet moved while the plan was validated",
                          "busy")
@@ -606,6 +639,61 @@ class GaitDaemon(BusDaemon):
         self.log.warning("%s", self.detail)
         self._last_status = 0.0
         self._publish_status()
+
+    def _on_stalled(self, gap_s: float) -> None:
+        """The loop stalled mid-walk: the robot's driver took over, the walk cannot go on."""
+        self.stats.add("control_stalls")
+        if self.controller is not None:
+            last = self.controller.last
+            support = int(last.reference.support) if last and last.reference else 0
+            self._stall_feet = (*self.controller.foot_estimates(), support)
+        self._finish(ExecutionState.FAILED, f"control loop stalled: no command for {gap_s:.2f} "
+                     "s of the robot's clock, the robot took its safe posture")
+        self.log.warning("%s; commanding nothing until the joints are still", self.detail)
+        self._settling, self._still_since = True, None
+
+    def _settled(self, state: RobotState) -> bool:
+        """After a stall: whether the joints have been still for STILL_S (then held there)."""
+        q = np.asarray(state.joint_positions, dtype=np.float64)
+        since = self._still_since
+        if since is None or float(np.max(np.abs(q - since[1]))) > STILL_RAD:
+            self._still_since = (state.tick, q.copy())  # (re)starts the rest period
+            return False
+        if (state.tick - since[0]) * self.dt < STILL_S:
+            return False
+        self._settling = False
+        self.hold = q.copy()
+        if self._stall_feet is not None:
+            left, right = self._feet_after_stall(q)
+            with self._feet_lock:
+                self.left, self.right = left, right
+            if self.estimator is not None:
+                self.estimator.start(q, state.imu_orientation, left, right, state.left_fsr,
+                                     state.right_fsr)
+                self._estimated_tick = state.tick
+            self.log.info("joints at rest after the stall: holding them, feet at left %s "
+                          "right %s", np.round(left, 3), np.round(right, 3))
+        return True
+
+    def _feet_after_stall(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The feet once the driver put the lifted one down: placed from the one that stood."""
+        assert self._stall_feet is not None
+        left, right, support = self._stall_feet
+        if support not in (1, 2):  # double support: neither foot moved
+            return left, right
+        stance, other = ("left", "right") if support == 1 else ("right", "left")
+        known = left if stance == "left" else right
+        soles = WholeBodyIk(self.config.controller.kinematics, q, self.stance_midpoint,
+                            self.dt).relative_sole_poses(q)  # in the torso frame
+        (p_s, r_s), (p_o, r_o) = soles[stance], soles[other]
+        offset = r_s.T @ (p_o - p_s)  # the other sole in the standing sole's frame
+        yaw = float(known[3])
+        c, s = math.cos(yaw), math.sin(yaw)
+        rel = r_s.T @ r_o
+        placed = np.array([known[0] + c * offset[0] - s * offset[1],
+                           known[1] + s * offset[0] + c * offset[1], known[2] + offset[2],
+                           _wrap(yaw + math.atan2(rel[1, 0], rel[0, 0]))])
+        return (known.copy(), placed) if stance == "left" else (placed, known.copy())
 
     def _finish(self, new_state: ExecutionState, detail: str) -> None:
         with self._feet_lock:
