@@ -49,6 +49,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _process_cpu import cpu_snapshot, per_period_ms  # bench/ is first on sys.path
 
 from protocol import (
     DepthFrame,
@@ -78,69 +79,9 @@ def _hog(stop_at: float) -> None:
         x = (x * 1103515245 + 12345) % 2147483647
 
 
-def _cpu_s(pid: int) -> float | None:
-    """CPU time [s] (user + system) a process has used so far; None if it is gone."""
-    try:
-        with open(f"/proc/{pid}/stat") as handle:
-            fields = handle.read().rsplit(")", 1)[1].split()
-    except OSError:
-        return None
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def _children(pid: int) -> list[int]:
-    """Child processes of ``pid`` (Linux /proc), e.g. the simulator's render worker."""
-    try:
-        tasks = os.listdir(f"/proc/{pid}/task")
-    except OSError:
-        return []
-    out: list[int] = []
-    for task in tasks:
-        try:
-            with open(f"/proc/{pid}/task/{task}/children") as handle:
-                out += [int(child) for child in handle.read().split()]
-        except OSError:
-            continue
-    return out
-
-
 def _cpu_snapshot(stack: Stack) -> dict[str, float]:
     """CPU seconds used so far by each daemon (and the simulator's render worker)."""
-    out: dict[str, float] = {}
-    for name, child in stack.children.items():
-        pids = [(name, child.proc.pid)]
-        if name == "sim":
-            pids += [("render", pid) for pid in _children(child.proc.pid)]
-        for label, pid in pids:
-            used = _cpu_s(pid)
-            if used is not None:
-                out[label] = out.get(label, 0.0) + used
-    return out
-
-
-def _per_period_ms(beats: list[tuple[float, Heartbeat]], start: float, end: float,
-                   ) -> dict[str, float]:
-    """The sim's main loop per control period [ms] by section, between two wall times.
-
-    From the first heartbeat at or after ``start`` to the last one at or before
-    ``end``: ``time_us.<section>`` (wall, as ``<section>``) and ``cpu_us.<section>``
-    (the loop thread's CPU, as ``cpu_<section>``) over ``ticks``; empty if the
-    simulator reports no sections or too few heartbeats fell inside.
-    """
-    inside = [hb for t, hb in beats if start <= t <= end]
-    if len(inside) < 2:
-        return {}
-    first, last = inside[0].counters, inside[-1].counters
-    periods = last.get("ticks", 0) - first.get("ticks", 0)
-    if periods <= 0:
-        return {}
-    out = {}
-    for key in sorted(last):
-        kind, _, section = key.partition(".")
-        if kind in ("time_us", "cpu_us"):
-            name = section if kind == "time_us" else f"cpu_{section}"
-            out[name] = (last[key] - first.get(key, 0)) / periods / 1e3
-    return out
+    return cpu_snapshot([(name, child.proc.pid) for name, child in stack.children.items()])
 
 
 def main() -> int:
@@ -291,7 +232,7 @@ def main() -> int:
         "load_average": round(load.get("alone", 0.0), 2),  # others' work shares the 2 cores
     }
     (wall0, tick0), (wall1, tick1) = phases["alone"]
-    for section, ms in _per_period_ms(sim_beats, wall0, wall1).items():
+    for section, ms in per_period_ms(sim_beats, wall0, wall1).items():
         figures[f"sim_{section}_ms"] = round(ms, 3)  # per control period, walking alone
     per_period = {name: used / max(1, tick1 - tick0) * 1e3  # [ms] CPU per control period
                   for name, used in sorted(cpu.get("alone", {}).items())}
