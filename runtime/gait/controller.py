@@ -16,6 +16,14 @@ lift-off (gyro + encoders: the absolute yaw of NAO's inertial unit drifts).
 Each swing starts from that estimate and ends exactly on the planned pose. It
 never reads simulator ground truth.
 
+The IS-MPC runs on its own model state (as the thesis does). Restarting its
+QPs from the estimated CoM state instead (Scianca et al., T-RO 2020), by
+blending 10 % of the gap per period, made all 15 of 15 stored stair walks fall
+(``stairs sim replay``; 2 % fell at the 12th step of the one walk tried): with
+stiff position-controlled joints the reference then follows the body's lag
+instead of correcting it. The balance feedback acts on the IK's references
+(:mod:`runtime.gait.stabilizer`) instead.
+
 Phases: ``prepare`` (the CoM moves smoothly from the standing posture to the
 MPC's start state above the stance midpoint), ``walk`` (the plan), ``done``
 (the CoM has settled over the final stance; targets are held).
