@@ -29,7 +29,7 @@ import numpy as np
 from runtime.angles import wrap_angle
 from runtime.capability import OK, step_violation
 from runtime.jit import njit
-from runtime.planning.bucket_queue import queue_new, queue_pop, queue_push
+from runtime.planning.dial_kernels import UNSEEN, costs_to_go
 from runtime.planning.feasibility_kernels import CODE_CAPABILITY, CODE_OK, check_packed
 from runtime.planning.lattice_kernels import lattice_cost
 from runtime.planning.step_cost import W_STEP, step_cost
@@ -178,7 +178,7 @@ def foot_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float
     at most ``dz_max``. Every real pose lies in its cell and its landing within
     the square of cells its move lists, so the costs bound the real ones from
     below (the other foot, R3 and the capability left out). Dial's algorithm
-    (a bucket queue over the integer costs), backwards from the goal.
+    (``dial_kernels.costs_to_go``), backwards from the goal.
 
     Args:
         valid: [bins, ny, nx] cells that may hold a foothold centre at that yaw.
@@ -203,19 +203,14 @@ def foot_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float
         the map under the robot's own feet may be unknown).
     """
     bins, ny, nx = valid.shape
-    span = 1
-    for b in range(bins):
-        for t in range(turns.shape[0]):
-            for m in range(move_count[b, t]):
-                span = max(span, move_cost[b, t, m] + 1)
-    queue, queued = queue_new(bins * ny * nx + 16, span)
-    plane = ny * nx
     dist = np.full((bins, ny, nx), FOOT_NO_FOOTHOLD, dtype=np.int32)
     for yb in range(bins):
         for iy in range(ny):
             for ix in range(nx):
                 if valid[yb, iy, ix]:
-                    dist[yb, iy, ix] = -1
+                    dist[yb, iy, ix] = UNSEEN
+    seeds = np.empty(bins * ny * nx, dtype=np.int64)
+    n_seeds = 0
     near = goal[2] + 0.5 * cell * math.sqrt(2.0)  # a pose in the cell may be in the circle
     for iy in range(ny):
         ay = oy + (iy + 0.5) * cell
@@ -226,37 +221,32 @@ def foot_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float
             for yb in range(bins):
                 if valid[yb, iy, ix]:
                     dist[yb, iy, ix] = 0
-                    queue = queue_push(queue, queued, yb * plane + iy * nx + ix, 0)
-    while True:
-        state, k = queue_pop(queue, queued)
-        if state < 0:
-            break
-        ix_b = state % nx
-        iy_b = (state // nx) % ny
-        yb_b = state // plane
-        if dist[yb_b, iy_b, ix_b] != k:
-            continue  # stale: reached more cheaply since
-        lo_b = lo[yb_b, iy_b, ix_b]
-        hi_b = hi[yb_b, iy_b, ix_b]
+                    seeds[n_seeds] = (yb * ny + iy) * nx + ix
+                    n_seeds += 1
+    # the moves into a foot at yaw bin yb_b: every swing that ends there, from yb_b - turn
+    first = np.zeros(bins + 1, dtype=np.int64)
+    for yb_b in range(bins):
+        first[yb_b + 1] = first[yb_b]
+        for t in range(turns.shape[0]):
+            first[yb_b + 1] += move_count[(yb_b - turns[t]) % bins, t]
+    total = first[bins]
+    move_layer = np.empty(total, dtype=np.int64)
+    move_shift = np.empty((total, 2), dtype=np.int64)
+    move_cost_of = np.empty(total, dtype=np.int64)
+    move_rise = np.empty(total)
+    for yb_b in range(bins):
+        i = first[yb_b]
         for t in range(turns.shape[0]):
             yb_a = (yb_b - turns[t]) % bins
             for m in range(move_count[yb_a, t]):
-                ix = ix_b - moves[yb_a, t, m, 0]
-                iy = iy_b - moves[yb_a, t, m, 1]
-                if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
-                    continue
-                if not valid[yb_a, iy, ix]:
-                    continue
-                cost = k + move_cost[yb_a, t, m]
-                old = dist[yb_a, iy, ix]
-                if 0 <= old <= cost:
-                    continue
-                rise = band if move_overlap[yb_a, t, m] else 2.0 * dz_max
-                if (lo_b - hi[yb_a, iy, ix] > rise + _EPS
-                        or lo[yb_a, iy, ix] - hi_b > rise + _EPS):
-                    continue
-                dist[yb_a, iy, ix] = cost
-                queue = queue_push(queue, queued, yb_a * plane + iy * nx + ix, cost)
+                move_layer[i] = yb_a
+                move_shift[i, 0] = moves[yb_a, t, m, 0]
+                move_shift[i, 1] = moves[yb_a, t, m, 1]
+                move_cost_of[i] = move_cost[yb_a, t, m]
+                move_rise[i] = band if move_overlap[yb_a, t, m] else 2.0 * dz_max
+                i += 1
+    costs_to_go(dist, seeds[:n_seeds], lo, hi, np.arange(bins), first, move_layer, move_shift,
+                move_cost_of, move_rise)
     return dist
 
 

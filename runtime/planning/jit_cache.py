@@ -22,7 +22,7 @@ _RUNTIME = Path(__file__).resolve().parent.parent
 KERNEL_SOURCES = (  # every module whose compiled functions the planning kernels call
     _RUNTIME / "angles.py",
     _RUNTIME / "capability.py",
-    _RUNTIME / "planning" / "bucket_queue.py",
+    _RUNTIME / "planning" / "dial_kernels.py",
     _RUNTIME / "planning" / "terrain_kernels.py",
     _RUNTIME / "planning" / "feasibility_kernels.py",
     _RUNTIME / "planning" / "lattice_kernels.py",

@@ -2,8 +2,8 @@
 
 The planning kernels live in modules of one concept each: ``terrain_kernels``
 (cells under a box), ``feasibility_kernels`` (R1-R3 and the rejection codes),
-``lattice_kernels`` (A*'s foothold lattice), ``bucket_queue`` (Dial's queue of
-the lattice and per-foot bounds), ``rrt_kernels`` (tree growth and
+``lattice_kernels`` (A*'s foothold lattice), ``dial_kernels`` (Dial's search
+behind the lattice and per-foot bounds), ``rrt_kernels`` (tree growth and
 its nearest-vertex index) and ``astar_kernels``. ``runtime.stack`` still
 imports the codes from here; import them from ``feasibility_kernels``.
 """

@@ -14,12 +14,13 @@ import math
 import numpy as np
 
 from runtime.jit import njit
-from runtime.planning.bucket_queue import queue_new, queue_pop, queue_push
+from runtime.planning.dial_kernels import UNSEEN, costs_to_go
 from runtime.planning.terrain_kernels import footprint_range, region_summary
 
 LATTICE_UNREACHABLE = -1.0  # lattice_cost: no foothold chain reaches the goal from here
 
 _EPS = 1e-9  # [m] slack for float round-off in bound comparisons
+_NO_FOOTHOLD = UNSEEN - 1  # lattice_cost_to_go: no foothold in that cell at that yaw
 
 
 @njit
@@ -166,7 +167,7 @@ def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: fl
     successor lies within half a cell of the successor of the cell centre, so
     linking a cell to every cell that square overlaps (``shifts``)
     over-approximates the real steps: the costs are lower bounds. Dial's
-    algorithm (a bucket queue over the integer costs), backwards from the goal.
+    algorithm (``dial_kernels.costs_to_go``), backwards from the goal.
 
     Args:
         valid: [yaw_bins, ny, nx] cells that may hold a foothold centre at that yaw.
@@ -192,18 +193,20 @@ def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: fl
     """
     ny, nx = valid.shape[1], valid.shape[2]
     n = prims.shape[1]
-    dist = np.full((2, yaw_bins, ny, nx), -1, dtype=np.int32)
+    layers = 2 * yaw_bins  # layer side * yaw_bins + yaw bin
+    dist = np.full((layers, ny, nx), _NO_FOOTHOLD, dtype=np.int32)
+    for layer in range(layers):
+        for iy in range(ny):
+            for ix in range(nx):
+                if valid[layer % yaw_bins, iy, ix]:
+                    dist[layer, iy, ix] = UNSEEN
     slack = 0.5 * cell * math.sqrt(2.0)
     bin_width = 2.0 * math.pi / yaw_bins
     reach = 0.0
-    span = 1
     for j in range(n):
         reach = max(reach, math.sqrt(prims[0, j, 0] ** 2 + prims[0, j, 1] ** 2))
-        span = max(span, edge_cost[0, j] + 1, edge_cost[1, j] + 1)
-    # Dial's bucket queue; stale entries (a state reached more cheaply since) skipped
-    # (room for every state once; it grows when a state improves more than once)
-    queue, queued = queue_new(2 * yaw_bins * ny * nx + 16, span)
-    plane = ny * nx
+    seeds = np.empty(layers * ny * nx, dtype=np.int64)
+    n_seeds = 0
     # cost of one step that puts the midpoint (support + successor) / 2 in the goal
     near = goal[2] + slack + 0.5 * reach
     for iy in range(ny):
@@ -237,40 +240,36 @@ def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: fl
                                 best = edge_cost[side, j]
                                 break
                     if best >= 0:
-                        dist[side, yb, iy, ix] = best
-                        queue = queue_push(queue, queued,
-                                           (side * yaw_bins + yb) * plane + iy * nx + ix, best)
-    # Dial: costs in increasing order; A precedes B when A's successor square overlaps B
-    while True:
-        state, k = queue_pop(queue, queued)
-        if state < 0:
-            break
-        ix_b = state % nx
-        iy_b = (state // nx) % ny
-        yb_b = (state // plane) % yaw_bins
-        side_b = state // (plane * yaw_bins)
-        if dist[side_b, yb_b, iy_b, ix_b] != k:
-            continue  # stale: reached more cheaply since
+                        dist[side * yaw_bins + yb, iy, ix] = best
+                        seeds[n_seeds] = ((side * yaw_bins + yb) * ny + iy) * nx + ix
+                        n_seeds += 1
+    # the moves into a foothold B (side b, yaw bin yb): the step from each A of the other
+    # side whose successor square (primitive j) overlaps B's cell
+    per_layer = 4 * n
+    first = np.arange(layers + 1) * per_layer
+    move_layer = np.empty(layers * per_layer, dtype=np.int64)
+    move_shift = np.empty((layers * per_layer, 2), dtype=np.int64)
+    move_cost = np.empty(layers * per_layer, dtype=np.int64)
+    move_rise = np.full(layers * per_layer, dz_max)
+    for side_b in range(2):
         side_a = 1 - side_b
-        lo_b = lo[yb_b, iy_b, ix_b]
-        hi_b = hi[yb_b, iy_b, ix_b]
-        for j in range(n):
-            yb_a = (yb_b - int(prims[side_a, j, 2])) % yaw_bins
-            cost = k + edge_cost[side_a, j]
-            for q in range(4):
-                ix = ix_b - shifts[side_a, yb_a, j, q, 0]
-                iy = iy_b - shifts[side_a, yb_a, j, q, 1]
-                if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
-                    continue
-                if not valid[yb_a, iy, ix]:
-                    continue
-                old = dist[side_a, yb_a, iy, ix]
-                if 0 <= old <= cost:
-                    continue
-                if (lo_b - hi[yb_a, iy, ix] > dz_max + _EPS
-                        or lo[yb_a, iy, ix] - hi_b > dz_max + _EPS):
-                    continue
-                dist[side_a, yb_a, iy, ix] = cost
-                queue = queue_push(queue, queued,
-                                   (side_a * yaw_bins + yb_a) * plane + iy * nx + ix, cost)
-    return dist
+        for yb_b in range(yaw_bins):
+            i = (side_b * yaw_bins + yb_b) * per_layer
+            for j in range(n):
+                yb_a = (yb_b - int(prims[side_a, j, 2])) % yaw_bins
+                for q in range(4):
+                    move_layer[i] = side_a * yaw_bins + yb_a
+                    move_shift[i, 0] = shifts[side_a, yb_a, j, q, 0]
+                    move_shift[i, 1] = shifts[side_a, yb_a, j, q, 1]
+                    move_cost[i] = edge_cost[side_a, j]
+                    i += 1
+    costs_to_go(dist, seeds[:n_seeds], lo, hi, np.arange(layers) % yaw_bins, first, move_layer,
+                move_shift, move_cost, move_rise)
+    out = dist.reshape((2, yaw_bins, ny, nx))
+    for side in range(2):  # no foothold: no chain either
+        for yb in range(yaw_bins):
+            for iy in range(ny):
+                for ix in range(nx):
+                    if out[side, yb, iy, ix] < UNSEEN:
+                        out[side, yb, iy, ix] = UNSEEN
+    return out
