@@ -7,15 +7,20 @@ caster of the collision shapes, on one thread); the same run measures it on all
 cores (``*_all_threads_*``) and pybullet's GL renderer, the reference, as EGL
 and tiny (``*_egl_*``, ``*_tiny_*``; ``*_gl_*`` is the one the ``"gl"`` choice
 takes: EGL at VGA, tiny at QVGA). A frame is the whole capture:
-the scene read from pybullet, rendering, and the noise model.
+the scene read from pybullet, rendering, and the noise model; ``*_fps`` is of
+its wall time, ``*_frame_cpu_median_ms`` its CPU time (on a shared machine the
+wall time also holds the waits for a core), ``load_average`` how busy the
+machine was.
 
 Then the VGA frame's way to a subscriber in another process, as the simulator
 publishes it (``Bus.publisher(..., shm_bytes=...)``) and the planner receives
 it (decoded): ``depth_transport_shm_*`` through Zenoh shared memory (one host),
 ``depth_transport_tcp_*`` with shared memory off on both sides (the path
 between two hosts, over loopback TCP here), at 30 Hz, the two alternating in
-bursts so that both see the same load from whatever else runs. Latency is
-from the publisher's encode to the decoded frame. Prints a table, then (last
+bursts so that both see the same load from whatever else runs, each burst
+from a new subscriber whose first frame (it maps the publisher's pool) is
+reported apart (``*_first_frame_max_ms``). Latency is from the publisher's
+encode to the decoded frame. Prints a table, then (last
 line) one JSON object.
 """
 
@@ -25,6 +30,7 @@ import argparse
 import json
 import logging
 import multiprocessing
+import os
 import statistics
 import time
 from pathlib import Path
@@ -47,23 +53,33 @@ RENDERERS = (("raycast", "raycast", None), ("raycast_all_threads", "raycast", 0)
 
 
 def measure(client: int, pose: cam.CameraPose, camera: cam.XtionCamera, frames: int
-            ) -> tuple[float, float]:
-    """Median frame time and render time [s] of ``camera`` in ``client``."""
+            ) -> tuple[float, float, float]:
+    """Median frame time, render time and frame CPU time [s] of ``camera`` in ``client``.
+
+    The CPU time is the process' (all its threads): on a shared machine the wall
+    time also holds the waits for a core, the CPU time does not.
+    """
     camera.capture(client, pose)  # warm-up (caches; the kernels warmed up at construction)
-    total, render = [], []
+    total, render, cpu = [], [], []
     for _ in range(frames):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         true = camera.render_true_depth(client, pose)
         t1 = time.perf_counter()
         camera.measure(true)
         t2 = time.perf_counter()
+        cpu.append(time.process_time() - c0)
         render.append(t1 - t0)
         total.append(t2 - t0)
-    return statistics.median(total), statistics.median(render)
+    return statistics.median(total), statistics.median(render), statistics.median(cpu)
 
 
 TRANSPORT_RATE_HZ = 30.0  # [Hz] the Xtion's frame rate
 TRANSPORT_BURST = 30  # frames of one transport before switching to the other
+# each burst's subscriber is new: its first frame also maps the publisher's shared-memory
+# pool (23 ms once, against 1.4 ms for the rest): a running stack pays that once per
+# subscriber, so the first frame of a burst is reported apart (*_first_frame_max_ms)
+WARM_UP_FRAMES = 1
 
 
 def _receive_frames(port: int, shared_memory: bool, count: int, queue: Any) -> None:
@@ -82,21 +98,25 @@ def _receive_frames(port: int, shared_memory: bool, count: int, queue: Any) -> N
     bus.subscribe(bus.keys.depth, DepthFrame, on_frame)
     queue.put("ready")
     deadline = time.monotonic() + 4 * count / TRANSPORT_RATE_HZ + 30.0
-    while len(latencies) < count and time.monotonic() < deadline:
+    while len(latencies) < count + WARM_UP_FRAMES and time.monotonic() < deadline:
         time.sleep(0.05)
-    queue.put(latencies[:count])
+    queue.put(latencies[:count + WARM_UP_FRAMES])
     session.close()
 
 
 def transport_latency(frame: DepthFrame, frames: int) -> dict[str, list[float]]:
-    """Latency [ms] of ``frames`` frames each way: shared memory and TCP, in alternate bursts."""
+    """Latency [ms] of ``frames`` frames each way: shared memory and TCP, in alternate bursts.
+
+    Also, under ``<way>_first``, the latency of each burst's warm-up frame (see
+    :data:`WARM_UP_FRAMES`).
+    """
     from runtime.bus import Bus
     from runtime.launch import free_tcp_port
     from runtime.service import BusConfig, open_session
 
     context = multiprocessing.get_context("spawn")
     pool_bytes = 8 * (frame.depth.nbytes + 4096)  # as the simulator's pool: 8 frames
-    results: dict[str, list[float]] = {"shm": [], "tcp": []}
+    results: dict[str, list[float]] = {"shm": [], "tcp": [], "shm_first": [], "tcp_first": []}
     for _ in range(max(1, frames // TRANSPORT_BURST)):
         for name, shared in (("shm", True), ("tcp", False)):
             port = free_tcp_port()
@@ -113,13 +133,16 @@ def transport_latency(frame: DepthFrame, frames: int) -> dict[str, list[float]]:
                                     shm_bytes=pool_bytes if shared else 0)
                 time.sleep(0.5)  # the subscription reaches the publisher
                 next_t = time.monotonic()
-                for _ in range(4 * TRANSPORT_BURST):  # bounded: until the receiver has its burst
+                attempts = 4 * (TRANSPORT_BURST + WARM_UP_FRAMES)  # bounded: until the burst is in
+                for _ in range(attempts):
                     if not queue.empty() or not receiver.is_alive():
                         break
                     pub.put(frame)
                     next_t += 1.0 / TRANSPORT_RATE_HZ
                     time.sleep(max(0.0, next_t - time.monotonic()))
-                results[name] += queue.get(timeout=60)
+                received = queue.get(timeout=60)
+                results[f"{name}_first"] += received[:WARM_UP_FRAMES]
+                results[name] += received[WARM_UP_FRAMES:]
             finally:
                 receiver.join(10)
                 if receiver.is_alive():
@@ -136,7 +159,7 @@ def main() -> None:
     frames = 10 if args.quick else 60
     gl_frames = 5 if args.quick else 30
     scenario = load_scenario(SCENARIO)
-    results: dict[tuple[str, str], tuple[float, float]] = {}
+    results: dict[tuple[str, str], tuple[float, float, float]] = {}
     vga_frame: DepthFrame | None = None
     for egl in (True, False):  # the EGL plugin must load before the world is built
         with NaoSim(scenario, rendering=egl) as sim:
@@ -163,16 +186,18 @@ def main() -> None:
                             capture_stamp_ns=time.time_ns())
     print(f"numba threads: {cam.XtionCamera().threads} (raycast, the default), "
           f"{numba.config.NUMBA_NUM_THREADS} (raycast_all_threads)")
-    print(f"{'renderer':>19} {'res':>5} {'frame ms':>9} {'render ms':>10} {'fps':>7}  default")
+    print(f"{'renderer':>19} {'res':>5} {'frame ms':>9} {'render ms':>10} {'cpu ms':>7} "
+          f"{'fps':>7}  default")
     figures: dict[str, float] = {}
-    for (name, resolution), (total, render) in results.items():
+    for (name, resolution), (total, render, cpu) in results.items():
         default = name == "raycast"
         print(f"{name:>19} {resolution:>5} {total * 1e3:9.2f} {render * 1e3:10.2f} "
-              f"{1.0 / total:7.1f}  {'*' if default else ''}")
+              f"{cpu * 1e3:7.2f} {1.0 / total:7.1f}  {'*' if default else ''}")
         prefix = resolution if default else f"{resolution}_{name}"
         figures[f"{prefix}_fps"] = round(1.0 / total, 2)
         figures[f"{prefix}_frame_median_ms"] = round(total * 1e3, 3)
         figures[f"{prefix}_render_median_ms"] = round(render * 1e3, 3)
+        figures[f"{prefix}_frame_cpu_median_ms"] = round(cpu * 1e3, 3)
     gl = {"vga": "egl", "qvga": "tiny"}  # what renderer="gl" takes at each size
     for resolution, name in gl.items():
         if (name, resolution) in results:
@@ -183,8 +208,11 @@ def main() -> None:
         latency = transport_latency(vga_frame, 60 if args.quick else 300)
         print(f"\nVGA depth frame to another process, decoded, at {TRANSPORT_RATE_HZ:.0f} Hz")
         print(f"{'transport':>10} {'frames':>7} {'median ms':>10} {'p99 ms':>8} {'max ms':>8}")
-        for name, values in latency.items():
-            ms = np.asarray(values)
+        for name in ("shm", "tcp"):
+            ms = np.asarray(latency[name])
+            first = latency[f"{name}_first"]
+            if first:
+                figures[f"depth_transport_{name}_first_frame_max_ms"] = round(max(first), 3)
             if not ms.size:
                 continue
             print(f"{name:>10} {ms.size:7d} {np.median(ms):10.2f} {np.percentile(ms, 99):8.2f} "
@@ -192,6 +220,8 @@ def main() -> None:
             figures[f"depth_transport_{name}_median_ms"] = round(float(np.median(ms)), 3)
             figures[f"depth_transport_{name}_p99_ms"] = round(float(np.percentile(ms, 99)), 3)
             figures[f"depth_transport_{name}_frames"] = int(ms.size)
+    figures["load_average"] = round(os.getloadavg()[0], 2)
+    figures["niceness"] = os.nice(0)
     print(json.dumps(figures))
 
 
