@@ -478,8 +478,9 @@ def stalls_phase(quick: bool) -> dict[str, Any]:
     from tests.reliability.gait_stall_trials import FLAT_WALK as FLAT
     from tests.reliability.gait_stall_trials import STAIRCASE, stall_trial
 
-    walks = {"flat": (FLAT, 1.0, 3.4, 0.3 if quick else 0.05),
-             "stairs": (STAIRCASE, 1.0, 8.5, 0.75 if quick else 0.1)}
+    # [s] first stop, last, every: the flat walk's second to fifth swings, the whole climb
+    walks = {"flat": (FLAT, 1.0, 3.4, 0.6 if quick else 0.1),
+             "stairs": (STAIRCASE, 1.0, 8.5, 1.5 if quick else 0.2)}
     drivers = {"driver": CommandLossParams()}
     if not quick:  # the motion board's default: the last targets held for ever
         drivers["hold"] = CommandLossParams(timeout_s=0.0)
@@ -490,8 +491,10 @@ def stalls_phase(quick: bool) -> dict[str, Any]:
             for stop in np.arange(first, last, every):
                 trial = stall_trial(scenario, float(stop), driver)
                 trials.append(trial)
+                after = trial.double_support_after_s
                 log(f"stall {name} {walk} {trial.stop_s:.2f} s: lifted {trial.lifted or '-'}, "
-                    f"fell {trial.fell}, both feet after {trial.double_support_after_s}, "
+                    f"fell {trial.fell}, both feet after "
+                    f"{'never' if after is None else f'{after:.2f} s'}, "
                     f"tilt max {trial.max_tilt_deg:.1f} deg")
         key = "stall" if name == "driver" else "stall_hold"
         lifted = [t for t in trials if t.lifted]

@@ -18,8 +18,10 @@ The driver here does what a safety layer on the motion board would:
    ``lower_rate`` (knee straightened, hip and ankle pitch by half as much
    each, so the sole keeps its attitude and the foot moves straight away from
    the hip, down onto the floor or the step under it), until the foot carries
-   load (again, should the robot rock back onto the other foot) or the knee
-   is straight; the other leg and the arms hold;
+   load (again, should the robot rock back onto the other foot); a leg
+   straight and still in the air (a foot over a lower step) makes the standing
+   leg bend the same way instead (the body comes straight down over the
+   standing foot), to ``CROUCH_KNEE`` at most; the arms hold;
 3. holding, it follows commands again only from a controller that starts
    from where the robot is: the first command whose targets are all within
    ``rearm_tolerance_rad`` of the measured joints (a restarted gait daemon
@@ -48,6 +50,12 @@ from runtime.config import param
 LEGS = ("left", "right")
 PREFIX = {"left": "L", "right": "R"}
 STRAIGHT_KNEE = 0.0  # [rad] a leg lengthened this far is as long as it gets
+CROUCH_KNEE = 1.8  # [rad] the standing leg bends at most this far to bring the other foot down
+
+
+def other_leg(side: str) -> str:
+    """The leg that is not ``side``."""
+    return "right" if side == "left" else "left"
 
 
 class DriverMode(enum.StrEnum):
@@ -144,12 +152,17 @@ class CommandLoss:
         lifted = [side for side in LEGS if foot_force[side] < self.params.contact_force]
         out = np.array(held, dtype=np.float64)
         if len(lifted) == 1:
+            rate = self.params.lower_rate * self.period_s  # [rad] of knee this period
             hip, knee, ankle = self._leg[lifted[0]]
-            step = min(self.params.lower_rate * self.period_s,
-                       max(0.0, out[knee] - STRAIGHT_KNEE))
-            if step > 0.0:
-                # the knee straightens by step; hip and ankle pitch by step / 2 each keep the
-                # hip-ankle direction and the sole's attitude (thigh and shank of equal length)
+            step = min(rate, max(0.0, out[knee] - STRAIGHT_KNEE))
+            if step <= 0.0:  # straight and still in the air (a step down): the standing
+                hip, knee, ankle = self._leg[other_leg(lifted[0])]  # leg bends instead
+                step = -min(rate, max(0.0, CROUCH_KNEE - out[knee]))
+            if step != 0.0:
+                # the knee straightens (bends) by step; hip and ankle pitch by step / 2 each
+                # keep the hip-ankle direction and the sole's attitude (thigh and shank of
+                # equal length): the lifted foot moves straight away from the hip, or the
+                # body straight down over the standing foot
                 out[knee] -= step
                 out[hip] += 0.5 * step
                 out[ankle] += 0.5 * step

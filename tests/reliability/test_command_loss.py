@@ -15,7 +15,7 @@ import pytest
 from protocol.scenario import load_scenario
 from robot_sim import model
 from robot_sim.closed_loop import scenario_plan, stance_midpoint
-from robot_sim.command_loss import CommandLoss, CommandLossParams, DriverMode
+from robot_sim.command_loss import CROUCH_KNEE, CommandLoss, CommandLossParams, DriverMode
 from robot_sim.nao import NaoSim
 from runtime.gait.controller import WalkingController, simulated_nao_params
 
@@ -83,17 +83,25 @@ def test_after_the_timeout_the_lifted_leg_lengthens_until_its_foot_is_loaded():
     assert loss.mode == DriverMode.LOWERING and loss.engagements == 1
 
 
-def test_in_double_support_the_driver_holds_and_a_straight_knee_stops_the_lowering():
+def test_in_double_support_the_driver_holds():
     loss = driver(timeout_s=0.1)
     posture = model.STAND_POSTURE.copy()
     loss.accept(posture, posture)
     held = silent_periods(loss, posture, 50, LOADED)
     assert loss.mode == DriverMode.HOLDING
     np.testing.assert_array_equal(held, posture)
+
+
+def test_a_straight_leg_still_in_the_air_makes_the_standing_leg_bend_then_hold():
     loss = driver(timeout_s=0.1, lower_rate=5.0)
+    posture = model.STAND_POSTURE.copy()
     loss.accept(posture, posture)
     held = silent_periods(loss, posture, 100, LEFT_LIFTED)  # the foot never finds ground
-    assert held[index("LKneePitch")] == pytest.approx(0.0)
+    assert held[index("LKneePitch")] == pytest.approx(0.0)  # straight
+    bend = held[index("RKneePitch")] - posture[index("RKneePitch")]
+    assert held[index("RKneePitch")] == pytest.approx(CROUCH_KNEE)  # as far as it goes
+    assert held[index("RHipPitch")] - posture[index("RHipPitch")] == pytest.approx(-bend / 2)
+    assert held[index("RAnklePitch")] - posture[index("RAnklePitch")] == pytest.approx(-bend / 2)
     assert loss.mode == DriverMode.HOLDING
 
 
