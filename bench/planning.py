@@ -15,6 +15,11 @@
 3. ``first_plan_cold_ms``: a fresh process with an empty numba cache runs the
    planner daemon's warm-up, then plans obstacle-avoidance: that plan's time.
 
+``--against KEY=VALUE`` (repeatable) plans every map of part 2 a second time
+with the shipped configuration so changed (for example the anytime passes of
+an earlier version) and shows its cost ratio and time beside the shipped one's,
+measured in the same run on the same machine load.
+
 Times are ``PlanResult.stats.time_ms`` on a warm planner (numba kernels
 compiled and cached first); ``prep`` is building the Planner for a map (the
 terrain envelope), paid once per map. The anytime budget is counted
@@ -22,7 +27,7 @@ terrain envelope), paid once per map. The anytime budget is counted
 speed; ``anytime_steps_vs_optimal_500ms`` (the DESIGN 4.4 key) is the ratio of
 its steps to A*'s at the end of that budget.
 
-Usage: python bench/planning.py [--quick]
+Usage: python bench/planning.py [--quick] [--against KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -141,9 +146,9 @@ def walk_figures(result: PlanResult) -> dict:
 
 
 def compare(sc: Scenario, config: PlannerConfig, capability: Capability | None,
-            seeds: int) -> dict:
+            seeds: int, against: PlannerConfig | None = None) -> dict:
     """A* (weight 1) and the anytime planner (``seeds`` seeds) on one scenario's ground truth,
-    both within the capability."""
+    both within the capability; the anytime planner with ``against`` too, if given."""
     planner = Planner(sc.rasterise(), config, capability)
     start = planner.start_stance(*sc.start)
     goal = Goal(*sc.goal_position, sc.goal_radius)
@@ -152,8 +157,15 @@ def compare(sc: Scenario, config: PlannerConfig, capability: Capability | None,
                for seed in range(seeds)]
     first = [walk_figures(planner.plan(start, goal, seed=seed, algorithm="rrt"))
              for seed in range(seeds)]
+    other: list[dict] = []
+    if against is not None:  # the same map, so the same (cached) heuristic tables
+        planner.config = against
+        other = [walk_figures(planner.plan(start, goal, seed=seed, algorithm="anytime"))
+                 for seed in range(seeds)]
+        planner.config = config
     return {"astar": walk_figures(astar), "astar_expansions": astar.stats.iterations,
-            "astar_lower_bound": astar.stats.lower_bound, "anytime": anytime, "rrt": first}
+            "astar_lower_bound": astar.stats.lower_bound, "anytime": anytime, "rrt": first,
+            "against": other}
 
 
 def _median(rows: list[dict], key: str) -> float:
@@ -210,11 +222,25 @@ def first_plan_cold() -> dict | None:
             return None
 
 
+def _against_figures(table: dict, names: list[str], overrides: list[str]) -> dict:
+    """The ``--against`` configuration's cost ratios and times (JSON keys ``against_*``)."""
+    ratios = [table[n]["against_ratio"] for n in names if math.isfinite(table[n]["against_ratio"])]
+    planned = [x for n in names for x in table[n]["against"] if x["ok"]]
+    return {"against": overrides,
+            "against_anytime_cost_vs_astar": float(np.mean(ratios)) if ratios else None,
+            "against_anytime_cost_vs_astar_max": float(np.max(ratios)) if ratios else None,
+            "against_anytime_median_ms": (float(np.median([x["ms"] for x in planned]))
+                                          if planned else None)}
+
+
 def main() -> int:
     """Run the benchmark; the last line is one JSON object."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true",
                         help="10 RRT seeds, 1 anytime seed, 4 generated maps")
+    parser.add_argument("--against", action="append", default=[], metavar="KEY=VALUE",
+                        help="also plan part 2 with the shipped config changed so "
+                             "(planner.toml keys, e.g. anytime.reuse=restart); repeatable")
     args = parser.parse_args()
     seeds = 10 if args.quick else 50
     any_seeds = 1 if args.quick else 3
@@ -249,6 +275,8 @@ def main() -> int:
     astar_limit = ASTAR_EXPANSIONS[0 if args.quick else 1]
     setup = load_planning(SHIPPED, [*EXACT_MAP, f"astar.max_expansions={astar_limit}"])
     config = setup.config
+    against = (load_planning(SHIPPED, [*EXACT_MAP, f"astar.max_expansions={astar_limit}",
+                                       *args.against]).config if args.against else None)
     worlds = [load_scenario(p) for p in sorted(SCENARIOS.glob("*.toml"))]
     worlds += generated(n_generated)
     print(f"\nShipped planner ({config.algorithm}, catalogue {config.catalogue.preset}, "
@@ -258,10 +286,11 @@ def main() -> int:
           "turn = total turning [rad], rev = reversals")
     print(f"{'scenario':30s} {'A* steps':>8s} {'cost':>6s} {'turn':>5s} {'rev':>3s} {'ms':>6s} | "
           f"{'any steps':>9s} {'cost':>6s} {'turn':>5s} {'rev':>3s} {'ms':>6s} {'ratio':>5s} | "
-          f"{'RRT steps':>9s} {'turn':>5s} {'rev':>3s}")
+          f"{'RRT steps':>9s} {'turn':>5s} {'rev':>3s}"
+          + (f" | {'against':>7s} {'ms':>6s}" if against is not None else ""))
     table = {}
     for sc in worlds:
-        r = compare(sc, config, setup.capability, any_seeds)
+        r = compare(sc, config, setup.capability, any_seeds, against)
         table[sc.name] = r
         a, any_rows, rrt_rows = r["astar"], r["anytime"], r["rrt"]
         # A* unfinished: its lowest open f bounds the optimum from below, so the ratio to
@@ -269,6 +298,10 @@ def main() -> int:
         reference = a["cost"] if a["ok"] else r["astar_lower_bound"]
         ratio = (_median(any_rows, "cost") / reference if reference > 0.0 else float("nan"))
         r["cost_ratio"] = ratio
+        r["against_ratio"] = (_median(r["against"], "cost") / reference
+                              if r["against"] and reference > 0.0 else float("nan"))
+        against_text = (f" | {r['against_ratio']:7.2f} {_median(r['against'], 'ms'):6.0f}"
+                        if against is not None else "")
         r["steps_ratio"] = _median(any_rows, "steps") / a["steps"] if a["ok"] else float("nan")
         astar_text = (f"{a['steps']:8d} {a['cost']:6.1f} {a['turning_rad']:5.1f} "
                       f"{a['reversals']:3d} {a['ms']:6.0f}" if a["ok"]
@@ -280,7 +313,7 @@ def main() -> int:
               f"{'<=' if not a['ok'] and math.isfinite(ratio) else '  '}{ratio:4.2f} | "
               f"{_median(rrt_rows, 'steps'):9.0f} "
               f"{_median(rrt_rows, 'turning_rad'):5.1f} {_median(rrt_rows, 'reversals'):3.0f}"
-              f"{capped}")
+              f"{against_text}{capped}")
 
     # 3. cold start
     cold = first_plan_cold()
@@ -322,6 +355,7 @@ def main() -> int:
         "first_plan_cold_ms": cold["first_plan_ms"] if cold is not None else None,
         "warm_up_cold_s": cold["warm_up_s"] if cold is not None else None,
         "astar_unfinished": [n for n in all_names if not table[n]["astar"]["ok"]],
+        **(_against_figures(table, all_names, args.against) if against is not None else {}),
         "scenarios": len(all_names),
         "seeds": seeds,
     }

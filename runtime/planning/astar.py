@@ -426,7 +426,7 @@ def search(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams, *,
            heuristic: CostToGo | None = None, weight: float = 1.0, bound: float | None = None,
            max_expansions: int | None = None, deadline: float | None = None,
            clock: Callable[[], float] | None = None,
-           state: SearchState | None = None) -> GrowthOutcome:
+           state: SearchState | None = None, keep_closed: bool = False) -> GrowthOutcome:
     """Expand ``tree`` (rooted at the start; every vertex an open state) by (weighted) A*.
 
     Args:
@@ -446,6 +446,11 @@ def search(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams, *,
             (``SearchState(tree.count)`` for a first pass that a later one
             continues): a later pass reopens every state it saw
             (``astar_kernels.reopen``) instead of starting over.
+        keep_closed: With ``state``: go on from the earlier passes' open and
+            inconsistent states and leave the ones they expanded closed (ARA*),
+            instead of reopening every state seen (restarting weighted A*).
+            This pass then keeps the states it closes and reaches more cheaply
+            for the next one.
     """
     if heuristic is None:
         heuristic = CostToGo(checker, goal, yaw0=float(tree.support[0, 3]))
@@ -467,7 +472,8 @@ def search(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams, *,
         state.ensure_heap(int(state.counters[ak.C_USED]))
         ak.reopen(tree.arrays(), state.heap, state.table, state.counters, goal_arr,
                   heuristic.reach, heuristic.hops.hops, heuristic.hops_geometry, heuristic.level,
-                  heuristic.feet, heuristic.lattice_geometry, weight, cap, heuristic.unit)
+                  heuristic.feet, heuristic.lattice_geometry, weight, cap, heuristic.unit,
+                  keep_closed)
     first = int(state.counters[ak.C_EXPANSIONS])  # this pass counts from here
     limit += first
     timed = deadline is not None and clock is not None
@@ -479,7 +485,7 @@ def search(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams, *,
             heuristic.reach, heuristic.hops.hops, heuristic.hops_geometry, heuristic.level,
             heuristic.feet, heuristic.lattice_geometry, float(weight), cap, quantum, int(stop),
             checker.weights, checker.rules, tree.arrays(), state.heap, state.table, state.counters,
-            rejections)
+            rejections, keep_closed)
         tree.count = int(state.counters[ak.C_COUNT])
         total = int(state.counters[ak.C_EXPANSIONS])
         expansions = total - first

@@ -384,14 +384,17 @@ def open_roots(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goa
 def reopen(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: np.ndarray,
            reach: float, hops: np.ndarray, hops_geometry: np.ndarray, level: np.ndarray,
            feet: np.ndarray, lattice: np.ndarray, weight: float, bound: float,
-           unit: float) -> None:
-    """Start a new pass over an earlier pass's states (restarting weighted A*, ARA*-style).
+           unit: float, keep_closed: bool) -> None:
+    """Start a new pass over an earlier pass's states, with a new ``weight`` (and heuristic).
 
-    Every state seen keeps its cost so far and becomes open again; the heap is
-    rebuilt with the new ``weight`` (and heuristic) and only states that could
-    still beat ``bound`` are queued. States keep their table entries, so children
-    the earlier pass reached as cheaply are skipped before any terrain check:
-    a new pass mostly re-walks known ground at the cost of table lookups.
+    The heap is rebuilt with the new keys, and only states that could still beat
+    ``bound`` are queued. ``keep_closed`` (ARA*): the states the earlier passes
+    expanded stay closed, and the pass goes on from the open ones and the
+    inconsistent ones (closed, then reached more cheaply: :func:`expand` with
+    ``track_inconsistent``), so a new pass expands only what changed. Otherwise
+    (restarting weighted A*) every state seen becomes open again with its cost
+    so far; children the earlier pass reached as cheaply are then skipped before
+    any terrain check, but re-expanding known ground still counts.
     """
     support, swing, support_left = tree[0], tree[1], tree[2]
     mid_x, mid_y = tree[7], tree[8]
@@ -399,7 +402,7 @@ def reopen(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: n
     counters[C_HEAP] = 0
     for slot in range(slot_vertex.shape[0]):
         v = slot_vertex[slot]
-        if v < 0:
+        if v < 0 or (keep_closed and slot_closed[slot]):
             continue
         slot_closed[slot] = False
         g = slot_g[slot]
@@ -419,7 +422,8 @@ def expand(terrain: tuple, feas: np.ndarray, offsets_right_support: np.ndarray,
            lattice: np.ndarray, weight: float, bound: float, quantum: np.ndarray,
            max_expansions: int,
            weights: np.ndarray, rules: np.ndarray, tree: tuple, heap: tuple, table: tuple,
-           counters: np.ndarray, rejections: np.ndarray) -> tuple[int, int]:
+           counters: np.ndarray, rejections: np.ndarray,
+           track_inconsistent: bool) -> tuple[int, int]:
     """Run (weighted) A* until a goal stance is expanded, the heap empties, or a limit.
 
     f = g + weight * h with g the cost so far (``step_cost.step_cost`` with
@@ -427,6 +431,11 @@ def expand(terrain: tuple, feas: np.ndarray, offsets_right_support: np.ndarray,
     with g + h >= bound are pruned (only plans cheaper than ``bound`` are looked
     for). The goal test is on expansion, so
     with weight 1 the plan found is the cheapest (up to the state quantum).
+
+    A state is expanded at most once per pass. ``track_inconsistent`` (ARA*):
+    a closed state reached more cheaply (weight > 1 closes states before their
+    cheapest cost is known) takes the cheaper path and is left for the next
+    pass (:func:`reopen` with ``keep_closed``); otherwise it is ignored.
 
     Returns:
         (status SEARCH_*, goal vertex or -1).
@@ -476,7 +485,8 @@ def expand(terrain: tuple, feas: np.ndarray, offsets_right_support: np.ndarray,
             state_key(key, pose, support[near], not sup_left, quantum[0], quantum[1])
             child_slot = table_slot(keys, slot_vertex, key)
             known = slot_vertex[child_slot] >= 0
-            if known and slot_closed[child_slot]:
+            closed = known and slot_closed[child_slot]
+            if closed and not track_inconsistent:
                 continue
             g_low = g + step_cost(support[near], swing[near], sup_left, x, y, swing[near, 2],
                                   yaw, weights)
@@ -514,5 +524,8 @@ def expand(terrain: tuple, feas: np.ndarray, offsets_right_support: np.ndarray,
             keys[child_slot] = key
             slot_vertex[child_slot] = child
             slot_g[child_slot] = g_child
+            if closed:  # inconsistent: open again, but queued by the next pass only
+                slot_closed[child_slot] = False
+                continue
             heap_push(heap, counters, g_child + weight * h, g_child, child)
     return SEARCH_EXHAUSTED, -1

@@ -22,6 +22,7 @@ if TYPE_CHECKING:
 ALGORITHMS = ("rrt", "anytime", "astar")
 CATALOGUE_PRESETS = ("default", "thesis", "custom")
 SIDES = ("left", "right")
+ANYTIME_REUSE = ("ara", "restart")
 
 
 @dataclass
@@ -171,11 +172,20 @@ class AnytimeParams:
 
     expansions: int = param(20000, ge=0, doc="A* expansions after the first plan, over all "
                                              "passes (the improvement budget)")
-    weights: tuple[float, ...] = param((3.0, 2.0, 1.5), doc="weighted A* passes after the first "
-                                       "plan, each bounded by the best so far (f = g + w h; "
-                                       "1 is plain A*: optimal)")
+    # (2, 1.5, 1.2, 1) with reuse "ara": bench/planning.py --quick, 30000 expansions, the
+    # cost against A*'s at most 1.06 over its 20 maps (obstacle-avoidance 1.20 -> 1.06); with
+    # (3, 2, 1.5) the w = 3 pass alone spent 12500 expansions on a plan 1.2 x A*'s: the
+    # heuristic is about 0.65 x the cost to go there, so w = 2 already searches greedily
+    weights: tuple[float, ...] = param((2.0, 1.5, 1.2, 1.0),
+                                       doc="weighted A* passes after the first plan, each "
+                                           "bounded by the best so far (f = g + w h; 1 is "
+                                           "plain A*: optimal)")
     lattice_after: int = param(1000, ge=0, doc="expansions with the cheap heuristic before "
                                                 "the steps-to-go lattice is built")
+    reuse: str = param("ara", choices=ANYTIME_REUSE,
+                       doc="how a pass builds on the earlier ones: \"ara\" goes on from their "
+                           "open and improved states (ARA*), \"restart\" reopens every state "
+                           "seen (restarting weighted A*)")
     time_cap: float = param(5.0, unit="s", gt=0.0,
                             doc="safety cap on the wall time; a plan it cuts is logged")
 

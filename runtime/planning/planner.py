@@ -146,7 +146,12 @@ class Planner:
         1. Algorithm 1 (``rrt.i_max`` iterations) until the first plan.
         2. Weighted A* passes (``anytime.weights``, decreasing) over the same
            catalogue and checks, each bounded by the cheapest plan so far and all
-           together by ``anytime.expansions``. A pass that runs out of stances, or
+           together by ``anytime.expansions``. With ``anytime.reuse = "ara"``
+           (ARA*) a pass goes on from where the last one stopped: the states it
+           expanded stay expanded unless a cheaper way to them turned up, so the
+           budget goes to what the lower weight changes (restarting reopened
+           every state seen, and re-expanding known ground used up the budget
+           before the lower weights ran). A pass that runs out of stances, or
            a plain A* pass that finds a plan, proves the best plan optimal (up to
            the A* state quantum). The passes first use the planar and foothold
            bounds alone; if they have not settled it within
@@ -199,7 +204,7 @@ class Planner:
                 found = astar.search(self.checker, search_tree, goal, self.config.astar,
                                      heuristic=heuristic, weight=weight, bound=bound,
                                      max_expansions=limit, deadline=deadline, clock=clock,
-                                     state=state)
+                                     state=state, keep_closed=any_params.reuse == "ara")
                 iterations += found.iterations
                 remaining -= found.iterations
                 limit -= found.iterations
