@@ -21,7 +21,7 @@ Without a plan the daemon holds the standing posture.
 Plan switches: while a plan executes, a plan for the same goal (``goal_id``)
 whose start stance is one the running plan still has ahead (within the start
 tolerance, the same foot moving next, that step not yet lifted) is a replan: it
-is validated from that stance and joined there (:func:`splice_plan`), so the
+is validated from that stance and joined there (``WalkingController.splice``), so the
 robot walks on into it without stopping; the phases under way are unchanged.
 GaitState and ExecutionStatus report a switch once the new plan's first step
 lifts (its ``plan_id``, its step index). Any other plan while walking is
@@ -77,8 +77,6 @@ from runtime.gait.acceptance import PlanLimits, PlanRefused, validate_plan
 from runtime.gait.balance import HeadingDrift
 from runtime.gait.controller import ControllerParams, WalkingController
 from runtime.gait.plan import FootstepPlan as GaitPlan
-from runtime.gait.plan import align_heights
-from runtime.gait.schedule import GaitSchedule
 from runtime.kinematics.ik import WholeBodyIk, urdf_joint_order
 from runtime.kinematics.ik import preload as ik_preload
 from runtime.service import BusConfig
@@ -167,25 +165,6 @@ def continuation_index(stances: np.ndarray, sides: list[str], start: np.ndarray,
             continue
         return k
     return -1
-
-
-def splice_plan(controller: WalkingController, keep: int, steps: GaitPlan) -> None:
-    """Replace the running plan's footsteps from index ``keep`` on by ``steps.footsteps``.
-
-    As ``WalkingController.stop_after`` cuts a plan, this continues it: the phases up
-    to footstep ``keep``'s lift-off are unchanged (``continuation_index`` sees to it),
-    the ZMP preview and the schedule run on into the new footsteps without stopping.
-    """
-    old = controller.plan
-    joined = GaitPlan(start_left=old.start_left, start_right=old.start_right,
-                      footsteps=old.footsteps[:keep] + steps.footsteps)
-    aligned = align_heights(joined, controller.params.level_tolerance)
-    plan = GaitPlan(start_left=old.start_left, start_right=old.start_right,
-                    footsteps=old.footsteps[:keep] + aligned.footsteps[keep:])
-    params = controller.params
-    controller.plan = plan
-    controller.generator.schedule = GaitSchedule(plan, params.gait.timing, params.gait.reach)
-    controller._done_after = controller.generator.schedule.duration + params.settle_time
 
 
 def plan_id_of(payload: bytes) -> str:
@@ -559,7 +538,7 @@ class GaitDaemon(BusDaemon):
             self._refuse(plan.plan_id, f"busy: too late, step {min(keep, current)} is "
                          "already under way", "busy")
             return
-        splice_plan(self.controller, keep, gait_plan)
+        self.controller.splice(keep, gait_plan.footsteps)
         self._segments.append((plan, keep))
         self._publish_running()
         self._splices += 1

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from runtime.daemons.gait import continuation_index, plan_stances, splice_plan
+from runtime.daemons.gait import continuation_index, plan_stances
 from runtime.gait.controller import WalkingController, simulated_nao_params
 from runtime.gait.plan import plan_from_steps
 from runtime.kinematics.ik import DEFAULT_URDF, urdf_joint_order
@@ -53,7 +53,7 @@ def test_splice_keeps_the_phases_under_way_and_walks_on_into_the_new_steps():
     new_steps = [("left", (0.28, 0.12, 0.0, 0.2)), ("right", (0.30, 0.02, 0.0, 0.2)),
                  ("left", (0.34, 0.14, 0.0, 0.2))]
     new = plan_from_steps(stance[:4], stance[4:], new_steps, apex=0.03)
-    splice_plan(ctrl, 3, new)
+    ctrl.splice(3, new.footsteps)
     after = ctrl.generator.schedule
     assert len(ctrl.plan.footsteps) == 6
     for old, now in zip(before.swings[:3], after.swings[:3], strict=True):
