@@ -45,7 +45,7 @@ def test_the_pitch_comes_back_before_the_foot_moves_forward():
     assert kept == sorted(kept)  # the pitch task only comes back, never lets go again
     release = trailing.t_lift + params.release_end * (trailing.t_land - trailing.t_lift)
     times = np.linspace(trailing.t_lift, trailing.t_land - 1e-6, 200)
-    assert all(share is None for share, t in zip(shares, times) if t >= release)
+    assert all(share is None for share, t in zip(shares, times, strict=True) if t >= release)
     # the other swings and the double supports keep both soles flat
     for swing in schedule.swings[:2]:
         mid = 0.5 * (swing.t_lift + swing.t_land)
