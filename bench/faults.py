@@ -502,9 +502,9 @@ def stalls_phase(quick: bool) -> dict[str, Any]:
         out[f"{key}_mid_swing"] = len(lifted)
         out[f"{key}_falls"] = sum(t.fell for t in trials)
         out[f"{key}_not_on_both_feet"] = sum(t.double_support_after_s is None for t in trials)
-        out[f"{key}_on_both_feet_max_s"] = max(
-            (t.double_support_after_s for t in trials if t.double_support_after_s is not None),
-            default=None)
+        standing = [t.double_support_after_s for t in trials
+                    if t.double_support_after_s is not None]
+        out[f"{key}_on_both_feet_max_s"] = round(max(standing), 2) if standing else None
         out[f"{key}_tilt_max_deg"] = round(max(t.max_tilt_deg for t in trials), 1)
     return out
 

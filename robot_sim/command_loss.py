@@ -4,9 +4,11 @@ A real NAO's motion board holds the last targets when its controller goes
 quiet; a robot whose controller hung mid-swing is then left standing on one
 foot, its centre of mass moving on over a support that no longer follows it:
 it tips onto the lifted foot, or stands on one leg until someone comes.
-Measured offline (the walking controller in the pybullet closed loop,
-stopped every 50 ms of a flat walk of 8 cm steps, the targets held 3 s): 1
-fall in 48, 14 of 48 still on one foot after 3 s, torso tilts up to 13 deg.
+Measured offline (``bench/faults.py --phases stalls``: the walking controller
+in the pybullet closed loop stopped every 0.1 s of a flat walk and every 0.2 s
+of the 4 cm staircase, 62 stops, the targets then held 3 s): 22 of 62 still
+on one foot after 3 s, torso tilts up to 24 deg (and 1 fall in 48 stops 50 ms
+apart over the flat walk, in a sweep while this was designed).
 
 The driver here does what a safety layer on the motion board would:
 
@@ -32,8 +34,9 @@ The driver here does what a safety layer on the motion board would:
 Lowering the foot rather than ramping every joint to a standing posture:
 on a staircase, mid-step-up, a ramp to the standing posture (or the swing
 leg to the stance leg's angles) swept the foot back into the riser and fell
-(6 in 75 stops over the 4 cm staircase), lowering it did not (see
-docs/reliability.md, "A gait loop stalled").
+(6 in 75 stops over the 4 cm staircase, design sweep); this driver: 0 falls
+in the 62 stops, all on both feet within 1.4 s (docs/reliability.md, "A gait
+loop stalled").
 
 Pure: numpy in, numpy out; the caller says what the sensors read.
 """
