@@ -389,7 +389,7 @@ class SearchState:
         self.heap = (np.empty(heap_capacity), np.empty(heap_capacity),
                      np.empty(heap_capacity, dtype=np.int64))
         self.table = self._table(table_size)
-        self.counters = np.array([count, 0, 0, 0], dtype=np.int64)
+        self.counters = np.array([count, 0, 0, 0, 0], dtype=np.int64)
 
     @staticmethod
     def _table(size: int) -> tuple[np.ndarray, ...]:
@@ -499,5 +499,9 @@ def search(checker: StepChecker, tree: Tree, goal: Goal, params: AstarParams, *,
         # with weight 1 the smallest f still open bounds every plan not yet found
         lower = (float(state.heap[0][0]) if status == ak.SEARCH_LIMIT and weight <= 1.0
                  and state.counters[ak.C_HEAP] > 0 else 0.0)
-        return GrowthOutcome(vertex, expansions, rejections,
-                             exhausted=status == ak.SEARCH_EXHAUSTED, lower_bound=lower)
+        # no open state left; but states reached more cheaply after their expansion (ARA*)
+        # wait for the next pass, which may still find a cheaper plan through them
+        exhausted = (status == ak.SEARCH_EXHAUSTED
+                     and state.counters[ak.C_INCONSISTENT] == 0)
+        return GrowthOutcome(vertex, expansions, rejections, exhausted=exhausted,
+                             lower_bound=lower)

@@ -16,8 +16,8 @@ Arrays, grouped as tuples so the kernels' signatures stay readable:
   a ``model.Tree`` (``Tree.arrays()``);
 - ``heap`` = (f, g, vertex) and ``table`` = (keys [T, 7], vertex [T], g [T],
   closed [T]);
-- ``counters``: int64 [4] = vertex count, heap size, table entries used,
-  expansions done.
+- ``counters``: int64 [5] = vertex count, heap size, table entries used,
+  expansions done, inconsistent states waiting for the next pass (ARA*).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from runtime.planning.lattice_kernels import lattice_cost
 from runtime.planning.step_cost import W_STEP, step_cost
 
 # counters layout
-C_COUNT, C_HEAP, C_USED, C_EXPANSIONS = range(4)
+C_COUNT, C_HEAP, C_USED, C_EXPANSIONS, C_INCONSISTENT = range(5)
 
 SEARCH_FOUND = 0  # a stance in the goal region was expanded: the best under the bound
 SEARCH_EXHAUSTED = 1  # no open stance left: nothing under the bound reaches the goal
@@ -400,6 +400,7 @@ def reopen(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: n
     mid_x, mid_y = tree[7], tree[8]
     slot_vertex, slot_g, slot_closed = table[1], table[2], table[3]
     counters[C_HEAP] = 0
+    counters[C_INCONSISTENT] = 0  # queued here with the open ones
     for slot in range(slot_vertex.shape[0]):
         v = slot_vertex[slot]
         if v < 0 or (keep_closed and slot_closed[slot]):
@@ -526,6 +527,7 @@ def expand(terrain: tuple, feas: np.ndarray, offsets_right_support: np.ndarray,
             slot_g[child_slot] = g_child
             if closed:  # inconsistent: open again, but queued by the next pass only
                 slot_closed[child_slot] = False
+                counters[C_INCONSISTENT] += 1
                 continue
             heap_push(heap, counters, g_child + weight * h, g_child, child)
     return SEARCH_EXHAUSTED, -1
