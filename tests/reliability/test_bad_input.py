@@ -146,10 +146,16 @@ def test_fuzzed_messages_on_every_key_crash_nothing_and_are_counted(stack):
                         lambda _e, c: commands.append(c))
     time.sleep(0.3)
     states = stack.bus.publisher(stack.keys.robot_state, RobotState)
-    for tick in range(10_000, 10_020):
+    # a fuzzed plan may have been walking when a state far ahead in time arrived: the gait
+    # then takes it as a stalled loop and commands nothing until the joints have been
+    # still for a while (runtime.daemons.gait), so the states go on until it answers
+    deadline = time.monotonic() + 10.0
+    tick = 10_000
+    while not commands and time.monotonic() < deadline:
         states.put(standing_robot_state(tick))
+        tick += 1
         time.sleep(0.01)
-    wait_until(lambda: commands, 10, "joint commands after the fuzz")
+    wait_until(lambda: commands, 1, "joint commands after the fuzz")
     answer = list(stack.session.get(stack.keys.goal, payload=encode(GoalMessage(x=50.0, y=0.0)),
                                     timeout=20.0))
     assert answer and answer[0].ok is not None, [
