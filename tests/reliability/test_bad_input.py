@@ -156,8 +156,10 @@ def test_fuzzed_messages_on_every_key_crash_nothing_and_are_counted(stack):
         tick += 1
         time.sleep(0.01)
     wait_until(lambda: commands, 1, "joint commands after the fuzz")
+    # the planner answers goals in turn: a fuzzed goal that was valid may still be planned
+    # on the full counted budget (several seconds beside another test on 2 cores)
     answer = list(stack.session.get(stack.keys.goal, payload=encode(GoalMessage(x=50.0, y=0.0)),
-                                    timeout=20.0))
+                                    timeout=60.0))
     assert answer and answer[0].ok is not None, [
         r.err.payload.to_string() for r in answer if r.err is not None]
     assert isinstance(decode(answer[0].ok.payload.to_bytes()), GoalReply)
