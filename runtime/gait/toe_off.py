@@ -21,6 +21,12 @@ against 7.3 mm. Pivoting already in the double support before the lift-off
 (the heel rising under load) pushed the body over the support foot: 3 of 3
 such replays fell; releasing the pitch later in the swing (0.25-0.75 of it)
 landed the foot 1-2 cm off its planned place relative to the support foot.
+It is off by default: on the hand-written full-width 4 cm stairs of
+``python -m robot_sim.gait_trials`` (3 start delays each) it fell 6 of 6 at the
+first or second trailing crossing, against 2 falls in 6 without it, and the
+stack benchmark on fresh seeds did not tell the two apart (12 of 16 against
+13 of 16). What it shows is the mechanism; a toe-off that clears a 4 cm riser
+needs its toe's path checked against the riser as the swing is (R3).
 
 Pure functions of the plan and the schedule (no state).
 """
@@ -43,8 +49,10 @@ class ToeOffParams:
     """When the trailing foot pivots on its toe, and how its pitch comes back."""
 
     enabled: bool = param(
-        True, doc="(ours) pivot the trailing foot of a long stance on its toe (false: the "
-                  "feet stay flat, the thesis' kinematic controller)")
+        False, doc="(ours) pivot the trailing foot of a long stance on its toe (false: the "
+                   "feet stay flat, the thesis' kinematic controller). Off: the full-width "
+                   "4 cm stair trials (python -m robot_sim.gait_trials) fell 6 of 6 with it "
+                   "against 2 of 6 without")
     behind: float = param(
         0.12, unit="m", gt=0.0,
         doc="(ours) a foot this far behind its support foot (along the support sole) at "

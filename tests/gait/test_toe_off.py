@@ -32,7 +32,7 @@ def test_only_the_trailing_foot_of_a_long_stance_toes_off():
 
 def test_the_pitch_comes_back_before_the_foot_moves_forward():
     plan = stair_crossing()
-    params = ToeOffParams()
+    params = ToeOffParams(enabled=True)
     schedule = GaitSchedule(plan, GaitParams().timing)
     steps = toe_off_steps(plan, 0.12)
     trailing = schedule.swings[2]
