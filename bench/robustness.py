@@ -82,16 +82,12 @@ from robot_sim.commands.scenario import (
     generate_scenario,
     write_generated,
 )
+from robot_sim.landing_match import footstep_errors, match_landings
+from robot_sim.scenario_run import GOAL_TOLERANCE, daemon_overrides
+from robot_sim.walked_plans import judge_walk
 from runtime.bus import Bus
 from runtime.launch import DaemonSpec, LaunchError, Stack
 from runtime.service import BusConfig, open_session
-from runtime.stack import (
-    GOAL_TOLERANCE,
-    daemon_overrides,
-    footstep_errors,
-    judge_walk,
-    match_landings,
-)
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config"

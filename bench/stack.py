@@ -63,11 +63,11 @@ from protocol import (
 from protocol.codec import decode_envelope
 from protocol.errors import ConfigError, ScenarioError
 from protocol.scenario import load_scenario
+from robot_sim.scenario_run import READY_TIMEOUT_S, RunOptions, daemon_specs
 from runtime.bus import Bus
 from runtime.client import TERMINAL_STATES, send_goal
 from runtime.launch import Stack
 from runtime.service import BusConfig, open_session
-from runtime.stack import READY_TIMEOUT_S, RunOptions, daemon_specs
 
 CORES = 2  # the machine the figures are for (realtime_factor_cores_bound)
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -108,3 +109,16 @@ class RunJudge:
         with open(tmp, "w") as handle:
             json.dump(self.summary(), handle, indent=1)
         os.replace(tmp, path)
+
+
+def read_judge_file(path: str | Path) -> dict[str, Any]:
+    """The findings :meth:`RunJudge.write` left at ``path``; empty when there are none.
+
+    A simulator that died before its exit wrote nothing (or a file cut short):
+    the run is then judged on no landings, no fall and no final stance.
+    """
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}

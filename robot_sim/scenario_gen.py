@@ -111,7 +111,7 @@ def reachability_config(planner: PlannerConfig, catalogue: str = "default") -> P
 
     R1-R3 come from ``planner`` (``dz_max``, apex range, foot, swing checks); the
     map is exact, so the R2 flatness tolerance and footprint margin are 0, as the
-    stack sets them for ground-truth scenarios (:mod:`runtime.stack`). The search
+    stack sets them for ground-truth scenarios (:mod:`robot_sim.scenario_run`). The search
     is Algorithm 1 (RRT, seed 0, ``rrt.i_max`` iterations): a plan it finds proves
     the goal reachable, it is deterministic, and on these maps it takes tens of
     milliseconds where plain A* needs seconds to tens of seconds (measured on

@@ -1,6 +1,6 @@
 """The simulator on the bus: ``stairs sim serve`` and ``stairs sim run``.
 
-``run`` (DESIGN 4.3) starts the whole stack on one scenario (:mod:`runtime.stack`)
+``run`` (DESIGN 4.3) starts the whole stack on one scenario (:mod:`robot_sim.scenario_run`)
 and writes ``DIR/summary.json`` and ``DIR/run.rrd``; it exits 0 when the robot
 reached the goal without falling, 1 otherwise, 2 on bad input.
 
@@ -80,7 +80,7 @@ def _serve(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from protocol.scenario import load_scenario
-    from runtime.stack import RunOptions, daemon_overrides, run_scenario
+    from robot_sim.scenario_run import RunOptions, daemon_overrides, run_scenario
 
     load_scenario(args.scenario)  # a bad file is a one-line error before anything starts
     daemon_overrides(tuple(args.set))

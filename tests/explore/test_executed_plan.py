@@ -3,7 +3,8 @@
 import numpy as np
 
 from protocol.messages import FootPose, Footstep, FootstepPlan, Side, Stance
-from runtime.stack import executed_plan, footstep_errors
+from robot_sim.landing_match import footstep_errors
+from robot_sim.walked_plans import executed_plan
 
 
 def _plan(plan_id, xs, first="right", y=0.05):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from runtime.stack import match_landings
+from robot_sim.landing_match import match_landings
 
 START = {"left": (0.0, 0.055, 0.0, 0.0), "right": (0.0, -0.055, 0.0, 0.0)}
 STEPS = [("left", 0.10, 0.055, 0.0, 0.0), ("right", 0.20, -0.055, 0.0, 0.0),

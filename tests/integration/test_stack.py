@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 from protocol.scenario import load_scenario
+from robot_sim.scenario_run import RunOptions, daemon_specs
 from runtime.launch import Stack
-from runtime.stack import RunOptions, daemon_specs
 
 HERE = Path(__file__).parent
 ROOT = HERE.parents[1]

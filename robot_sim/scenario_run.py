@@ -7,7 +7,10 @@ scenario's goal as a client would, follows the execution to its end and writes
 
 The judge's figures (fall, torso tilt, where each foot really landed) come
 from the simulator's ground truth, which the simulator writes at exit
-(``--judge-out``); none of it reaches the daemons.
+(``--judge-out``, read back by :func:`robot_sim.judge.read_judge_file`); none
+of it reaches the daemons. A scenario with a ``[[footstep]]`` list is sent as
+a plan (:mod:`robot_sim.handwritten_plan`); the landings are paired with the
+steps walked (:mod:`robot_sim.walked_plans`, :mod:`robot_sim.landing_match`).
 """
 
 from __future__ import annotations
@@ -31,19 +34,17 @@ from protocol import (
     Keys,
     PlanAck,
 )
-from protocol.errors import ConfigError, ScenarioError
+from protocol.errors import ConfigError
 from protocol.mapfile import save_map
-from protocol.messages import FootPose, Footstep, Side, Stance
-from protocol.plan_json import plan_to_document
 from protocol.scenario import Scenario, load_scenario
+from robot_sim.handwritten_plan import handwritten_plan
+from robot_sim.judge import read_judge_file
+from robot_sim.landing_match import footstep_errors
+from robot_sim.walked_plans import judge_walk
 from runtime.bus import Bus
 from runtime.client import TERMINAL_STATES, send_goal
 from runtime.launch import DaemonSpec, LaunchError, Stack
-from runtime.planning.config import PlannerConfig
-from runtime.planning.kernels import CODE_NAMES, CODE_OK
-from runtime.planning.planner import Planner
 from runtime.service import BusConfig, open_session
-from runtime.swing import swing_path
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
 LOCKSTEP_STATE_TIMEOUT_S = 5.0  # [s] wall time without a RobotState before the gait stops
@@ -121,195 +122,6 @@ def daemon_specs(scenario: Scenario, options: RunOptions, out: Path) -> list[Dae
         DaemonSpec("viz", ["daemon", "viz", "--config", str(CONFIG_DIR / "viz.toml"),
                            "--set", f"recording={out / 'run.rrd'}", *extra["viz"]]),
     ]
-
-
-def _foot_pose(pose: np.ndarray) -> FootPose:
-    x, y, z, yaw = (float(v) for v in pose)
-    return FootPose(x=x, y=y, z=z, yaw=yaw)
-
-
-def handwritten_plan(scenario: Scenario, left: np.ndarray, right: np.ndarray,
-                     config: PlannerConfig | None = None) -> FootstepPlan:
-    """The scenario's ``[[footstep]]`` list as a plan from where the feet are.
-
-    Each step is checked against the ground-truth map with the planner's own
-    R1-R3 (which also gives its swing apex), so a hand-written plan is held
-    to the same rules as a planned one; the gait validates it once more.
-
-    Raises:
-        ScenarioError: A footstep breaks R1-R3, naming it.
-    """
-    config = config or PlannerConfig()
-    checker = Planner(scenario.rasterise(), config).checker
-    feet = {"left": np.asarray(left, dtype=np.float64), "right": np.asarray(right, float)}
-    start = Stance(left=_foot_pose(feet["left"]), right=_foot_pose(feet["right"]))
-    phases = np.linspace(0.0, 1.0, config.feasibility.swing_samples)
-    steps = []
-    for i, step in enumerate(scenario.footsteps):
-        other = "right" if step.side == "left" else "left"
-        code, z, apex = checker.check(feet[other], feet[step.side], step.x, step.y, step.yaw)
-        if code != CODE_OK:
-            raise ScenarioError(f"breaks {CODE_NAMES[code]} on the ground-truth map",
-                                field=f"footstep[{i}]", source=scenario.path)
-        target = np.array([step.x, step.y, z, step.yaw])
-        steps.append(Footstep(side=Side(step.side), x=step.x, y=step.y, z=z, yaw=step.yaw,
-                              swing_height=apex,
-                              swing=swing_path(feet[step.side], target, apex, phases)[:, :3]))
-        feet[step.side] = target
-    return FootstepPlan(plan_id=f"{scenario.name}-handwritten"[:64], start=start,
-                        footsteps=steps)
-
-
-ROCK_DISTANCE = 0.01  # [m] a "landing" this close to where the foot stood ...
-ROCK_YAW_DEG = 2.0  # [deg] ... and turned less than this did not step: the foot rocked
-
-
-@dataclass(frozen=True)
-class LandingMatch:
-    """Planned steps paired with the judge's landings."""
-
-    landings: list[dict[str, Any]]  # the landing of each executed step, in plan order
-    rocks: int  # touch-downs of a foot that had only rocked on its edge (no step)
-
-
-def match_landings(start: dict[str, tuple[float, float, float, float]],
-                   steps: list[tuple[str, float, float, float, float]],
-                   landings: list[dict[str, Any]]) -> LandingMatch:
-    """Pair each planned step (side, x, y, z, yaw) with that foot's next landing.
-
-    A support foot that tips onto its edge lifts its sole centre off the ground
-    and sets it down again: the judge sees a landing. Where such a landing lies
-    within :data:`ROCK_DISTANCE` and :data:`ROCK_YAW_DEG` of the foot's previous
-    pose, nearer to it than to the step's target, while the planned step moves the
-    foot at least twice as far, it is counted as a rock
-    and skipped, so it never shifts the pairing of the steps after it. Pairing
-    stops at the first step without a landing.
-    """
-    by_side: dict[str, list[dict[str, Any]]] = {"left": [], "right": []}
-    for landing in landings:
-        by_side.setdefault(str(landing["side"]), []).append(landing)
-    where = {side: tuple(float(v) for v in pose) for side, pose in start.items()}
-    count = {"left": 0, "right": 0}
-    matched: list[dict[str, Any]] = []
-    rocks = 0
-    for side, x, y, _z, yaw in steps:
-        before = where[side]
-        # only a step that moves the foot twice as far can be told from a rock
-        moves = (math.dist((x, y), before[:2]) > 2.0 * ROCK_DISTANCE
-                 or abs(math.degrees(math.remainder(yaw - before[3], 2 * math.pi)))
-                 > 2.0 * ROCK_YAW_DEG)
-        got = None
-        while count[side] < len(by_side[side]):
-            candidate = by_side[side][count[side]]
-            count[side] += 1
-            here = (candidate["x"], candidate["y"])
-            stayed = (math.dist(here, before[:2]) <= ROCK_DISTANCE
-                      and math.dist(here, before[:2]) < math.dist(here, (x, y))
-                      and abs(math.degrees(math.remainder(candidate["yaw"] - before[3],
-                                                          2 * math.pi))) <= ROCK_YAW_DEG)
-            if moves and stayed:
-                rocks += 1
-                continue
-            got = candidate
-            break
-        if got is None:
-            break
-        matched.append(got)
-        where[side] = (float(got["x"]), float(got["y"]), float(got["z"]), float(got["yaw"]))
-    return LandingMatch(matched, rocks)
-
-
-def footstep_errors(plan: FootstepPlan | None, landings: list[dict[str, Any]],
-                    ) -> tuple[int, float, float]:
-    """Steps executed and the largest position [m] and yaw [deg] landing errors.
-
-    Each planned step is paired with its foot's next landing (:func:`match_landings`).
-    """
-    if plan is None:
-        return 0, 0.0, 0.0
-    steps = [(str(s.side), s.x, s.y, s.z, s.yaw) for s in plan.footsteps]
-    start = {"left": (plan.start.left.x, plan.start.left.y, plan.start.left.z,
-                      plan.start.left.yaw),
-             "right": (plan.start.right.x, plan.start.right.y, plan.start.right.z,
-                       plan.start.right.yaw)}
-    matched = match_landings(start, steps, landings).landings
-    worst, worst_yaw = 0.0, 0.0
-    for (_, x, y, z, yaw), got in zip(steps, matched, strict=False):
-        worst = max(worst, math.dist((x, y, z), (got["x"], got["y"], got["z"])))
-        worst_yaw = max(worst_yaw,
-                        abs(math.degrees(math.remainder(yaw - got["yaw"], 2 * math.pi))))
-    return len(matched), worst, worst_yaw
-
-
-@dataclass(frozen=True)
-class WalkedPlans:
-    """The plans of one walk as the judge sees them (:func:`judge_walk`)."""
-
-    plan: FootstepPlan | None  # the last plan the robot walked (else the last one sent)
-    judged: FootstepPlan | None  # each step from the plan executing when it was walked
-    steps_planned: int  # steps walked under earlier plans + the whole of the last one
-    plans_walked: int  # plans that walked a step (replans = plans_walked - 1)
-
-
-def judge_walk(plans: list[FootstepPlan], progress: list[tuple[str, int]],
-               out: Path) -> WalkedPlans:
-    """What a walk is judged against; writes ``out/plan.json`` (and ``executed_plan.json``).
-
-    ``plans`` as they were sent, ``progress`` the gait's (plan_id, step_index) as
-    it changed (:func:`executed_plan`). ``plan.json`` is the last plan walked, as
-    ``stairs plan --json`` prints one; a replanned walk also gets
-    ``executed_plan.json``, the steps each landing is judged against.
-    """
-    by_id = {p.plan_id: p for p in plans}
-    walked, plans_walked = executed_plan(by_id, progress)
-    # the last plan the robot walked (a later one may have been refused or come too late)
-    last = next((by_id[pid] for pid, i in reversed(progress) if pid in by_id and i >= 0), None)
-    plan = last if last is not None else (plans[-1] if plans else None)
-    if plan is not None:
-        (out / "plan.json").write_text(json.dumps(plan_to_document(plan)) + "\n")
-    replanned = walked is not None and plans_walked > 1
-    if replanned:
-        (out / "executed_plan.json").write_text(json.dumps(plan_to_document(walked)) + "\n")
-    planned = len(plan.footsteps) if plan is not None else 0
-    if walked is not None and last is not None:
-        under_last = max((i + 1 for pid, i in progress if pid == last.plan_id), default=0)
-        planned = len(walked.footsteps) - under_last + len(last.footsteps)
-    return WalkedPlans(plan=plan, judged=walked if replanned else plan, steps_planned=planned,
-                       plans_walked=plans_walked)
-
-
-def executed_plan(plans: dict[str, FootstepPlan], progress: list[tuple[str, int]]
-                  ) -> tuple[FootstepPlan | None, int]:
-    """The steps the robot walked, each from the plan it was executing when it walked it.
-
-    ``progress`` is the gait's (plan_id, step_index) in the order it reported them
-    (GaitState: the step in the air or last landed, in the plan being executed). A
-    replanned walk switches plans at a step boundary; its first step shows under the
-    new plan's id. Returns a plan from the first plan's start with those steps, each
-    planned step once, in order (gaps in the reports are filled: every step lasts far
-    longer than a report period), and the number of plans that walked a step.
-    """
-    steps: list[Footstep] = []
-    first: FootstepPlan | None = None
-    last_plan, last_index = "", -1
-    used = 0
-    for plan_id, index in progress:
-        plan = plans.get(plan_id)
-        if plan is None or index < 0 or index >= len(plan.footsteps):
-            continue
-        if plan_id != last_plan:
-            first = first or plan
-            used += 1
-            last_plan, last_index = plan_id, -1
-        if index <= last_index:
-            continue
-        steps.extend(plan.footsteps[last_index + 1:index + 1])
-        last_index = index
-    if first is None:
-        return None, 0
-    return FootstepPlan(plan_id=first.plan_id, goal_id=first.goal_id, start=first.start,
-                        footsteps=steps, t_s=first.t_s, t_ss=first.t_ss, t_ds=first.t_ds,
-                        foot_length=first.foot_length, foot_width=first.foot_width), used
 
 
 def send_plan(bus: Bus, keys: Keys, plan: FootstepPlan, plans: list[FootstepPlan],
@@ -416,7 +228,7 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
         stack.stop()
     walk = judge_walk(plan_box, progress, out)
     plans_walked = walk.plans_walked
-    judge = _read_judge(out / "judge.json")
+    judge = read_judge_file(out / "judge.json")
     executed, error, yaw_error = footstep_errors(walk.judged, judge.get("landings", []))
     planned = walk.steps_planned
     final = judge.get("final_midpoint")
@@ -472,21 +284,13 @@ def _next_plan_comes(plans: list[FootstepPlan], ours: set[str], statuses: Any,
     return False
 
 
-def _read_judge(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return {}
-    return data if isinstance(data, dict) else {}
-
-
 __all__ = [
-    "LandingMatch",
+    "DAEMONS",
+    "GOAL_TOLERANCE",
+    "READY_TIMEOUT_S",
     "RunOptions",
-    "WalkedPlans",
-    "executed_plan",
-    "footstep_errors",
-    "judge_walk",
-    "match_landings",
+    "daemon_overrides",
+    "daemon_specs",
     "run_scenario",
+    "send_plan",
 ]
