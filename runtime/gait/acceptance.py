@@ -20,7 +20,8 @@ from protocol import FootstepPlan
 from runtime.angles import wrap_angle
 from runtime.capability import Capability, check_plan, load_capability, resolve
 from runtime.config import param
-from runtime.gait.plan import FootstepPlan as GaitPlan
+from runtime.footsteps import FootstepPlan as GaitPlan
+from runtime.footsteps_wire import pose_from_wire, stance_from_wire
 from runtime.gait.plan import gait_plan_from
 from runtime.swing import swing_path
 
@@ -73,10 +74,8 @@ def validate_plan(plan: FootstepPlan, left: np.ndarray, right: np.ndarray,
     Raises:
         PlanRefused: With a one-line reason naming the step and the check.
     """
-    feet = {"left": np.array([plan.start.left.x, plan.start.left.y, plan.start.left.z,
-                              plan.start.left.yaw]),
-            "right": np.array([plan.start.right.x, plan.start.right.y, plan.start.right.z,
-                               plan.start.right.yaw])}
+    start_left, start_right = stance_from_wire(plan.start)
+    feet = {"left": start_left, "right": start_right}
     for side, own in (("left", left), ("right", right)):
         offset = float(np.linalg.norm(feet[side][:3] - own[:3]))
         if offset > limits.start_tolerance:
@@ -98,7 +97,7 @@ def validate_plan(plan: FootstepPlan, left: np.ndarray, right: np.ndarray,
         raise PlanRefused(str(violations[0]))
     for i, step in enumerate(plan.footsteps):
         side = str(step.side)
-        target = np.array([step.x, step.y, step.z, step.yaw])
+        target = pose_from_wire(step)
         where = f"footsteps[{i}]"
         if step.swing_height > limits.max_swing_height:
             raise PlanRefused(f"{where}: swing apex {step.swing_height:.3f} m too high")

@@ -2,7 +2,9 @@
 
 It is read from the JSON document that ``stairs plan --json`` prints
 (DESIGN 4.3) or built from a scenario's hand-written footsteps (DESIGN 4.2).
-A pose is the sole centre (x [m], y [m], z [m], yaw [rad]).
+A pose is the sole centre (x [m], y [m], z [m], yaw [rad]). The plan and
+footstep types are the runtime's one vocabulary (``runtime.footsteps``),
+re-exported here for the gait's callers.
 """
 
 from __future__ import annotations
@@ -10,7 +12,6 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Iterable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -19,49 +20,14 @@ from protocol import FootstepPlan as PlanMessage
 from protocol.checks import in_range
 from protocol.errors import InputError, ProtocolError
 from protocol.plan_json import plan_from_document
+from runtime.footsteps import SIDES, Footstep, FootstepPlan
+from runtime.footsteps_wire import plan_from_wire
 
-SIDES = ("left", "right")
 DOCUMENT_PLAN_ID = "plan-file"  # a plan document holds no plan id; its message needs one
 
 
 class PlanError(InputError):
     """A footstep plan that the gait cannot execute (names the field)."""
-
-
-@dataclass(frozen=True)
-class Footstep:
-    """One footstep: move foot ``side`` from its last pose to ``pose``.
-
-    Attributes:
-        side: "left" or "right".
-        pose: (x, y, z, yaw) of the sole centre [m, m, m, rad], shape (4,).
-        swing_height: Apex of the swing above the higher foothold [m]
-            (runtime.swing.swing_path's ``apex``).
-    """
-
-    side: str
-    pose: np.ndarray
-    swing_height: float
-
-
-@dataclass(frozen=True)
-class FootstepPlan:
-    """Start stance and footsteps in execution order."""
-
-    start_left: np.ndarray  # (4,) sole-centre pose of the left foot at the start
-    start_right: np.ndarray  # (4,) sole-centre pose of the right foot at the start
-    footsteps: tuple[Footstep, ...]
-
-    def start_pose(self, side: str) -> np.ndarray:
-        """Start pose of foot ``side``."""
-        return self.start_left if side == "left" else self.start_right
-
-    def final_poses(self) -> tuple[np.ndarray, np.ndarray]:
-        """(left, right) poses after the last footstep."""
-        feet = {"left": self.start_left, "right": self.start_right}
-        for step in self.footsteps:
-            feet[step.side] = step.pose
-        return feet["left"], feet["right"]
 
 
 def plan_from_dict(document: Any, *, default_apex: float, source: str = "") -> FootstepPlan:
@@ -85,15 +51,14 @@ def plan_from_dict(document: Any, *, default_apex: float, source: str = "") -> F
 
 
 def gait_plan_from(plan: PlanMessage) -> FootstepPlan:
-    """The gait's plan of a FootstepPlan message (footsteps with their own apex)."""
-    left = (plan.start.left.x, plan.start.left.y, plan.start.left.z, plan.start.left.yaw)
-    right = (plan.start.right.x, plan.start.right.y, plan.start.right.z, plan.start.right.yaw)
-    gait = plan_from_steps(left, right, [(str(f.side), (f.x, f.y, f.z, f.yaw))
-                                         for f in plan.footsteps], apex=0.0)
-    steps = tuple(Footstep(side=g.side, pose=g.pose, swing_height=float(f.swing_height))
-                  for g, f in zip(gait.footsteps, plan.footsteps, strict=True))
-    return FootstepPlan(start_left=gait.start_left, start_right=gait.start_right,
-                        footsteps=steps)
+    """The gait's plan of a FootstepPlan message (footsteps with their own apex).
+
+    Raises:
+        PlanError: A footstep of no side or with a pose not of 4 finite numbers.
+    """
+    gait = plan_from_wire(plan)
+    _check_footsteps(gait.footsteps)
+    return gait
 
 
 def load_plan(path: str | os.PathLike[str], *, default_apex: float) -> FootstepPlan:
@@ -118,6 +83,13 @@ def plan_from_steps(start_left: Iterable[float], start_right: Iterable[float],
     """A plan from (side, (x, y, z, yaw)) pairs, all with swing apex ``apex`` [m]."""
     footsteps = tuple(Footstep(side=side, pose=np.asarray(tuple(pose), dtype=np.float64),
                                swing_height=apex) for side, pose in steps)
+    _check_footsteps(footsteps)
+    return FootstepPlan(start_left=np.asarray(tuple(start_left), dtype=np.float64),
+                        start_right=np.asarray(tuple(start_right), dtype=np.float64),
+                        footsteps=footsteps)
+
+
+def _check_footsteps(footsteps: tuple[Footstep, ...]) -> None:
     for i, step in enumerate(footsteps):
         if step.side not in SIDES:
             raise PlanError(f"must be 'left' or 'right', got {step.side!r}",
@@ -125,9 +97,6 @@ def plan_from_steps(start_left: Iterable[float], start_right: Iterable[float],
         if step.pose.shape != (4,) or not np.all(np.isfinite(step.pose)):
             raise PlanError("must be 4 finite numbers (x, y, z, yaw)",
                             field=f"footsteps[{i}]")
-    return FootstepPlan(start_left=np.asarray(tuple(start_left), dtype=np.float64),
-                        start_right=np.asarray(tuple(start_right), dtype=np.float64),
-                        footsteps=footsteps)
 
 
 def align_heights(plan: FootstepPlan, tolerance: float = 0.005) -> FootstepPlan:
@@ -151,6 +120,11 @@ def align_heights(plan: FootstepPlan, tolerance: float = 0.005) -> FootstepPlan:
     if offset == 0.0:
         return plan
     steps = tuple(Footstep(side=step.side, pose=step.pose - np.array([0.0, 0.0, offset, 0.0]),
-                           swing_height=step.swing_height) for step in plan.footsteps)
+                           swing_height=step.swing_height, swing=step.swing)
+                  for step in plan.footsteps)
     return FootstepPlan(start_left=plan.start_left, start_right=plan.start_right,
                         footsteps=steps)
+
+
+__all__ = ["DOCUMENT_PLAN_ID", "SIDES", "Footstep", "FootstepPlan", "PlanError", "align_heights",
+           "gait_plan_from", "load_plan", "plan_from_dict", "plan_from_steps"]

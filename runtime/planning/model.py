@@ -1,54 +1,18 @@
-"""Planner data: foot poses, stances, goals, footsteps, the tree and the result."""
+"""Planner data: the goal, the search tree and the result.
+
+Foot poses, stances and footsteps are the runtime's one vocabulary
+(``runtime.footsteps``), re-exported here for the planner's callers.
+"""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
-
-class FootPose(NamedTuple):
-    """Sole-centre pose: x, y, z [m] (bottom face centre), yaw [rad]."""
-
-    x: float
-    y: float
-    z: float
-    yaw: float
-
-    def as_array(self) -> np.ndarray:
-        """(x, y, z, yaw) as a float64 array."""
-        return np.array(self, dtype=np.float64)
-
-    def to_dict(self) -> dict[str, float]:
-        """JSON-friendly ``{"x", "y", "z", "yaw"}``."""
-        return {"x": self.x, "y": self.y, "z": self.z, "yaw": self.yaw}
-
-
-@dataclass(frozen=True)
-class Stance:
-    """A double-support configuration.
-
-    Attributes:
-        left: Left sole pose.
-        right: Right sole pose.
-        support: The foot that stays down for the next step ("left" or "right");
-            the other one swings next.
-    """
-
-    left: FootPose
-    right: FootPose
-    support: str = "left"
-
-    def __post_init__(self) -> None:
-        if self.support not in ("left", "right"):
-            raise ValueError(f"support: must be 'left' or 'right', got {self.support!r}")
-
-    @property
-    def midpoint(self) -> tuple[float, float]:
-        """Planar midpoint (x, y) [m] of the feet."""
-        return 0.5 * (self.left.x + self.right.x), 0.5 * (self.left.y + self.right.y)
+from runtime.footsteps import FootPose, Footstep, Stance
 
 
 @dataclass(frozen=True)
@@ -68,37 +32,6 @@ class Goal:
     def contains(self, x: float, y: float) -> bool:
         """Whether the planar point lies in the goal circle."""
         return (x - self.x) ** 2 + (y - self.y) ** 2 <= self.radius ** 2
-
-
-@dataclass(frozen=True)
-class Footstep:
-    """One step of the plan: where the named foot lands and how it gets there.
-
-    Attributes:
-        side: "left" or "right": the foot that moves.
-        x, y, z, yaw: Touch-down sole-centre pose [m, rad].
-        swing_height: Apex h [m] above the higher foothold (runtime.swing).
-        swing: Sole-centre positions [n, 3] from lift-off to touch-down.
-    """
-
-    side: str
-    x: float
-    y: float
-    z: float
-    yaw: float
-    swing_height: float
-    swing: np.ndarray
-
-    @property
-    def pose(self) -> FootPose:
-        """Touch-down pose."""
-        return FootPose(self.x, self.y, self.z, self.yaw)
-
-    def to_dict(self) -> dict[str, Any]:
-        """DESIGN 4.3 JSON object."""
-        return {"side": self.side, "x": self.x, "y": self.y, "z": self.z, "yaw": self.yaw,
-                "swing_height": self.swing_height,
-                "swing": [[float(v) for v in row] for row in self.swing]}
 
 
 class Tree:
@@ -292,8 +225,11 @@ class PlanResult:
         support = self.start.support
         for step in self.footsteps[:steps]:
             if step.side == "left":
-                left = step.pose
+                left = step.foot_pose()
             else:
-                right = step.pose
+                right = step.foot_pose()
             support = step.side
         return Stance(left=left, right=right, support=support)
+
+
+__all__ = ["FootPose", "Footstep", "Goal", "PlanResult", "PlanStats", "Stance", "Tree"]

@@ -9,22 +9,20 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
-from protocol import FootPose, Footstep, FootstepPlan, Side, Stance, validate
+from protocol import FootstepPlan, Stance, validate
 from protocol.plan_json import plan_to_document
 from runtime.capability import StepTiming
+from runtime.footsteps import Stance as PlanStance
+from runtime.footsteps_wire import footstep_to_wire, stance_to_wire
 from runtime.planning.config import FootParams
 from runtime.planning.model import PlanResult
-from runtime.planning.model import Stance as PlanStance
 
 DOCUMENT_PLAN_ID = "stairs-plan"  # the document holds no plan id; its message needs one
 
 
 def stance_message(stance: PlanStance) -> Stance:
     """The protocol Stance of a planner stance (sole-centre poses)."""
-    return Stance(left=FootPose(**stance.left._asdict()),
-                  right=FootPose(**stance.right._asdict()))
+    return stance_to_wire(stance.left, stance.right)
 
 
 def plan_message(result: PlanResult, foot: FootParams, *, plan_id: str, goal_id: str = "",
@@ -48,10 +46,7 @@ def plan_message(result: PlanResult, foot: FootParams, *, plan_id: str, goal_id:
         raise ValueError(f"no plan to send: planning {result.status} ({result.reason})")
     plan = FootstepPlan(
         plan_id=plan_id, goal_id=goal_id, start=stance_message(result.start),
-        footsteps=[Footstep(side=Side(step.side), x=step.x, y=step.y, z=step.z, yaw=step.yaw,
-                            swing_height=step.swing_height,
-                            swing=np.ascontiguousarray(step.swing, dtype=np.float64))
-                   for step in result.footsteps],
+        footsteps=[footstep_to_wire(step) for step in result.footsteps],
         t_s=timing.step_duration, t_ss=timing.single_support, t_ds=timing.double_support,
         foot_length=foot.length, foot_width=foot.width)
     validate(plan)

@@ -5,7 +5,7 @@ Usage::
     planner = Planner(grid, PlannerConfig())
     start = planner.start_stance(0.0, 0.0, 0.0)
     result = planner.plan(start, Goal(1.0, 0.0, 0.10), seed=0)
-    result.footsteps  # [Footstep(side, x, y, z, yaw, swing_height, swing), ...]
+    result.footsteps  # [Footstep(side, pose (x, y, z, yaw), swing_height, swing), ...]
 
 ``config.algorithm`` chooses Algorithm 1 (``rrt``), the anytime variant
 (``anytime``: Algorithm 1's first plan, improved by weighted A* within a
@@ -83,8 +83,7 @@ class Planner:
             apex = float(tree.apex[child])
             steps.append(Footstep(
                 side="left" if tree.support_left[child] else "right",
-                x=float(end[0]), y=float(end[1]), z=float(end[2]), yaw=float(end[3]),
-                swing_height=apex,
+                pose=np.array(end, dtype=np.float64), swing_height=apex,
                 swing=self.checker.swing_samples(tree.swing[parent], end, apex)))
         return steps
 
@@ -302,7 +301,7 @@ class Planner:
                                                step.yaw, other == "left")
             if code != CODE_OK or abs(z - step.z) > 1e-6 or apex > step.swing_height:
                 return j
-            feet[step.side] = step.pose.as_array()
+            feet[step.side] = step.pose.copy()
         return -1
 
 
