@@ -63,10 +63,11 @@ from robot_sim.camera import RENDERERS, RESOLUTIONS, CameraPose, XtionCamera
 from robot_sim.command_loss import CommandLoss, CommandLossParams, DriverMode
 from robot_sim.estimator import LegOdometry, matrix_quaternion
 from robot_sim.judge import RunJudge
-from robot_sim.nao import NaoSim, SensorReading, SimParams
+from robot_sim.nao import NaoSim, SimParams
 from robot_sim.pacing import PacedLockstep, PeriodKind
 from robot_sim.render_worker import RenderRequest, RenderWorker
 from robot_sim.section_clock import SectionClock
+from robot_sim.sensor_reading import SensorReading
 from runtime.config import param
 from runtime.daemons.base import BusDaemon
 from runtime.service import BusConfig

@@ -1,7 +1,7 @@
 """Camera pose from the robot's own sensors: kinematics, IMU and leg odometry.
 
 What a real NAO's state estimate would give for the head camera, computed
-only from what :class:`robot_sim.nao.SensorReading` carries:
+only from what :class:`robot_sim.sensor_reading.SensorReading` carries:
 
 * joint encoder angles (NAO's magnetic rotary encoders) -> forward kinematics
   of the URDF (pinocchio) from the torso to the soles and to the Xtion;

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from protocol.scenario import Scenario
-from robot_sim.nao import GroundTruth
+from robot_sim.ground_truth import GroundTruth
 
 UP_CLEARANCE = 0.010  # [m] a sole centre this far above the terrain is in the air
 DOWN_CLEARANCE = 0.003  # [m] and this close is on it

@@ -27,8 +27,12 @@ import pybullet as pb
 from protocol.scenario import Scenario
 from robot_sim import model
 from robot_sim.camera import forget_client, prepare_rendering
+from robot_sim.ground_truth import FallEvent, GroundTruth, Pose
+from robot_sim.sensor_reading import SensorReading
 from robot_sim.sensors import SensorModel, SensorParams
+from robot_sim.sole_contact import configure_sole, solid_floor
 from robot_sim.world import World, build_world, yaw_quaternion
+from runtime.angles import rz
 from runtime.config import param
 
 GRAVITY = 9.81  # [m/s^2]
@@ -43,52 +47,7 @@ FSR_POSITIONS = {
 ANKLE_LINKS = {"left": "l_ankle", "right": "r_ankle"}
 
 
-# The sole model below (contact stiffness, damping, friction) is derived in one place:
-#
-# * Lateral friction: a rubber sole on indoor floors has a Coulomb coefficient of about
-#   0.8-1.0 (Brandao et al., "Material recognition CNNs and hierarchical planning for
-#   biped robot locomotion on slippery terrain", Humanoids 2016, arXiv:1706.08685,
-#   Table I: carpet 0.82, marble 0.83, wood 0.88, ceramic 0.97). Bullet multiplies the
-#   two bodies' coefficients, so the floor is given 1.0 and the sole carries the pair's
-#   value.
-# * Torsional friction: a flat sole of 15 x 7.5 cm under a uniform pressure resists a
-#   yaw torque of mu * N * r_eff with r_eff the mean distance of the patch from its
-#   centre, 0.0445 m (0.53 of the 0.0839 m half-diagonal; Coulomb's law integrated over
-#   the rectangle). pybullet 3.2.7 keeps up to 4 contact points per foot, at the
-#   corners of the box, and their lateral friction alone already resists with
-#   r_eff = 0.078 m (measured: tests/robot_sim/test_contact.py); its
-#   ``spinningFriction`` [m] adds spinning * mu_other * N_point per point on top
-#   (btManifoldResult::calculateCombinedSpinningFriction). So any spinning friction
-#   only widens a gap that is already 1.75x the physical value: it is 0.
-# * Stiffness: NAO's soles are a rubber layer. Rubber of Shore A 60 has a Young's
-#   modulus of about 3.6 MPa (Gent's relation, in Qi, Joyce & Boyce, "Durometer hardness
-#   and the stress-strain behavior of elastomeric materials", Rubber Chem. Technol. 76
-#   (2003) 419). An unconfined pad of area A = 0.15 x 0.075 m and thickness t = 3 mm
-#   (the layer's thickness is an estimate) has k = E A / t = 1.35e7 N/m: 4 um under all
-#   of the 5.3 kg, as good as rigid. What is compliant on a real NAO is the rest of the
-#   load path (the sole plate on its four FSRs, and most of all the geared, position-
-#   controlled joints), which this contact does not otherwise model. The default,
-#   ``sole_stiffness = 5.2e4``, lumps about 1 mm of such compliance under the weight on
-#   one foot into the sole (the upper end of "a few mm at most"). Measured in closed
-#   loop (robot_sim.gait_trials, issue 9's diagnosis): on the rubber-only 1.35e7 a
-#   17 cm step chatters after its touch-down (each foot keeps 1-2 of its 4 contact
-#   points, the feet take the load in turn) and a foot on one point has no torsional
-#   friction: support feet spun 10-35 deg and 3 of 4 long-step trials fell; with the
-#   lumped compliance every foot keeps its 4 points, the same trials land within 1.2 cm
-#   and 0.3 deg, and with the balance feedback (runtime.gait.stabilizer) every flat
-#   trial and the full-width stairs walk. 1.35e7 stays a setting; 0 = rigid.
-# * Damping: critical for half the robot's mass on one sole spring (no bounce: rubber
-#   soles do not rebound, restitution 0): c = 2 sqrt(k m / 2).
-
-FLOOR_SLAB_HALF_SIZE = 50.0  # [m] the contact floor (the world's plane is infinite)
-FLOOR_SLAB_HALF_THICKNESS = 0.05  # [m]
-SOLE_CONTACT_POINTS = 4  # pybullet keeps up to 4 points per foot-ground contact (box corners)
 SELF_COLLISION_LINKS = ("Thigh", "Tibia", "ankle")  # leg links that can touch the other leg
-
-
-def critical_sole_damping(stiffness: float, mass: float) -> float:
-    """Damping [N s/m] of a sole spring [N/m] carrying half of ``mass`` [kg], critically."""
-    return 2.0 * math.sqrt(stiffness * mass / 2.0)
 
 
 @dataclass
@@ -102,7 +61,7 @@ class SimParams:
     friction: float = param(
         0.9, gt=0.0,
         doc="Coulomb friction of sole on floor and patches (rubber on indoor floors: "
-            "0.82 carpet to 0.97 ceramic, Brandao et al. 2016; see robot_sim.nao)")
+            "0.82 carpet to 0.97 ceramic, Brandao et al. 2016; see robot_sim.sole_contact)")
     spinning_friction: float = param(
         0.0, ge=0.0, unit="m",
         doc="pybullet spinningFriction of the soles: extra torsional friction per contact "
@@ -113,7 +72,7 @@ class SimParams:
         doc="vertical stiffness of a flat sole on the ground (split over its 4 contact "
             "points): 5.2e4 lumps ~1 mm of the leg's compliance (geared position-"
             "controlled joints, sole plate on FSRs) into it; 1.35e7 = the rubber layer "
-            "alone (4 um under the whole weight); 0 = rigid (see robot_sim.nao)")
+            "alone (4 um under the whole weight); 0 = rigid (see robot_sim.sole_contact)")
     sole_damping: float = param(
         -1.0, unit="N s/m",
         doc="damping of a flat sole; < 0: critical for half the robot's mass "
@@ -141,121 +100,6 @@ class SimParams:
     fall_height: float = param(0.18, unit="m", gt=0.0,
                                doc="torso origin this close to the ground is a fall")
     sensors: SensorParams = field(default_factory=SensorParams)
-
-
-@dataclass(frozen=True)
-class SensorReading:
-    """What NAO's drivers report at one instant (no ground truth here).
-
-    Attributes:
-        t: Simulated time [s] since spawn.
-        q: Joint encoder angles [rad], ``model.JOINT_NAMES`` order (12-bit steps).
-        dq: Joint velocities [rad/s]: successive encoder readings over the period.
-        imu_quaternion: Torso orientation in the world (x, y, z, w), as NAO's
-            inertial unit estimates it: filtered roll and pitch (gravity-aligned,
-            small noise); a yaw integrated from the biased gyro since the robot was
-            handed over (starts at the true heading, then drifts: not to be trusted).
-        gyro: Angular velocity in the IMU frame [rad/s] (bias and noise).
-        accelerometer: Specific force in the IMU frame [m/s^2] (+9.81 on z at rest).
-        fsr_left: Four FSR forces of the left foot [N] (FL, FR, RL, RR): gain error,
-            noise, 0-25 N each.
-        fsr_right: Same for the right foot.
-        (Error model and sources: :mod:`robot_sim.sensors`.)
-        fallen: Whether the simulator has declared a fall.
-    """
-
-    t: float
-    q: np.ndarray
-    dq: np.ndarray
-    imu_quaternion: np.ndarray
-    gyro: np.ndarray
-    accelerometer: np.ndarray
-    fsr_left: np.ndarray
-    fsr_right: np.ndarray
-    fallen: bool = False
-
-    @property
-    def foot_force(self) -> dict[str, float]:
-        """Total normal force per foot [N] (sum of its FSRs)."""
-        return {"left": float(self.fsr_left.sum()), "right": float(self.fsr_right.sum())}
-
-
-@dataclass(frozen=True)
-class Pose:
-    """A rigid pose in the world: position [m] and rotation matrix."""
-
-    position: np.ndarray
-    rotation: np.ndarray
-
-    @property
-    def yaw(self) -> float:
-        """Heading of the x axis about world z [rad]."""
-        return math.atan2(self.rotation[1, 0], self.rotation[0, 0])
-
-    def xyz_yaw(self) -> np.ndarray:
-        """(x, y, z, yaw) as footsteps are written."""
-        return np.array([*self.position, self.yaw])
-
-
-@dataclass(frozen=True)
-class GroundTruth:
-    """Simulator ground truth, FOR TESTS AND THE FALL JUDGE ONLY (not a sensor)."""
-
-    t: float
-    torso: Pose
-    soles: dict[str, Pose]
-    camera: Pose  # Xtion optical frame (z along the view, x right, y down)
-    com: np.ndarray  # [m] whole-body centre of mass
-    torso_tilt_deg: float  # angle between the torso z axis and world z
-    torso_height: float  # [m] torso origin above the ground below it
-
-
-@dataclass(frozen=True)
-class FallEvent:
-    """The moment the simulator declared a fall."""
-
-    t: float
-    reason: str
-    torso_tilt_deg: float
-    torso_height: float
-
-
-def solid_floor(client: int, world: World) -> int:
-    """Take over the world's floor plane with a slab for contacts (same top, z = 0).
-
-    Bullet's plane-box contact adds corner points only while the manifold has fewer
-    than 3 (btConvexPlaneCollisionAlgorithm's perturbation threshold): a foot standing
-    still on the plane often keeps 3 of its 4 corners, which on a compliant sole is a
-    foot a quarter softer than the other (measured: a 57/43 load split standing still).
-    Box-box contact clips the whole face and gives all 4 corners every step.
-    Returns the slab's body id.
-    """
-    half = [FLOOR_SLAB_HALF_SIZE, FLOOR_SLAB_HALF_SIZE, FLOOR_SLAB_HALF_THICKNESS]
-    shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client)
-    # a body without a visual shape crashes the EGL renderer: a speck far below the floor
-    speck = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[0.001] * 3,
-                                 visualFramePosition=[0.0, 0.0, -1.0 + half[2]],
-                                 physicsClientId=client)
-    slab = pb.createMultiBody(0.0, shape, speck, [0.0, 0.0, -half[2]], physicsClientId=client)
-    pb.changeDynamics(slab, -1, lateralFriction=1.0, restitution=0.0, physicsClientId=client)
-    pb.setCollisionFilterGroupMask(world.floor, -1, 0, 0, physicsClientId=client)
-    return slab
-
-
-def configure_sole(client: int, body: int, link: int, params: SimParams) -> None:
-    """Friction, compliance and damping of one sole (derivation: module comment above)."""
-    extra = {}
-    if params.sole_stiffness > 0.0:
-        damping = (critical_sole_damping(params.sole_stiffness, model.TOTAL_MASS)
-                   if params.sole_damping < 0.0 else params.sole_damping)
-        # pybullet applies stiffness and damping per contact point
-        extra = {"contactStiffness": params.sole_stiffness / SOLE_CONTACT_POINTS,
-                 "contactDamping": damping / SOLE_CONTACT_POINTS}
-    pb.changeDynamics(body, link, lateralFriction=params.friction,
-                      spinningFriction=params.spinning_friction, rollingFriction=0.0,
-                      restitution=0.0,
-                      frictionAnchor=1,  # anchored contacts: no creep when standing
-                      physicsClientId=client, **extra)
 
 
 def _rotation(quat: tuple[float, ...] | np.ndarray) -> np.ndarray:
@@ -372,8 +216,7 @@ class NaoSim:
         soles = [self._link_pose(model.SOLE_LINKS[s]).position for s in ("left", "right")]
         mid = (soles[0] + soles[1]) / 2.0  # feet midpoint in the torso frame
         ground = float(self.scenario.ground_height(x, y))
-        c, s = math.cos(yaw), math.sin(yaw)
-        offset = np.array([c * mid[0] - s * mid[1], s * mid[0] + c * mid[1], mid[2]])
+        offset = rz(yaw) @ mid
         base = np.array([x, y, ground + self.params.spawn_clearance]) - offset
         self._set_base_link_pose(tuple(base), yaw_quaternion(yaw))
         self._configure_motors(stand)

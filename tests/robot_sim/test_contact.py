@@ -11,14 +11,8 @@ import pytest
 
 from protocol.scenario import parse_scenario
 from robot_sim import model
-from robot_sim.nao import (
-    ANKLE_LINKS,
-    GRAVITY,
-    NaoSim,
-    SimParams,
-    configure_sole,
-    solid_floor,
-)
+from robot_sim.nao import ANKLE_LINKS, GRAVITY, NaoSim, SimParams
+from robot_sim.sole_contact import configure_sole, solid_floor
 from robot_sim.world import build_world
 
 J = model.joint_index
