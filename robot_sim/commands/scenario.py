@@ -26,6 +26,7 @@ from protocol.errors import InputError
 from protocol.mapfile import save_map
 from protocol.scenario import load_scenario
 from robot_sim import scenario_gen
+from robot_sim.scenario_toml import scenario_toml
 from runtime.capability import Capability
 from runtime.planning.config import PlannerConfig
 
@@ -133,7 +134,7 @@ def write_generated(path: str | os.PathLike[str], generated: scenario_gen.Genera
     target = os.fspath(path)
     tmp = target + ".tmp"
     with open(tmp, "w") as handle:
-        handle.write(scenario_gen.scenario_toml(generated.document, comments))
+        handle.write(scenario_toml(generated.document, comments))
     os.replace(tmp, target)
 
 

@@ -19,8 +19,9 @@ import pytest
 
 from protocol.errors import InputError
 from protocol.scenario import Patch, Scenario, load_scenario, parse_scenario
-from robot_sim import scenario_gen
+from robot_sim import scenario_gen, scenario_layout
 from robot_sim.commands.scenario import check_capability, check_config, generate_scenario
+from robot_sim.scenario_toml import scenario_toml
 from runtime.cli import main
 from runtime.planning.model import Goal
 from runtime.planning.plan_message import result_document
@@ -110,7 +111,7 @@ def test_cli_writes_the_same_file_for_a_seed(tmp_path, capsys):
 
 def test_files_are_contract_valid_and_read_back_exactly(generated, tmp_path):
     for (family, seed), g in generated.items():
-        text = scenario_gen.scenario_toml(g.document, ("a comment with \"quotes\"",))
+        text = scenario_toml(g.document, ("a comment with \"quotes\"",))
         assert tomllib.loads(text) == g.document, (family, seed)
         path = tmp_path / f"{family}-{seed}.toml"
         path.write_text(text)
@@ -138,9 +139,9 @@ def test_goals_ahead_beside_and_behind_one_to_two_metres(generated):
 def test_start_clear_of_risers_and_goal_on_a_patch_to_stand_on(generated):
     for (family, seed), g in generated.items():
         s = g.scenario
-        assert np.all(_level_disc(s, 0.0, 0.0, scenario_gen.START_CLEARANCE) == 0.0), (
+        assert np.all(_level_disc(s, 0.0, 0.0, scenario_layout.START_CLEARANCE) == 0.0), (
             family, seed)
-        goal = _level_disc(s, *s.goal_position, scenario_gen.GOAL_STAND_RADIUS)
+        goal = _level_disc(s, *s.goal_position, scenario_layout.GOAL_STAND_RADIUS)
         assert np.ptp(goal) == 0.0, (family, seed)
 
 
@@ -238,7 +239,7 @@ def test_the_planner_reaches_every_goal(generated, check, tmp_path):
     for family in FAMILIES:
         for seed in SEEDS[:1]:
             path = tmp_path / f"{family}-{seed}.toml"
-            path.write_text(scenario_gen.scenario_toml(generated[(family, seed)].document))
+            path.write_text(scenario_toml(generated[(family, seed)].document))
             scenario = load_scenario(path)
             grid = scenario.rasterise()
             planner = Planner(grid, check)
