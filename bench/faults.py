@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import tempfile
@@ -75,6 +76,7 @@ from protocol import (  # noqa: E402
 from protocol import Goal as GoalMessage  # noqa: E402
 from runtime.bus import Bus  # noqa: E402
 from runtime.service import BusConfig, open_session  # noqa: E402
+from runtime.supervisor.scheduling import ProcessScheduling  # noqa: E402
 from tests.reliability.bad_plans import infeasible_plans, plan_from  # noqa: E402
 from tests.reliability.fuzz import Fuzzer, expected_refusal, targets  # noqa: E402
 from tests.reliability.harness import (  # noqa: E402
@@ -340,12 +342,21 @@ def link_cut_phase(out: Path, trials: int, rng: np.random.Generator) -> dict[str
 # -- 4. load -----------------------------------------------------------------------------
 
 
-def load_phase(out: Path, walks: int, rt_priority: int = 0) -> dict[str, Any]:
+def load_phase(out: Path, walks: int, rt_priority: int = 0,
+               unit_scheduling: bool = True) -> dict[str, Any]:
     """The gait's ticks while depth is fused at 30 fps, a planner plans back to back, viz records.
+
+    A deadline missed is the robot's: a period whose JointCommand arrived after the
+    simulator needed it (its paced clock waited past the period's due time: ``commands_late``)
+    or never came within the wait (``periods_missing``), from the simulator's own counters;
+    the gait's ticks longer than its 10 ms period are reported beside it
+    (``gait_ticks_over_period_under_load``: a tick's wall time, the CPU waited for included).
 
     ``rt_priority`` (1-99): the gait daemon runs under SCHED_FIFO at that priority
     (``$STAIRS_RT_PRIORITY``, runtime.service), as a robot runs its control loop; 0: normal
-    scheduling, as the other daemons.
+    scheduling. ``unit_scheduling``: each daemon with its unit file's ``Nice=``,
+    ``CPUWeight=``, ``CPUSchedulingPolicy=`` (the planner and viz yield, as shipped); False:
+    all with the scheduling the bench inherited (before).
 
     The robot walks plans sent straight to its gait daemon (the shipped planner's, on the
     flat floor, from where its feet are), back and forth. The planner daemon fuses the
@@ -369,9 +380,10 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0) -> dict[str, Any]:
             "planner2": planner_args(str(out / "map.npz"), [
                 "--set", "bus.robot=load", "--set", "ack_timeout_s=0.1"])}
     env = {"gait": {"STAIRS_RT_PRIORITY": str(rt_priority)}} if rt_priority else {}
+    inherited = None if unit_scheduling else ProcessScheduling()
     children = {name: DaemonProcess(name, args[name], port, out,
                                     [p for n, p in ports.items() if n != name],
-                                    env=env.get(name))
+                                    env=env.get(name), scheduling=inherited)
                 for name, port in ports.items()}
     session = None
     loader: threading.Thread | None = None
@@ -407,12 +419,14 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0) -> dict[str, Any]:
                 except Exception:  # the session closed at the end
                     return
 
-        wait(lambda: "gait" in beats and "planner" in beats and gait_states, 20, "heartbeats")
+        wait(lambda: {"gait", "planner", "sim"} <= set(beats) and gait_states, 20, "heartbeats")
         time.sleep(2.0)
         loader = threading.Thread(target=second_planner_load, daemon=True)
         loader.start()
         time.sleep(2.0)
         before = dict(beats["gait"].counters)
+        robot_before = dict(beats["sim"].counters)
+        load_before = os.getloadavg()[0]
         plans_before = load_beats[-1].counters.get("plans", 0) if load_beats else 0
         plans_pub = bus.publisher(keys.plan, FootstepPlan)
         time.sleep(0.3)  # the gait hears of the new publisher
@@ -443,10 +457,23 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0) -> dict[str, Any]:
         elapsed = time.monotonic() - started
         time.sleep(1.2)
         after = beats["gait"].counters
+        robot_after = beats["sim"].counters
+
+        def robot(key: str) -> int:
+            return int(robot_after.get(key, 0)) - int(robot_before.get(key, 0))
+
         recent = [t for t in frames if t > started]
         plans_after = load_beats[-1].counters.get("plans", 0) if load_beats else 0
         return {
-            "gait_deadline_misses_under_load": after.get("overruns", 0) - before.get("overruns", 0),
+            "gait_deadline_misses_under_load": robot("commands_late") + robot("periods_missing"),
+            "robot_periods_under_load": robot("ticks"),
+            "robot_commands_late_under_load": robot("commands_late"),
+            "robot_periods_missing_under_load": robot("periods_missing"),
+            "robot_own_overruns_under_load": robot("overruns"),
+            "robot_command_late_max_ms": round(robot_after.get("command_late_max_us", 0) / 1e3, 1),
+            "robot_real_time_factor": robot_after.get("real_time_factor_permille", 0) / 1e3,
+            "gait_ticks_over_period_under_load": (after.get("overruns", 0)
+                                                  - before.get("overruns", 0)),
             "gait_ticks_under_load": after.get("ticks", 0) - before.get("ticks", 0),
             "gait_tick_p99_under_load_ms": round(max(p99s or [0]) / 1e3, 2),
             "gait_tick_max_under_load_ms": round(after.get("tick_us_max", 0) / 1e3, 2),
@@ -459,6 +486,8 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0) -> dict[str, Any]:
             "load_back_to_back_plans": plans_after - plans_before,
             "load_seconds": round(elapsed, 1),
             "load_gait_rt_priority": rt_priority,
+            "load_unit_scheduling": unit_scheduling,
+            "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
             "load_crashed": crashed(children),
         }
     finally:
@@ -522,6 +551,9 @@ def main() -> int:
     parser.add_argument("--gait-rt-priority", type=int, default=0, metavar="N",
                         help="load phase: the gait daemon under SCHED_FIFO at priority N "
                              "(1-99; default 0: normal scheduling)")
+    parser.add_argument("--load-before", action=argparse.BooleanOptionalAction, default=True,
+                        help="load phase: first with every daemon at the bench's own "
+                             "scheduling (before_* figures), then as the unit files ask")
     parser.add_argument("--phases", default=",".join(PHASES),
                         help=f"comma-separated, of {','.join(PHASES)} (default: all)")
     args = parser.parse_args()
@@ -570,9 +602,18 @@ def main() -> int:
         log("link cuts between two network namespaces")
         figures.update(link_cut_phase(out / "cuts", 3 if args.quick else 5, rng))
     if "load" in phases:
-        log("load: depth 30 fps, viz, walks")
-        figures.update(load_phase(out / "load", walks=2 if args.quick else 4,
-                                  rt_priority=args.gait_rt_priority))
+        walks = 2 if args.quick else 4
+        if args.load_before:  # the same load with every daemon as the bench started it
+            log("load, before: every daemon with the bench's own scheduling")
+            before = load_phase(out / "load-before", walks=walks,
+                                rt_priority=args.gait_rt_priority, unit_scheduling=False)
+            figures.update({f"before_{k}": v for k, v in before.items()
+                            if k != "load_crashed"})
+            figures["load_crashed"] = before["load_crashed"]
+        log("load: depth 30 fps, viz, walks; each daemon with its unit's scheduling")
+        shipped = load_phase(out / "load", walks=walks, rt_priority=args.gait_rt_priority)
+        shipped["load_crashed"] = figures.get("load_crashed", []) + shipped["load_crashed"]
+        figures.update(shipped)
     if "stalls" in phases:
         log("stalls: the walking controller goes quiet mid-walk (offline)")
         figures.update(stalls_phase(args.quick))
@@ -604,10 +645,24 @@ def main() -> int:
             ("link cuts / falls / ok", f"{figures.get('link_cut_trials')} / "
                                        f"{figures.get('link_cut_falls')} / "
                                        f"{figures.get('link_cut_ok')}"),
-            ("gait deadline misses under load", figures.get("gait_deadline_misses_under_load")),
+            ("gait deadline misses under load (robot periods)",
+             f"{figures.get('gait_deadline_misses_under_load')} of "
+             f"{figures.get('robot_periods_under_load')} (before: "
+             f"{figures.get('before_gait_deadline_misses_under_load')} of "
+             f"{figures.get('before_robot_periods_under_load')})"),
+            ("gait ticks over 10 ms under load",
+             f"{figures.get('gait_ticks_over_period_under_load')} of "
+             f"{figures.get('gait_ticks_under_load')} (before: "
+             f"{figures.get('before_gait_ticks_over_period_under_load')} of "
+             f"{figures.get('before_gait_ticks_under_load')})"),
             ("gait tick p99 / max under load [ms]",
              f"{figures.get('gait_tick_p99_under_load_ms')} / "
-             f"{figures.get('gait_tick_max_under_load_ms')}"),
+             f"{figures.get('gait_tick_max_under_load_ms')} (before: "
+             f"{figures.get('before_gait_tick_p99_under_load_ms')} / "
+             f"{figures.get('before_gait_tick_max_under_load_ms')})"),
+            ("load average (1 min) before / after",
+             f"{figures.get('load_average_1min')} (before: "
+             f"{figures.get('before_load_average_1min')})"),
             ("depth under load [fps]", figures.get("load_depth_fps")),
             ("unauthorized goals sent / accepted",
              f"{figures.get('unauthorized_goals_sent')} / "
@@ -630,8 +685,8 @@ def main() -> int:
             "daemon_crashes", "infeasible_plans_sent", "infeasible_plans_accepted",
             "gait_deadline_misses_under_load", "gait_tick_p99_under_load_ms")
     last = {k: figures[k] for k in keys if k in figures}
-    last.update({k: v for k, v in figures.items() if k not in last and not isinstance(
-        v, (list, dict))})
+    last.update({k: v for k, v in figures.items() if k not in last and (not isinstance(
+        v, (list, dict)) or k.endswith("load_average_1min"))})
     print(json.dumps(last))
     return 0
 

@@ -13,6 +13,12 @@ launching process' lifetime (a byte-range lock per port in one lock file),
 and a start that still finds its port taken is tried again on fresh ports.
 A start that fails, in :meth:`Stack.start` or ``with Stack(...)``, stops every
 child it started before raising.
+
+Each child runs with the CPU and I/O scheduling of its unit file in
+``config/systemd`` (``Nice=``, ``CPUWeight=``, ...: :func:`unit_scheduling`,
+applied as ``stairs up`` applies them, :mod:`runtime.supervisor.scheduling`):
+the best-effort daemons (planner, viz) yield the CPU to the simulator and the
+gait loop, as they would under systemd.
 """
 
 from __future__ import annotations
@@ -33,7 +39,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from runtime.supervisor.scheduling import ProcessScheduling, wrap_command
+
 log = logging.getLogger("launch")
+
+UNIT_DIRECTORY = Path(__file__).resolve().parents[1] / "config" / "systemd"
 
 
 PORT_LOCK_FILE = os.path.join(tempfile.gettempdir(), "stairs-launch-ports.lock")
@@ -94,20 +104,49 @@ def free_tcp_port() -> int:
     raise RuntimeError(f"no free TCP port in {low}-{high} after 1000 tries")
 
 
+def unit_name(args: Sequence[str]) -> str | None:
+    """The unit file that runs ``stairs ARGS`` (``daemon gait`` -> ``stairs-gait.service``)."""
+    if len(args) >= 2 and args[0] == "daemon":
+        return f"stairs-{args[1]}.service"
+    if len(args) >= 2 and args[:2] == ["sim", "serve"]:
+        return "stairs-sim.service"
+    return None
+
+
+def unit_scheduling(args: Sequence[str], unit_directory: Path = UNIT_DIRECTORY
+                    ) -> ProcessScheduling:
+    """The scheduling settings of the unit that runs ``stairs ARGS`` (none if it has none).
+
+    Raises:
+        runtime.supervisor.units.UnitError: the unit file is there but unreadable or invalid.
+    """
+    from runtime.supervisor.units import ServiceUnit, load_unit
+
+    name = unit_name(args)
+    if name is None or not (unit_directory / name).is_file():
+        return ProcessScheduling()
+    unit = load_unit(name, [unit_directory], unit_directory.parents[1])
+    return unit.scheduling if isinstance(unit, ServiceUnit) else ProcessScheduling()
+
+
 @dataclass
 class DaemonSpec:
     """One child process: a name and the ``stairs`` arguments that start it.
 
     ``port`` 0 (the default) reserves a free one (:func:`free_tcp_port`); such
-    a port is replaced if the child finds it taken.
+    a port is replaced if the child finds it taken. ``scheduling`` None (the
+    default): its unit file's (:func:`unit_scheduling`).
     """
 
     name: str
     args: list[str]
     port: int = 0
+    scheduling: ProcessScheduling | None = None
     auto_port: bool = field(default=False, init=False)
 
     def __post_init__(self) -> None:
+        if self.scheduling is None:
+            self.scheduling = unit_scheduling(self.args)
         if self.port == 0:
             self.port = free_tcp_port()
             self.auto_port = True
@@ -227,7 +266,8 @@ class Stack:
             log_path = self.log_dir / f"{spec.name}.log"
             log_file = open(log_path, "wb")  # closed in stop()
             env = dict(os.environ, NOTIFY_SOCKET=notify_path, PYTHONUNBUFFERED="1")
-            argv = self.executable + spec.args + self.bus_overrides(spec)
+            argv = wrap_command(spec.scheduling or ProcessScheduling(),
+                                self.executable + spec.args + self.bus_overrides(spec))
             log.info("starting %s: %s", spec.name, " ".join(spec.args))
             try:
                 proc = subprocess.Popen(argv, stdout=log_file, stderr=subprocess.STDOUT, env=env,

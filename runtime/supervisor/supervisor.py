@@ -47,6 +47,7 @@ from runtime.supervisor.processes import (
     signal_process,
 )
 from runtime.supervisor.restart import Result, StartLimit, describe_exit, exit_result, needs_restart
+from runtime.supervisor.scheduling import wrap_command
 from runtime.supervisor.state import StateDir, write_json_atomic
 from runtime.supervisor.units import ServiceUnit, TargetUnit, resolve_executable, start_order
 
@@ -295,9 +296,10 @@ class Supervisor:
             argv[0] = resolve_executable(argv[0])
             self._unit_log(run, f"starting: {' '.join(argv)}")
             try:
-                proc = subprocess.Popen(argv, cwd=cwd, env=env, stdin=subprocess.DEVNULL,
-                                        stdout=run.log, stderr=subprocess.STDOUT,
-                                        start_new_session=True, close_fds=True)
+                proc = subprocess.Popen(wrap_command(run.unit.scheduling, argv), cwd=cwd,
+                                        env=env, stdin=subprocess.DEVNULL, stdout=run.log,
+                                        stderr=subprocess.STDOUT, start_new_session=True,
+                                        close_fds=True)
             except OSError as exc:
                 raise StartFailure(f"cannot run {argv[0]}: {exc.strerror}", EXIT_EXEC,
                                    Result.EXIT_CODE) from None

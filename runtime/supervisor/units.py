@@ -13,7 +13,10 @@ The supervisor applies: ``Type=`` (simple, exec, notify), ``ExecStart=``,
 ``Environment=``, ``EnvironmentFile=``, ``WorkingDirectory=``, ``Restart=``,
 ``RestartSec=``, ``WatchdogSec=``, ``WatchdogSignal=``, ``TimeoutStartSec=``,
 ``TimeoutStopSec=``, ``TimeoutSec=``, ``KillSignal=``, ``KillMode=``,
-``SendSIGKILL=``, ``NotifyAccess=``, ``SuccessExitStatus=``, and in
+``SendSIGKILL=``, ``NotifyAccess=``, ``SuccessExitStatus=``, the scheduling
+settings (``Nice=``, ``CPUWeight=``, ``CPUSchedulingPolicy=``,
+``CPUSchedulingPriority=``, ``IOSchedulingClass=``, ``IOSchedulingPriority=``:
+:mod:`runtime.supervisor.scheduling`), and in
 ``[Unit]`` ``Wants=``, ``Requires=``, ``After=``, ``Before=``,
 ``StartLimitIntervalSec=`` and ``StartLimitBurst=``. Settings that matter only
 to a systemd host (``Documentation=``, ``PartOf=``, ``[Install]``, ordering
@@ -43,6 +46,7 @@ from runtime.supervisor.command_line import (
     parse_environment,
     split_words,
 )
+from runtime.supervisor.scheduling import ProcessScheduling, SchedulingError, parse_scheduling
 
 INSTALL_PREFIX = "/opt/stairs"  # where the shipped units expect the checkout
 DEFAULT_TIMEOUT_S = 90.0  # [s] systemd's DefaultTimeoutStartSec/DefaultTimeoutStopSec
@@ -57,6 +61,8 @@ SUPPORTED_TYPES = ("simple", "exec", "notify", "idle")
 KILL_MODES = ("control-group", "mixed", "process")  # "none" leaves processes: not here
 NOTIFY_ACCESS = ("none", "main", "exec", "all")
 
+SCHEDULING_KEYS = ("Nice", "CPUWeight", "CPUSchedulingPolicy", "CPUSchedulingPriority",
+                   "IOSchedulingClass", "IOSchedulingPriority")  # runtime.supervisor.scheduling
 _LIST_KEYS = {("Unit", "Wants"), ("Unit", "Requires"), ("Unit", "After"), ("Unit", "Before"),
               ("Service", "Environment"), ("Service", "EnvironmentFile"),
               ("Service", "ExecStart"), ("Service", "SuccessExitStatus")}
@@ -66,7 +72,7 @@ _APPLIED = {
     "Service": {"Type", "ExecStart", "Environment", "EnvironmentFile", "WorkingDirectory",
                 "Restart", "RestartSec", "WatchdogSec", "WatchdogSignal", "TimeoutStartSec",
                 "TimeoutStopSec", "TimeoutSec", "KillSignal", "KillMode", "SendSIGKILL",
-                "NotifyAccess", "SuccessExitStatus"},
+                "NotifyAccess", "SuccessExitStatus", *SCHEDULING_KEYS},
     "Install": set(),
 }
 # Meaningful on a systemd host only: accepted without a warning.
@@ -133,6 +139,7 @@ class ServiceUnit:
     after: tuple[str, ...]
     before: tuple[str, ...]
     warnings: tuple[str, ...] = ()
+    scheduling: ProcessScheduling = ProcessScheduling()
 
     @property
     def short_name(self) -> str:
@@ -411,6 +418,10 @@ def build_service(name: str, assignments: Sequence[Assignment], sources: Sequenc
             except ValueError:
                 raise r._error(a, f"not an exit code or signal: {word!r}") from None
     watchdog_s = r.timespan("Service", "WatchdogSec", 0.0)
+    try:
+        scheduling = parse_scheduling({key: r.text("Service", key, "") for key in SCHEDULING_KEYS})
+    except SchedulingError as exc:
+        raise r._error(settings[("Service", exc.key)][-1], str(exc)) from None
     return ServiceUnit(
         name=name,
         description=r.text("Unit", "Description", name),
@@ -440,6 +451,7 @@ def build_service(name: str, assignments: Sequence[Assignment], sources: Sequenc
         after=r.names("Unit", "After"),
         before=r.names("Unit", "Before"),
         warnings=tuple(warnings),
+        scheduling=scheduling,
     )
 
 

@@ -23,6 +23,9 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import IO, Any
 
+from runtime.launch import unit_scheduling
+from runtime.supervisor.scheduling import ProcessScheduling, wrap_command
+
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "config"
 STAIRS = [sys.executable, "-m", "runtime.cli"]
@@ -60,9 +63,12 @@ class DaemonProcess:
     def __init__(self, name: str, args: Sequence[str], port: int, log_dir: Path,
                  peers: Sequence[int] = (), watchdog_usec: int | None = None,
                  env: dict[str, str] | None = None, prefix: Sequence[str] = (),
-                 bus_args: Sequence[str] | None = None) -> None:
+                 bus_args: Sequence[str] | None = None,
+                 scheduling: ProcessScheduling | None = None) -> None:
         """``prefix`` runs the command under another (``ip netns exec NS``); ``bus_args``
-        replace the loopback mesh's ``--set bus.*`` arguments."""
+        replace the loopback mesh's ``--set bus.*`` arguments; ``scheduling`` None: the
+        daemon's unit file's (``Nice=``, ``CPUWeight=``, ..., as ``stairs up`` applies
+        them), ``ProcessScheduling()``: the scheduling inherited."""
         self.name = name
         self.port = port
         self.args = list(args) + (list(bus_args) if bus_args is not None
@@ -83,7 +89,9 @@ class DaemonProcess:
             environ["WATCHDOG_USEC"] = str(watchdog_usec)
         self.messages: list[tuple[float, str]] = []  # (monotonic arrival, line)
         self._lock = threading.Lock()
-        self.proc = subprocess.Popen([*prefix, *STAIRS, *self.args], cwd=ROOT, env=environ,
+        self.scheduling = unit_scheduling(args) if scheduling is None else scheduling
+        command = wrap_command(self.scheduling, [*STAIRS, *self.args])
+        self.proc = subprocess.Popen([*prefix, *command], cwd=ROOT, env=environ,
                                      stdout=self._log, stderr=subprocess.STDOUT,
                                      start_new_session=True)
         self._reading = True
