@@ -2,7 +2,7 @@
 
 Reads every body's links through the pybullet API (``getCollisionShapeData``,
 ``getMeshData``, ``getBasePositionAndOrientation``, ``getLinkStates``) and
-gives a :class:`robot_sim.depth_raycast.ConvexScene` in the world frame: the
+gives a :class:`robot_sim.convex_scene.ConvexScene` in the world frame: the
 floor plane as a half-space, boxes, spheres, convex meshes (pybullet's hull of
 a URDF cylinder among them) as the hull of their vertices, implicit cylinders
 as 64-sided prisms (within 0.12 % of the radius) and capsules as a prism plus
@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as pb
 
-from robot_sim import depth_raycast as rc
+from robot_sim import convex_scene as cs
 
 PLACEHOLDER_AABB = 0.005  # [m] AABB extent of a link without collision shape (2 mm seen)
 CYLINDER_SIDES = 64  # sides of an implicit cylinder (pybullet hulls a URDF one with 32 x 2 points)
@@ -45,7 +45,7 @@ class UnsupportedShapeError(ValueError):
 class _LocalShapes:
     """All solids in their links' inertial frames, and which link slot owns each part."""
 
-    scene: rc.ConvexScene
+    scene: cs.ConvexScene
     plane_slot: np.ndarray  # (P,) link slot of each plane
     vertex_slot: np.ndarray  # (V,)
     sphere_slot: np.ndarray  # (S,)
@@ -56,7 +56,7 @@ def _rotation(quat: tuple[float, ...]) -> np.ndarray:
     return np.array(pb.getMatrixFromQuaternion(quat), dtype=np.float64).reshape(3, 3)
 
 
-def prism(radius: float, half_length: float, sides: int = CYLINDER_SIDES) -> rc.ConvexScene:
+def prism(radius: float, half_length: float, sides: int = CYLINDER_SIDES) -> cs.ConvexScene:
     """A regular prism along z inscribed in a cylinder (a cylinder for the ray caster)."""
     angles = 2.0 * math.pi * np.arange(sides) / sides
     ring = np.column_stack([np.cos(angles), np.sin(angles)]) * radius
@@ -67,7 +67,7 @@ def prism(radius: float, half_length: float, sides: int = CYLINDER_SIDES) -> rc.
     normals = np.concatenate([side_normals, [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]])
     offsets = np.concatenate([np.full(sides, -radius * math.cos(math.pi / sides)),
                               [-half_length, -half_length]])
-    return rc.polytope(normals, offsets, vertices)
+    return cs.polytope(normals, offsets, vertices)
 
 
 class BulletShapes:
@@ -108,37 +108,37 @@ class BulletShapes:
                 raise UnsupportedShapeError(body, link, pb.GEOM_HEIGHTFIELD)
 
     def _local_solid(self, body: int, link: int, index: int, data: tuple[object, ...]
-                     ) -> rc.ConvexScene:
+                     ) -> cs.ConvexScene:
         geometry, dims, _filename, pos, orn = data
         assert isinstance(dims, tuple) and isinstance(pos, tuple) and isinstance(orn, tuple)
         rotation = _rotation(orn)
         center = np.asarray(pos, dtype=np.float64)
         if geometry == pb.GEOM_BOX:
-            return rc.box(np.asarray(dims) / 2.0, rotation, center)
+            return cs.box(np.asarray(dims) / 2.0, rotation, center)
         if geometry == pb.GEOM_SPHERE:
-            return rc.sphere(center, float(dims[0]))
+            return cs.sphere(center, float(dims[0]))
         if geometry == pb.GEOM_PLANE:
             normal = rotation @ np.asarray(dims, dtype=np.float64)
-            return rc.half_space(normal, -float(normal @ center))
+            return cs.half_space(normal, -float(normal @ center))
         if geometry in (pb.GEOM_CYLINDER, pb.GEOM_CAPSULE):
             length, radius = float(dims[0]), float(dims[1])
             solid = prism(radius, length / 2.0).transformed(rotation, center)
             if geometry == pb.GEOM_CAPSULE:
-                ends = [rc.sphere(center + rotation[:, 2] * s * length / 2.0, radius)
+                ends = [cs.sphere(center + rotation[:, 2] * s * length / 2.0, radius)
                         for s in (-1.0, 1.0)]
-                solid = rc.concatenate([solid, *ends])
+                solid = cs.concatenate([solid, *ends])
             return solid
         if geometry == pb.GEOM_MESH:
             _, vertices = pb.getMeshData(body, link, collisionShapeIndex=index,
                                          physicsClientId=self.client)
             # getMeshData gives the points in the link's inertial frame (local frame applied)
-            return rc.convex_hull(np.asarray(vertices, dtype=np.float64))
+            return cs.convex_hull(np.asarray(vertices, dtype=np.float64))
         raise UnsupportedShapeError(body, link, int(geometry))  # type: ignore[call-overload]
 
     def _build(self, records: tuple[tuple[int, int, int, tuple[object, ...]], ...]
                ) -> _LocalShapes:
         slots: dict[tuple[int, int], int] = {}
-        solids: list[rc.ConvexScene] = []
+        solids: list[cs.ConvexScene] = []
         owners: list[int] = []
         for body, link, index, data in records:
             slot = slots.setdefault((body, link), len(slots))
@@ -148,7 +148,7 @@ class BulletShapes:
         def repeat(counts: list[int]) -> np.ndarray:
             return np.repeat(np.asarray(owners, dtype=np.int64), counts)
 
-        scene = rc.concatenate(solids)
+        scene = cs.concatenate(solids)
         return _LocalShapes(
             scene=scene,
             plane_slot=repeat([len(s.plane_offsets) for s in solids]),
@@ -179,7 +179,7 @@ class BulletShapes:
                 positions[slot] = pos
         return rotations, positions
 
-    def world_scene(self) -> rc.ConvexScene:
+    def world_scene(self) -> cs.ConvexScene:
         """Every collision shape of the client where it is now, in the world frame."""
         records, shapeless = self._shape_records()
         if (records, shapeless) != self._key or self._local is None:
@@ -190,7 +190,7 @@ class BulletShapes:
         rot, pos = self._slot_poses(local.slots)
         s = local.scene
         normals = np.einsum("pij,pj->pi", rot[local.plane_slot], s.plane_normals)
-        return rc.ConvexScene(
+        return cs.ConvexScene(
             plane_normals=normals,
             plane_offsets=s.plane_offsets - np.einsum("pi,pi->p", normals,
                                                       pos[local.plane_slot]),

@@ -17,6 +17,7 @@ import pytest
 from numpy.lib.stride_tricks import sliding_window_view
 
 from protocol.scenario import load_scenario, parse_scenario
+from robot_sim import convex_scene as cs
 from robot_sim import depth_raycast as rc
 from robot_sim import model
 from robot_sim.bullet_shapes import BulletShapes, UnsupportedShapeError
@@ -57,10 +58,10 @@ def _ray(k, u, v):
 
 
 def test_box_face_sphere_and_half_space_depths_are_exact():
-    wall = rc.box([1.0, 1.0, 0.1], None, [0.0, 0.0, 2.1])  # front face at z = 2.0
-    ball = rc.sphere([0.3, 0.2, 1.0], 0.1)
-    floor = rc.half_space([0.0, -1.0, 0.0], 0.5)  # y >= 0.5 inside: a floor 0.5 m below
-    z = _cast(rc.concatenate([wall, ball, floor]))
+    wall = cs.box([1.0, 1.0, 0.1], None, [0.0, 0.0, 2.1])  # front face at z = 2.0
+    ball = cs.sphere([0.3, 0.2, 1.0], 0.1)
+    floor = cs.half_space([0.0, -1.0, 0.0], 0.5)  # y >= 0.5 inside: a floor 0.5 m below
+    z = _cast(cs.concatenate([wall, ball, floor]))
     u, v = round(K.cx + 0.5), round(K.cy + 0.5)
     assert z[v, u] == pytest.approx(2.0, abs=1e-12)
     # the ball's nearest point along the ray through its centre's pixel
@@ -79,36 +80,36 @@ def test_box_face_sphere_and_half_space_depths_are_exact():
 
 
 def test_near_far_and_the_lens_mount():
-    too_far = rc.box([5.0, 5.0, 0.1], None, [0.0, 0.0, FAR + 0.5])
+    too_far = cs.box([5.0, 5.0, 0.1], None, [0.0, 0.0, FAR + 0.5])
     assert np.isinf(_cast(too_far)).all()
     # the camera's own housing holds the lens, and the head it sits on reaches within 5 cm:
     # neither is drawn, what is behind them is seen
-    wall = rc.box([2.0, 2.0, 0.1], None, [0.0, 0.0, 1.1])  # front face at z = 1.0
-    housing = rc.box([0.09, 0.025, 0.0175], None, [0.0, 0.0, 0.0])
-    head = rc.sphere([0.0, 0.085, -0.02], 0.06)  # 2.5 cm below the lens, in the lower view
-    z = _cast(rc.concatenate([wall, housing, head]))
+    wall = cs.box([2.0, 2.0, 0.1], None, [0.0, 0.0, 1.1])  # front face at z = 1.0
+    housing = cs.box([0.09, 0.025, 0.0175], None, [0.0, 0.0, 0.0])
+    head = cs.sphere([0.0, 0.085, -0.02], 0.06)  # 2.5 cm below the lens, in the lower view
+    z = _cast(cs.concatenate([wall, housing, head]))
     np.testing.assert_allclose(z, 1.0, atol=1e-12)
     # a ball 6 cm away is drawn; one farther than 5 cm but partly nearer than the near plane
     # would be clipped where rays enter it before NEAR
-    ball = rc.sphere([0.0, 0.0, 0.09], 0.03)
-    z = _cast(rc.concatenate([wall, ball]))
+    ball = cs.sphere([0.0, 0.0, 0.09], 0.03)
+    z = _cast(cs.concatenate([wall, ball]))
     assert z[round(K.cy), round(K.cx)] == pytest.approx(0.06, abs=1e-6)
     assert (z >= NEAR).all()
 
 
 def _random_scene(rng):
-    solids = [rc.half_space([0.0, -1.0, 0.0], 0.6)]  # a floor 0.6 m below the camera
+    solids = [cs.half_space([0.0, -1.0, 0.0], 0.6)]  # a floor 0.6 m below the camera
     for _ in range(6):
         axis = rng.normal(size=3)
         angle = rng.uniform(0, math.pi)
         rot = _axis_angle(axis / np.linalg.norm(axis), angle)
-        solids.append(rc.box(rng.uniform(0.05, 0.4, 3), rot, rng.uniform([-1, -1, 0.3],
+        solids.append(cs.box(rng.uniform(0.05, 0.4, 3), rot, rng.uniform([-1, -1, 0.3],
                                                                          [1, 1, 3])))
     for _ in range(3):
-        solids.append(rc.sphere(rng.uniform([-1, -1, 0.2], [1, 1, 3]), rng.uniform(0.05, 0.3)))
+        solids.append(cs.sphere(rng.uniform([-1, -1, 0.2], [1, 1, 3]), rng.uniform(0.05, 0.3)))
     points = rng.normal(size=(40, 3)) * [0.2, 0.1, 0.15] + [0.2, -0.3, 1.2]
-    solids.append(rc.convex_hull(points))
-    return rc.concatenate(solids)
+    solids.append(cs.convex_hull(points))
+    return cs.concatenate(solids)
 
 
 def _axis_angle(axis, angle):
@@ -128,7 +129,7 @@ def test_jit_and_numpy_paths_render_the_same_image(seed):
 
 def test_convex_hull_of_a_cube_is_its_six_faces():
     cube = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
-    hull = rc.convex_hull(cube)
+    hull = cs.convex_hull(cube)
     assert hull.polytope_count == 1 and len(hull.plane_offsets) == 6
     z = _cast(hull.transformed(np.eye(3), [-0.5, -0.5, 2.0]))
     assert z[round(K.cy), round(K.cx)] == pytest.approx(2.0, abs=1e-12)
@@ -143,12 +144,12 @@ def test_image_rectangles_bound_what_is_seen():
     for k in range(1, scene.polytope_count):
         a, b = scene.plane_starts[k], scene.plane_starts[k + 1]
         va, vb = scene.vertex_starts[k], scene.vertex_starts[k + 1]
-        alone = rc.polytope(scene.plane_normals[a:b], scene.plane_offsets[a:b],
+        alone = cs.polytope(scene.plane_normals[a:b], scene.plane_offsets[a:b],
                             scene.vertices[va:vb])
         _assert_within(np.isfinite(_cast(alone, backend="numpy")), polys[k])
     for i, (centre, radius) in enumerate(zip(scene.sphere_centers, scene.sphere_radii,
                                              strict=True)):
-        _assert_within(np.isfinite(_cast(rc.sphere(centre, radius), backend="numpy")),
+        _assert_within(np.isfinite(_cast(cs.sphere(centre, radius), backend="numpy")),
                        spheres[i])
 
 
@@ -418,13 +419,13 @@ def test_camera_renderers_are_selectable_and_checked():
 def test_rectangles_of_both_paths_are_the_same(seed):
     scene = _random_scene(np.random.default_rng(seed))
     # and a box reaching behind the camera, cut by the near plane
-    scene = rc.concatenate([scene, rc.box([0.05, 0.05, 0.3], None, [0.15, 0.1, 0.3])])
+    scene = cs.concatenate([scene, cs.box([0.05, 0.05, 0.3], None, [0.15, 0.1, 0.3])])
     args = (K.width, K.height, K.fx, K.fy, K.cx, K.cy, NEAR, FAR)
     polys, spheres = rc.image_rectangles(scene, *args)
     jit_polys = np.empty_like(polys)
     jit_spheres = np.empty_like(spheres)
     rc._rectangles_jit(scene.vertices, scene.vertex_starts, scene.plane_starts,
-                       scene.sphere_centers, scene.sphere_radii, rc._CUBE, *args, jit_polys,
+                       scene.sphere_centers, scene.sphere_radii, cs.CUBE_CORNERS, *args, jit_polys,
                        jit_spheres)
     np.testing.assert_array_equal(jit_polys, polys)
     np.testing.assert_array_equal(jit_spheres, spheres)
