@@ -137,6 +137,63 @@ def test_stability_constraint_holds_at_every_solution():
     assert moving > 100  # the constraint was checked while the ZMP moved, not only at rest
 
 
+def _lip_through_horizon(state: np.ndarray, inputs: np.ndarray, omega: float, gravity: float,
+                         delta: float) -> np.ndarray:
+    """The variable-height LIP (4.13) integrated sample by sample under the horizon's inputs.
+
+    ``state`` is (3 axes, [CoM, CoM velocity, ZMP]); ``inputs`` (3, N) the ZMP
+    velocities, each held for ``delta``. x and y: cddot = omega^2 (c - z); z:
+    cddot = omega^2 (c - z) - g. Integrated numerically (solve_ivp), not with
+    the controller's discretisation or its prediction matrices.
+    """
+    out = np.array(state, dtype=float)
+    for axis in range(3):
+        g = gravity if axis == 2 else 0.0
+        for u in inputs[axis]:
+            def rhs(_t, s, u=u, g=g):
+                return [s[1], omega**2 * (s[0] - s[2]) - g, u]
+
+            out[axis] = solve_ivp(rhs, (0.0, delta), out[axis], rtol=1e-12,
+                                  atol=1e-13).y[:, -1]
+    return out
+
+
+def test_the_planned_com_stays_bounded_when_the_lip_is_integrated_through_the_horizon():
+    """Eq. 4.22 and 4.23 are what keep the CoM bounded. Checked on the pendulum itself.
+
+    Write d = c + cdot / omega - z (and for z also minus g / omega^2). The LIP
+    gives d' = omega d - zdot. So d stays bounded only for one value of d.
+    Under (4.22), with the horizon's inputs repeated after it, the horizon ends
+    with d as it began, so the walk can go on. Under (4.23), with no input after
+    the horizon, the horizon ends with d = 0: the CoM is g / omega^2 above a
+    ZMP that has stopped. The QP's inputs are run through a step-by-step
+    integration of the pendulum from the state each solve started at. Any
+    error in d at the start grows by exp(omega T_h) (about 600) over the
+    horizon: the solver's inputs end within 2e-10 m of the bound, while 1 mm/s
+    more on the first input shows as 3 cm (measured).
+    """
+    mpc_params = MpcParams()
+    gen = GaitGenerator(flat_plan(n=6, step=0.06), PARAMS)
+    omega, g = mpc_params.omega, mpc_params.gravity
+    checked = moving = 0
+    for tick in range(150):
+        t = gen.time
+        centres = gen.schedule.zmp_centres(t + gen.mpc.box_offsets)
+        state = gen.mpc.state.values.copy()
+        u = gen.mpc.solve(t, centres)
+        if tick % 10 == 0:  # every 10th solve: solve_ivp sample by sample is slow
+            end = _lip_through_horizon(state, u, omega, g, mpc_params.sampling)
+            start_d = state[:, 0] + state[:, 1] / omega - state[:, 2]
+            end_d = end[:, 0] + end[:, 1] / omega - end[:, 2]
+            np.testing.assert_allclose(end_d[:2], start_d[:2], rtol=0, atol=1e-6)  # (4.22)
+            assert end_d[2] - mpc_params.com_height == pytest.approx(0.0, abs=1e-6)  # (4.23)
+            checked += 1
+            moving += bool(np.abs(u[:2]).max() > 1e-3)
+        gen.mpc.integrate(u[:, 0])
+        gen.tick_index += 1
+    assert checked == 15 and moving >= 10  # checked while the ZMP moved, not only at rest
+
+
 def test_shrunk_box_follows_equation_4_19():
     p = MpcParams(box_x=0.05, box_z=0.05, com_height_min=0.2, com_offset_max=0.01)
     dx, _, dz = p.shrunk_box()
