@@ -35,20 +35,40 @@ Output, every update: the torso (base link) pose, its 6x6 covariance over
 (position [m] in world axes, rotation [rad] as a world-frame rotation
 vector, ROS's PoseWithCovariance order), the velocity and the contacts.
 
+Gaps: an update spanning more than ``max_update_dt_s`` (the caller's loop
+stalled for seconds and skipped the states between) is not integrated, since
+one IMU sample held over the gap throws the pose metres off. The filter is
+re-seated instead on a foot that stood through it (a landmark before, loaded
+now): the base pose from that foot and the legs' kinematics, its covariance
+from the foot's, the velocity zero with ``gap_velocity_sigma``; the other
+loaded foot is anchored anew. Counted (``EstimatorStats.gaps``) and said on
+the estimate (``BasePoseEstimate.reseated``). With no such foot there is
+nothing to stand on: :class:`EstimatorGapError`, nothing changed, until
+:meth:`BaseEstimator.start` places the robot again.
+
 Pure: numpy in, numpy out; the caller supplies the sample period.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from runtime.angles import quaternion_matrix, rz, yaw_of
-from runtime.config import param
+from runtime.estimation.base_pose_estimate import BasePoseEstimate, EstimatorStats
+from runtime.estimation.estimator_errors import (
+    EstimatorGapError,
+    EstimatorInputError,
+    finite_reading,
+)
+from runtime.estimation.estimator_params import EstimatorParams
 from runtime.estimation.leg_kinematics import SIDES, LegKinematics, SoleInImu
 from runtime.estimation.lie import exp_so3, left_jacobian, log_so3, skew
+from runtime.estimation.sole_springs import sole_compression
+
+__all__ = ["BaseEstimator", "BasePoseEstimate", "EstimatorGapError", "EstimatorInputError",
+           "EstimatorParams", "EstimatorStats"]
 
 DEG = math.pi / 180.0
 GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2] world
@@ -63,162 +83,6 @@ I3 = np.eye(3)
 I3.flags.writeable = False
 I_STATE = np.eye(N_STATE)
 I_STATE.flags.writeable = False
-
-
-@dataclass(frozen=True)
-class EstimatorParams:
-    """Noise model and contact rules of the base estimator (``[estimator]`` of gait.toml)."""
-
-    gyro_noise_density_dps: float = param(
-        0.03, unit="deg/s/sqrt(Hz)", gt=0.0,
-        doc="gyro white noise (B-Human's NAO figure; robot_sim.sensors models the same)")
-    gyro_bias_sigma_dps: float = param(
-        0.2, unit="deg/s", gt=0.0,
-        doc="prior sigma of each gyro bias axis (a still NAO above 1 deg/s is recalibrated)")
-    gyro_bias_walk_dps: float = param(
-        0.002, unit="deg/s/sqrt(s)", ge=0.0, doc="random walk of the gyro bias")
-    accel_noise_density: float = param(
-        0.025, unit="m/s^2/sqrt(Hz)", gt=0.0,
-        doc="accelerometer noise: 2.5x the sensor's 1 % of g per 100 Hz sample, for the "
-            "vibration of foot impacts (at 1x the tilt is overconfident, its NEES 2.4x what "
-            "it should be; measured with bench/estimation.py)")
-    encoder_bits: int = param(12, ge=0, le=24,
-                              doc="joint encoder resolution, bits per turn (NAO: 12); 0 = exact")
-    kinematics_position_floor_m: float = param(
-        0.0015, unit="m", gt=0.0,
-        doc="sole position error beyond the encoders': the ~1 mm compliant sole and link "
-            "tolerances")
-    kinematics_rotation_floor_deg: float = param(
-        0.15, unit="deg", gt=0.0,
-        doc="sole roll and pitch error beyond the encoders' (the sole's rocking, modelled "
-            "from its FSR loads, is ~0.1 deg off)")
-    kinematics_yaw_floor_deg: float = param(
-        0.05, unit="deg", gt=0.0,
-        doc="sole yaw error beyond the encoders' (nothing rocks about the vertical; small, "
-            "so that a slipping foot is told from a turning torso)")
-    foot_slip_density: float = param(
-        0.0005, unit="m/sqrt(s)", ge=0.0,
-        doc="random walk of a foot in contact (small slips)")
-    foot_tilt_density_dps: float = param(
-        0.5, unit="deg/sqrt(s)", ge=0.0,
-        doc="random walk of a standing foot's roll and pitch beyond the modelled rocking")
-    foot_yaw_density_dps: float = param(
-        0.02, unit="deg/sqrt(s)", ge=0.0,
-        doc="random walk of a standing foot's yaw: the heading is carried from foot to foot")
-    bounce_slip_density: float = param(
-        0.005, unit="m/sqrt(s)", ge=0.0,
-        doc="random walk of a standing foot while it is unloaded for a moment (a bounce): "
-            "nothing holds it then")
-    bounce_yaw_density_dps: float = param(
-        3.0, unit="deg/sqrt(s)", ge=0.0,
-        doc="random walk of its yaw then (measured: both feet spun 0.8 deg in 0.7 s of "
-            "load flipping between them, the gyro saw it)")
-    contact_force_n: float = param(
-        10.0, unit="N", ge=0.0,
-        doc="a foot carrying this much (its four FSRs summed) stands (NAO weighs ~52 N)")
-    lift_time_s: float = param(
-        0.05, unit="s", ge=0.0,
-        doc="a foot unloaded this long has lifted (its landmark is dropped); a shorter gap "
-            "is a bounce on the spot (the load can flip between the feet from one 10 ms "
-            "sample to the next during a weight shift) and keeps it")
-    sole_stiffness_n_per_m: float = param(
-        5.2e4, unit="N/m", ge=0.0,
-        doc="vertical stiffness between the sole and the ground, split over four springs "
-            "each under one FSR: the sole sinks and rocks with the FSR loads (NAO: ~1 mm "
-            "under its weight, the geared joints and the sole plate on its FSRs; "
-            "robot_sim's default); 0 = rigid")
-    spring_half_length_m: float = param(
-        0.075, unit="m", gt=0.0,
-        doc="the springs' x offset from the sole centre (robot_sim: the sole box's corners, "
-            "each FSR reading one corner; a real NAO: its FSRs, ~0.05 m)")
-    spring_half_width_m: float = param(
-        0.0375, unit="m", gt=0.0, doc="the springs' y offset from the sole centre")
-    tilt_sigma_deg: float = param(
-        0.5, unit="deg", ge=0.0,
-        doc="sigma given to the inertial unit's roll and pitch (its 0.2 deg error is "
-            "correlated over ~1 s, so it is weighted as one sample per tilt_period_s); "
-            "0 = not used")
-    tilt_period_s: float = param(0.5, unit="s", gt=0.0,
-                                 doc="the inertial unit's roll and pitch used once per this")
-    gate_chi2: float = param(
-        25.0, gt=0.0,
-        doc="a foot measurement whose position or orientation part has a squared "
-            "Mahalanobis distance beyond this (3 dof each; chi2 p = 1e-5 is 25.9) is "
-            "refused (the foot slipped or rocked)")
-    reanchor_after: int = param(
-        2, ge=1, doc="refused measurements in a row after which the foot is re-anchored "
-                     "where the kinematics put it (a standing foot slipped: measured, a "
-                     "loaded foot turned 0.27 deg in 30 ms; the gyro saw it)")
-    initial_position_sigma_m: float = param(
-        0.002, unit="m", gt=0.0,
-        doc="the start stance against the world it defines (the robot settles after it is "
-            "put down)")
-    initial_yaw_sigma_deg: float = param(0.2, unit="deg", gt=0.0)
-    initial_tilt_sigma_deg: float = param(0.5, unit="deg", gt=0.0)
-    initial_velocity_sigma: float = param(0.01, unit="m/s", gt=0.0,
-                                          doc="the robot starts standing")
-
-
-class EstimatorInputError(ValueError):
-    """A sensor reading the estimator cannot use; the filter is left unchanged.
-
-    Attributes:
-        field: The reading at fault (e.g. ``"gyro"``).
-        reason: What is wrong with it.
-    """
-
-    def __init__(self, field: str, reason: str) -> None:
-        super().__init__(f"{field}: {reason}")
-        self.field = field
-        self.reason = reason
-
-
-@dataclass(frozen=True)
-class BasePoseEstimate:
-    """The estimated torso pose at one sample.
-
-    Attributes:
-        position: Torso (base link) origin [3] [m], world.
-        rotation: Torso orientation [3, 3], world.
-        velocity: Inertial unit velocity [3] [m/s], world.
-        covariance: [6, 6] over (position [m], world-frame rotation vector [rad]).
-        contacts: Feet used as landmarks at this sample.
-        gyro_bias: Estimated gyro bias [3] [rad/s], IMU frame.
-    """
-
-    position: np.ndarray
-    rotation: np.ndarray
-    velocity: np.ndarray
-    covariance: np.ndarray
-    contacts: tuple[str, ...]
-    gyro_bias: np.ndarray
-
-    @property
-    def yaw(self) -> float:
-        """Heading of the torso's x axis [rad]."""
-        return yaw_of(self.rotation)
-
-
-@dataclass
-class EstimatorStats:
-    """Counters of the filter's decisions."""
-
-    updates: int = 0
-    touchdowns: int = 0
-    measurements: int = 0
-    refused: int = 0
-    reanchored: int = 0
-    tilt_updates: int = 0
-    refused_in_row: dict[str, int] = field(default_factory=lambda: {"left": 0, "right": 0})
-
-
-def _finite(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    array = np.asarray(value, dtype=np.float64)
-    if array.shape != shape:
-        raise EstimatorInputError(name, f"shape {array.shape}, expected {shape}")
-    if not np.all(np.isfinite(array)):
-        raise EstimatorInputError(name, "not finite")
-    return array
 
 
 class BaseEstimator:
@@ -267,13 +131,12 @@ class BaseEstimator:
         yaw (the inertial unit's yaw is not trusted), the position from both
         soles; both feet are landmarks from here on.
         """
-        joints = _finite("joints", joints, (self.kin.joint_count,))
-        quat = _finite("imu_quaternion", imu_quaternion, (4,))
-        left = _finite("left_sole", left_sole, (4,))
-        right = _finite("right_sole", right_sole, (4,))
-        fsr = {"left": np.zeros(4) if fsr_left is None else _finite("fsr_left", fsr_left, (4,)),
-               "right": np.zeros(4) if fsr_right is None else _finite("fsr_right", fsr_right,
-                                                                     (4,))}
+        joints = finite_reading("joints", joints, (self.kin.joint_count,))
+        quat = finite_reading("imu_quaternion", imu_quaternion, (4,))
+        left = finite_reading("left_sole", left_sole, (4,))
+        right = finite_reading("right_sole", right_sole, (4,))
+        fsr = {side: np.zeros(4) if value is None else finite_reading(f"fsr_{side}", value, (4,))
+               for side, value in (("left", fsr_left), ("right", fsr_right))}
         if np.linalg.norm(quat) < 0.5:
             raise EstimatorInputError("imu_quaternion", "not a rotation")
         p = self.params
@@ -320,15 +183,17 @@ class BaseEstimator:
         """
         if not self._started:
             raise RuntimeError("start() the estimator first")
-        joints = _finite("joints", joints, (self.kin.joint_count,))
-        quat = _finite("imu_quaternion", imu_quaternion, (4,))
-        omega = _finite("gyro", gyro, (3,))
-        accel = _finite("accelerometer", accelerometer, (3,))
-        fsr = {"left": _finite("fsr_left", fsr_left, (4,)),
-               "right": _finite("fsr_right", fsr_right, (4,))}
+        joints = finite_reading("joints", joints, (self.kin.joint_count,))
+        quat = finite_reading("imu_quaternion", imu_quaternion, (4,))
+        omega = finite_reading("gyro", gyro, (3,))
+        accel = finite_reading("accelerometer", accelerometer, (3,))
+        fsr = {"left": finite_reading("fsr_left", fsr_left, (4,)),
+               "right": finite_reading("fsr_right", fsr_right, (4,))}
         forces = {side: float(np.sum(np.clip(fsr[side], 0.0, None))) for side in SIDES}
         if not (math.isfinite(dt) and dt > 0.0):
             raise EstimatorInputError("dt", f"must be > 0, got {dt}")
+        if dt > self.params.max_update_dt_s:
+            return self._reseat(joints, fsr, forces, dt)
         # the gyro samples the rate at each instant: its mean over the period is the
         # mean of the two ends (the latest alone lags the orientation by dt / 2, ~0.15
         # deg of tilt at the torso's 0.5 rad/s sway)
@@ -358,6 +223,56 @@ class BaseEstimator:
                 self._correct_tilt(quaternion_matrix(quat))
         self.stats.updates += 1
         return self.estimate()
+
+    def _reseat(self, joints: np.ndarray, fsr: dict[str, np.ndarray],
+                forces: dict[str, float], gap_s: float) -> BasePoseEstimate:
+        """After a gap of ``gap_s`` [s]: the base from a foot that stood through it."""
+        p = self.params
+        loaded = {side: forces[side] >= p.contact_force_n for side in SIDES}
+        stood = [side for side in SIDES if self.contact[side] and loaded[side]]
+        if not stood:
+            self.stats.gaps_refused += 1
+            why = ("no foot is loaded now" if not any(loaded.values())
+                   else "no foot loaded now stood before it")
+            raise EstimatorGapError(gap_s, p.max_update_dt_s, why)
+        soles = self.kin.soles(joints)
+        side = stood[0]  # the left one if both stood, as start() takes the heading from it
+        ground, ground_rotation = self.feet[side]
+        offset, tilt = self._compression(fsr[side])
+        sole_rotation = ground_rotation @ tilt  # the loaded sole in the world
+        self.R = sole_rotation @ soles[side].rotation.T
+        self.p = ground + ground_rotation @ offset - self.R @ soles[side].position
+        self.v = np.zeros(3)
+        # xi_p = xi_d + R n_pos, xi_R = xi_Z + R n_rot: the base from the foot's landmark
+        a = np.zeros((6, N_STATE))
+        a[:3, FOOT_POS[side]] = I3
+        a[3:, FOOT_ROT[side]] = I3
+        b = np.zeros((6, 6))
+        b[:3, :3] = b[3:, 3:] = self.R
+        rows = np.r_[np.arange(N_STATE)[POS], np.arange(N_STATE)[ROT]]
+        cross = a @ self.P
+        self.P[rows, :] = cross
+        self.P[:, rows] = cross.T
+        self.P[np.ix_(rows, rows)] = (a @ self.P @ a.T
+                                      + b @ self._measurement_noise(soles[side]) @ b.T)
+        self.P[VEL, :] = 0.0
+        self.P[:, VEL] = 0.0
+        self.P[VEL, VEL] = I3 * p.gap_velocity_sigma ** 2
+        for other in SIDES:
+            self._unloaded_s[other] = 0.0 if loaded[other] else p.lift_time_s
+            self.loaded[other] = loaded[other]
+            self.contact[other] = loaded[other]
+            if other != side and loaded[other]:
+                self._anchor(other, soles[other], fsr[other])  # where it is now
+        self.P = 0.5 * (self.P + self.P.T)
+        self._last_gyro = None
+        self._since_tilt = p.tilt_period_s  # the gravity direction at the next sample
+        self.stats.gaps += 1
+        self.stats.longest_gap_s = max(self.stats.longest_gap_s, gap_s)
+        self.stats.updates += 1
+        reason = (f"an update over {gap_s:.3f} s (max_update_dt_s {p.max_update_dt_s:g} s): "
+                  f"re-seated on the {side} foot")
+        return self.estimate(reseated=reason)
 
     def _t(self) -> np.ndarray:
         """Additive error = T @ xi (position-like blocks: delta x = xi_x - [x]x xi_R)."""
@@ -427,22 +342,7 @@ class BaseEstimator:
         return noise
 
     def _compression(self, fsr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The loaded sole in the frame of the ground under it: (offset [m], rotation).
-
-        Four springs of a quarter of the stiffness, one under each FSR (FL, FR, RL,
-        RR at (+-a, +-b)), sink by their loads: the sole's centre by the mean, its
-        pitch and roll by the front-rear and left-right differences.
-        """
-        p = self.params
-        k = p.sole_stiffness_n_per_m
-        if k <= 0.0:
-            return np.zeros(3), np.eye(3)
-        sink = np.clip(fsr, 0.0, None) / (k / 4.0)  # [m] each spring
-        centre = float(np.mean(sink))
-        slope_x = (sink[0] + sink[1] - sink[2] - sink[3]) / (4.0 * p.spring_half_length_m)
-        slope_y = (sink[0] + sink[2] - sink[1] - sink[3]) / (4.0 * p.spring_half_width_m)
-        # front lower: nose down (+ about y); left lower: - about x
-        return np.array([0.0, 0.0, -centre]), exp_so3(np.array([-slope_y, slope_x, 0.0]))
+        return sole_compression(fsr, self.params)
 
     def _anchor(self, side: str, sole: SoleInImu, fsr: np.ndarray) -> None:
         """Put foot ``side`` where the kinematics see it, its covariance from the base's.
@@ -539,8 +439,8 @@ class BaseEstimator:
 
     # --- output ------------------------------------------------------------------------
 
-    def estimate(self) -> BasePoseEstimate:
-        """The torso pose and its covariance now."""
+    def estimate(self, reseated: str = "") -> BasePoseEstimate:
+        """The torso pose and its covariance now (``reseated``: why a gap re-seated it)."""
         rot_ti = self.kin.imu_in_torso_rotation
         torso_rotation = self.R @ rot_ti.T
         torso_position = self.p - torso_rotation @ self.kin.imu_in_torso_position
@@ -553,7 +453,8 @@ class BaseEstimator:
         return BasePoseEstimate(
             position=torso_position, rotation=torso_rotation, velocity=self.v.copy(),
             covariance=0.5 * (covariance + covariance.T),
-            contacts=tuple(s for s in SIDES if self.contact[s]), gyro_bias=self.bias.copy())
+            contacts=tuple(s for s in SIDES if self.contact[s]), gyro_bias=self.bias.copy(),
+            reseated=reseated)
 
     def foot_pose(self, side: str) -> np.ndarray:
         """(x, y, z, yaw) of a foot's landmark (where it stands, or last stood)."""

@@ -129,3 +129,85 @@ def test_a_short_bounce_keeps_the_feet_and_a_lift_lets_one_go():
     assert estimator.estimate().contacts == ("left", "right")
     assert estimator.stats.touchdowns == 1
     assert yaw_of(estimator.estimate().rotation) == pytest.approx(0.0, abs=1e-3)
+
+
+def _reading(accelerometer: np.ndarray, fsr_left: np.ndarray, fsr_right: np.ndarray,
+             dt: float) -> dict:
+    return {"joints": model.STAND_POSTURE, "imu_quaternion": np.array([0.0, 0.0, 0.0, 1.0]),
+            "gyro": np.zeros(3), "accelerometer": accelerometer, "fsr_left": fsr_left,
+            "fsr_right": fsr_right, "dt": dt}
+
+
+def test_an_update_spanning_seconds_reseats_on_the_standing_foot_instead_of_integrating():
+    """After a 2.5 s stall of its caller, one update carries a sample taken as the torso
+    rocked (1 m/s^2 forward): integrated over the gap it would move the torso 3 m. It is
+    re-seated on the foot that stood through it instead: within 5 mm of where it was, at
+    rest, the reason on the estimate and counted; the filter then goes on as before."""
+    estimator, _ = _estimator()
+    _stand(estimator, 0.5, np.zeros(3))
+    before = estimator.estimate()
+    rocking = np.array([1.0, 0.0, 9.81])  # [m/s^2]
+    after = estimator.update(**_reading(rocking, WEIGHT_FSR, WEIGHT_FSR, 2.5))
+    assert np.linalg.norm(after.position - before.position) < 5e-3
+    assert abs(math.degrees(after.yaw - before.yaw)) < 0.05
+    assert np.linalg.norm(after.velocity) == 0.0
+    assert "2.500 s" in after.reseated and "left foot" in after.reseated
+    assert estimator.stats.gaps == 1 and estimator.stats.longest_gap_s == 2.5
+    assert after.contacts == ("left", "right")
+    assert np.linalg.eigvalsh(after.covariance).min() > 0.0
+    _stand(estimator, 1.0, np.zeros(3))
+    settled = estimator.estimate()
+    assert np.linalg.norm(settled.position - before.position) < 5e-3
+    assert settled.reseated == ""
+
+
+def test_without_the_guard_the_same_update_throws_the_pose_metres_off():
+    """The same gap with the limit above it (what the filter did before): metres."""
+    estimator, _ = _estimator(params=EstimatorParams(max_update_dt_s=10.0))
+    _stand(estimator, 0.5, np.zeros(3))
+    before = estimator.estimate()
+    after = estimator.update(**_reading(np.array([1.0, 0.0, 9.81]), WEIGHT_FSR, WEIGHT_FSR, 2.5))
+    assert np.linalg.norm(after.position - before.position) > 1.0
+    assert estimator.stats.gaps == 0
+
+
+def test_a_foot_that_came_down_during_the_gap_lands_where_the_legs_put_it():
+    """The right foot was in the air when the caller stalled (the robot's driver put it
+    down meanwhile): the base comes from the left, the right is a new landmark."""
+    estimator, ik = _estimator()
+    zero = np.zeros(4)
+    for _ in range(10):  # 0.1 s with the right foot unloaded: lifted
+        estimator.update(**_reading(np.array([0.0, 0.0, 9.81]), 2.0 * WEIGHT_FSR, zero, DT))
+    assert estimator.estimate().contacts == ("left",)
+    after = estimator.update(**_reading(np.array([0.0, 0.0, 9.81]), WEIGHT_FSR, WEIGHT_FSR,
+                                        1.0))
+    assert "left foot" in after.reseated and after.contacts == ("left", "right")
+    assert np.linalg.norm(estimator.foot_pose("right")[:3] - ik.sole_pose("right")[:3]) < 3e-3
+
+
+def test_a_gap_with_no_foot_to_stand_on_is_refused_and_changes_nothing():
+    """Both feet unloaded after the gap (the robot held up, or fallen): nothing to re-seat
+    on; refused with the span and the reason, counted, the filter untouched."""
+    from runtime.estimation.invariant_ekf import EstimatorGapError
+
+    estimator, _ = _estimator()
+    _stand(estimator, 0.2, np.zeros(3))
+    before = estimator.estimate()
+    covariance = estimator.P.copy()
+    zero = np.zeros(4)
+    with pytest.raises(EstimatorGapError) as info:
+        estimator.update(**_reading(np.array([0.0, 0.0, 9.81]), zero, zero, 3.0))
+    assert isinstance(info.value, EstimatorInputError) and info.value.field == "dt"
+    assert info.value.gap_s == 3.0 and "no foot is loaded" in str(info.value)
+    assert np.array_equal(estimator.estimate().position, before.position)
+    assert np.array_equal(estimator.P, covariance)
+    assert estimator.stats.gaps_refused == 1 and estimator.stats.gaps == 0
+
+
+def test_skipped_states_under_the_limit_are_still_integrated():
+    """A few states skipped (0.15 s, below max_update_dt_s) are one ordinary update."""
+    estimator, _ = _estimator()
+    _stand(estimator, 0.2, np.zeros(3))
+    after = estimator.update(**_reading(np.array([0.0, 0.0, 9.81]), WEIGHT_FSR, WEIGHT_FSR,
+                                        0.15))
+    assert after.reseated == "" and estimator.stats.gaps == 0
