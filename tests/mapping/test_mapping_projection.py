@@ -159,8 +159,13 @@ def test_bad_depth_images_are_refused() -> None:
         depth_to_points(np.zeros((6, 8), np.float32), INTR, pose, SensorConfig())
 
 
-def test_uncompiled_kernel_is_the_same_algorithm() -> None:
-    """The benchmark's per-point Python baseline runs this very source uncompiled."""
+def test_the_benchmarks_uncompiled_baseline_computes_what_the_kernel_does() -> None:
+    """bench/mapping.py times this very source uncompiled (py_func) as its Python baseline.
+
+    This proves only that the baseline does the kernel's work, so the speed-up it
+    prints compares like with like; that the work is right is
+    test_the_kernel_matches_an_independent_matrix_form's to prove.
+    """
     from runtime.mapping.projection import _orientation_covariance, _sensor_array, project_kernel
 
     rng = np.random.default_rng(4)
@@ -182,9 +187,11 @@ def test_the_kernel_matches_an_independent_matrix_form() -> None:
 
     Written with matrices (the inverse intrinsic matrix, the full 3x3 sensor
     covariance rotated into the map, the rotation Jacobian), not the kernel's
-    scalar expansion, so a slip in either shows.
+    scalar expansion, so a slip in either shows. The pass-through (depth
+    cut-offs) and the height limits drop points as the camera model says.
     """
-    s = SensorConfig(normal_factor_d=0.001, normal_factor_e=1.5)
+    s = SensorConfig(normal_factor_d=0.001, normal_factor_e=1.5, ignore_points_above=1.2,
+                     ignore_points_below=-0.3)
     rng = np.random.default_rng(5)
     intr = CameraIntrinsics.xtion_vga().scaled(40, 30)
     depth = rng.integers(0, 4200, (30, 40)).astype(np.uint16)
@@ -214,6 +221,8 @@ def test_the_kernel_matches_an_independent_matrix_form() -> None:
     jacobian = np.cross(rotated.T, [0.0, 0.0, 1.0])
     variance = map_cov[:, 2, 2] + np.einsum("ni,ij,nj->n", jacobian, q_cov, jacobian)
 
-    assert len(got) == world.shape[1] > 500
-    np.testing.assert_allclose(got.xyz, world.T, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(got.variance, variance, rtol=1e-10)
+    kept = (world[2] >= s.ignore_points_below) & (world[2] <= s.ignore_points_above)
+    assert 100 < kept.sum() < len(kept) - 100  # the height limits drop some, not all
+    assert len(got) == kept.sum()
+    np.testing.assert_allclose(got.xyz, world.T[kept], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got.variance, variance[kept], rtol=1e-10)
