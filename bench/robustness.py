@@ -70,9 +70,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
-    sys.path.pop(0)  # bench/protocol.py must not shadow the protocol package
-
 from protocol import FootstepPlan, GaitState, Heartbeat, Keys
 from protocol.errors import InputError
 from protocol.scenario import load_scenario
