@@ -18,38 +18,30 @@ decode (NaN, more footsteps than the protocol allows) is refused by its
 1024-step plan takes ~80 ms, eight control periods), never inside a tick.
 Without a plan the daemon holds the standing posture.
 
-Plan switches: while a plan executes, a plan for the same goal (``goal_id``)
-whose start stance is one the running plan still has ahead (within the start
-tolerance, the same foot moving next, that step not yet lifted) is a replan: it
-is validated from that stance and joined there (``WalkingController.splice``), so the
-robot walks on into it without stopping; the phases under way are unchanged.
-GaitState and ExecutionStatus report a switch once the new plan's first step
-lifts (its ``plan_id``, its step index). Any other plan while walking is
-refused as busy.
-
 Faults: when the planner's liveliness token goes away mid-walk (the planner
 died, or the link to it is cut) the robot finishes the step in progress and
 stops in double support, as on a cancel. A robot state that is not this
 robot's (other joints) is refused and counted, never a fatal error; the
 watchdog is fed only while the control loop and the validation thread make
-progress. A control loop that stalled mid-walk (the robot's clock ran on for
-``command_gap_s`` between two ticks: no command for that long) finds the
-robot's driver in its safe posture (``robot_sim.command_loss``): the walk is
-failed, and the gait commands nothing until the joints are still, then holds
-them where they are: the foot that stood stays where the walk had it, the
-other is placed from it by the legs' kinematics, and the base estimate
-restarts on them (one update over the stall's seconds would throw it off).
+progress. A control loop that stalled mid-walk is failed and the robot held
+where its driver's safe posture left it (``runtime.daemons.gait_stall``).
+
+Plans for the goal being walked, from a stance still ahead, are joined without
+stopping (``runtime.daemons.gait_switching``); any other plan while walking is
+refused as busy.
+
+The parts: the configuration (``gait_config``), what is taken in
+(``gait_intake``), plan switches (``gait_switching``), the reports
+(``gait_reports``), the stall recovery (``gait_stall``); the plan checks are
+``runtime.gait.acceptance`` and where a replan joins ``runtime.gait.continuation``.
 """
 
 from __future__ import annotations
 
-import math
 import threading
 import time
-from dataclasses import dataclass
 from typing import Any
 
-import msgpack
 import numpy as np
 
 from protocol import (
@@ -63,136 +55,31 @@ from protocol import (
     PlanAck,
     ProtocolError,
     RobotState,
-    Support,
     decode_envelope,
 )
 from protocol.messages import BasePose
-from runtime.config import param
+from runtime.angles import mean_angle
 from runtime.daemons.base import BusDaemon
 from runtime.daemons.counters import SharedCounters
+from runtime.daemons.gait_config import GaitDaemonConfig
+from runtime.daemons.gait_intake import check_robot_state, plan_id_of
+from runtime.daemons.gait_reports import LOG_EVERY, GaitReports
+from runtime.daemons.gait_stall import StallRecovery
+from runtime.daemons.gait_switching import PlanSwitching
 from runtime.daemons.queues import DropOldestQueue
-from runtime.estimation import BaseEstimator, EstimatorInputError, EstimatorParams, LegKinematics
-from runtime.estimation.lie import quaternion_of
-from runtime.gait.acceptance import PlanLimits, PlanRefused, validate_plan
+from runtime.estimation import BaseEstimator, LegKinematics
+from runtime.footsteps import FootstepPlan as GaitPlan
+from runtime.gait.acceptance import PlanRefused, validate_plan
 from runtime.gait.balance import HeadingDrift
-from runtime.gait.controller import ControllerParams, WalkingController
-from runtime.gait.plan import FootstepPlan as GaitPlan
+from runtime.gait.continuation import continuation_index, plan_stances
+from runtime.gait.controller import WalkingController
 from runtime.kinematics.ik import WholeBodyIk, urdf_joint_order
 from runtime.kinematics.ik import preload as ik_preload
-from runtime.service import BusConfig
 
-SUPPORT_NAMES = {0: Support.DOUBLE, 1: Support.LEFT, 2: Support.RIGHT}
-STILL_RAD = 0.01  # [rad] after a stall, joints that move less than this (7 encoder steps)...
-STILL_S = 0.3  # [s] ...for this long (robot time) are at rest: the driver's posture is taken
 IDLE_BEAT_S = 0.1  # [s] longest the validation thread goes without reporting progress
 VALIDATION_STALL_S = 2.0  # [s] validating one plan (<= 0.1 s at 1024 steps) past this: hung
-LOG_EVERY = 100  # log the 1st, then every 100th refusal of the same kind
 
-
-@dataclass
-class GaitDaemonConfig:
-    """Configuration of the gait daemon (``config/gait.toml``)."""
-
-    bus: BusConfig = param(default_factory=BusConfig)
-    log_level: str = param("INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
-    controller: ControllerParams = param(default_factory=ControllerParams)
-    limits: PlanLimits = param(default_factory=PlanLimits)
-    start: tuple[float, float, float, float] = param(
-        (0.0, 0.0, 0.0, 0.0), unit="m, m, m, rad",
-        doc="initial pose estimate: sole midpoint (x, y, z, yaw) where the robot stands")
-    state_timeout_s: float = param(
-        0.5, unit="s", gt=0.0,
-        doc="no RobotState this long while walking: the walk stops after the step in "
-            "progress once states arrive again (without them there is no tick)")
-    status_rate_hz: float = param(5.0, unit="Hz", gt=0.0)
-    gait_state_rate_hz: float = param(50.0, unit="Hz", gt=0.0)
-    estimator: EstimatorParams = param(
-        default_factory=EstimatorParams,
-        doc="the on-board base pose estimate published on base_pose (runtime.estimation)")
-    command_gap_s: float = param(
-        0.3, unit="s", gt=0.0,
-        doc="the robot's clock ran this long between two ticks while walking (the control "
-            "loop stalled: no command for that long): the robot's driver has taken its safe "
-            "posture (robot_sim: command_loss.timeout_s); the walk is failed and the joints "
-            "held where they come to rest")
-    stop_when_planner_lost: bool = param(
-        True, doc="the planner's liveliness token gone mid-walk (planner dead, link cut): "
-                  "finish the step in progress and stop in double support")
-
-
-def _wrap(angle: float) -> float:
-    return math.remainder(angle, 2.0 * math.pi)
-
-
-def plan_stances(plan: GaitPlan) -> tuple[np.ndarray, list[str]]:
-    """The stance (left, right soles: 8 values) after each count of steps, and each step's side.
-
-    ``stances[k]`` is where the feet stand once footsteps ``0 .. k-1`` are done.
-    """
-    feet = {"left": np.asarray(plan.start_left, float), "right": np.asarray(plan.start_right,
-                                                                            float)}
-    stances = [np.concatenate([feet["left"], feet["right"]])]
-    for step in plan.footsteps:
-        feet[step.side] = np.asarray(step.pose, dtype=np.float64)
-        stances.append(np.concatenate([feet["left"], feet["right"]]))
-    return np.asarray(stances), [step.side for step in plan.footsteps]
-
-
-def continuation_index(stances: np.ndarray, sides: list[str], start: np.ndarray,
-                       first_side: str | None, after: int, tolerance: float,
-                       yaw_tolerance: float) -> int:
-    """Where a new plan starting at stance ``start`` (8 values) joins the running one, or -1.
-
-    The smallest k > ``after`` (the step under way or last landed) whose stance is
-    within ``tolerance`` [m] and ``yaw_tolerance`` [rad] of ``start`` for both feet,
-    and whose next step (if the running plan has one there) moves the same foot as
-    the new plan's first step: the phases up to that step's lift-off are then the
-    same in both plans, so switching changes nothing already under way. A plan that
-    only extends the running one (k = its last stance) must come before its last
-    step lifts off: after that the final double support, which brings the CoM to
-    rest, is under way.
-    """
-    for k in range(max(after + 1, 0), len(stances)):
-        if k == len(stances) - 1 and after > k - 2:
-            break
-        here = stances[k]
-        close = all(float(np.linalg.norm(here[i:i + 3] - start[i:i + 3])) <= tolerance
-                    and abs(_wrap(float(here[i + 3] - start[i + 3]))) <= yaw_tolerance
-                    for i in (0, 4))
-        if not close:
-            continue
-        if first_side is not None and k < len(sides) and sides[k] != first_side:
-            continue
-        return k
-    return -1
-
-
-def plan_id_of(payload: bytes) -> str:
-    """The ``body.plan_id`` of an undecodable plan, if it can still be read ('' if not)."""
-    try:
-        envelope = msgpack.unpackb(payload, raw=False, strict_map_key=False,
-                                   max_bin_len=len(payload), max_str_len=1 << 16)
-        plan_id = envelope["body"]["plan_id"]
-    except Exception:  # anything at all: then no ack can name the plan
-        return ""
-    if isinstance(plan_id, str) and 0 < len(plan_id) <= 64 and plan_id.isprintable():
-        return plan_id
-    return ""
-
-
-def check_robot_state(state: RobotState, joint_names: list[str]) -> str:
-    """Why ``state`` cannot drive this robot's control tick ('' when it can)."""
-    if list(state.joint_names) != joint_names:
-        return "joint names differ from this robot's"
-    n = len(state.joint_names)
-    for name in ("joint_positions", "joint_velocities"):
-        values = np.asarray(getattr(state, name))
-        if values.shape != (n,):
-            return f"{name}: {values.shape[0] if values.ndim else 0} values for {n} joints"
-    return ""
-
-
-class GaitDaemon(BusDaemon):
+class GaitDaemon(PlanSwitching, StallRecovery, GaitReports, BusDaemon):
     """RobotState in, JointCommand out, one tick per sensor cycle."""
 
     def __init__(self, config: GaitDaemonConfig, **kwargs: Any) -> None:
@@ -374,28 +261,6 @@ class GaitDaemon(BusDaemon):
                 self.stats.add("plans_superseded")
                 self._refuse(evicted[0].plan_id, "superseded: newer plans queued", "busy")
 
-    def _joins(self, plan: FootstepPlan, running: tuple[int, str, np.ndarray, list[str]] | None,
-               progress: int) -> int:
-        """The step from which ``plan`` continues the executing plan, or -1 (it does not)."""
-        if running is None or not plan.goal_id or plan.goal_id != running[1]:
-            return -1
-        start = np.array([plan.start.left.x, plan.start.left.y, plan.start.left.z,
-                          plan.start.left.yaw, plan.start.right.x, plan.start.right.y,
-                          plan.start.right.z, plan.start.right.yaw])
-        first = str(plan.footsteps[0].side) if plan.footsteps else None
-        limits = self.config.limits
-        return continuation_index(running[2], running[3], start, first, progress,
-                                  limits.start_tolerance, limits.start_yaw_tolerance)
-
-    def _publish_running(self) -> None:
-        """Hand the executing plan's stances to the validation thread (control loop)."""
-        assert self.controller is not None and self.plan is not None
-        stances, sides = plan_stances(self.controller.plan)
-        goal_id = self._segments[0][0].goal_id if self._segments else ""
-        with self._feet_lock:
-            version = self._running[0] + 1 if self._running is not None else 0
-            self._running = (version, goal_id, stances, sides)
-
     def counters(self) -> dict[str, int]:
         """Bus counters plus the control loop's."""
         out = super().counters()
@@ -520,46 +385,6 @@ class GaitDaemon(BusDaemon):
             else:
                 self._consider(plan, gait_plan, feet, state)
 
-    def _switch(self, plan: FootstepPlan, gait_plan: GaitPlan, keep: int, version: int) -> None:
-        """Continue the executing plan with ``plan`` from its step ``keep``, without stopping.
-
-        Refused (busy) when the plan it was checked against has changed since, when
-        step ``keep`` is already under way, or when a cancel is pending.
-        """
-        running = self._running
-        if (self.exec_state != ExecutionState.EXECUTING or self.controller is None
-                or running is None or running[0] != version or self._cancelled):
-            self._refuse(plan.plan_id, "busy: the executing plan changed while the plan "
-                         "was validated", "busy")
-            return
-        current = self.controller.current_step()
-        extends = keep == len(self.controller.plan.footsteps)
-        if current >= keep or (extends and current >= keep - 1):
-            self._refuse(plan.plan_id, f"busy: too late, step {min(keep, current)} is "
-                         "already under way", "busy")
-            return
-        self.controller.splice(keep, gait_plan.footsteps)
-        self._segments.append((plan, keep))
-        self._publish_running()
-        self._splices += 1
-        self.stats.add("plan_switches")
-        self.stats.add("plans_accepted")
-        self.ack_pub.put(PlanAck(plan_id=plan.plan_id, accepted=True))
-        self.log.info("plan %s accepted: continues from step %d with %d steps", plan.plan_id,
-                      keep, len(plan.footsteps))
-
-    def _follow_segments(self) -> None:
-        """Report the plan whose step is under way (a switch shows once its first step lifts)."""
-        assert self.controller is not None
-        current = self.controller.current_step()
-        self._progress = current
-        for plan, offset in reversed(self._segments):
-            if offset <= max(current, 0):
-                if plan is not self.plan:
-                    self.plan = plan
-                    self._last_status = 0.0
-                return
-
     def _consider(self, plan: FootstepPlan, gait_plan: GaitPlan, feet: np.ndarray,
                   state: RobotState) -> None:
         """Start a validated plan if the robot is still where it was validated against."""
@@ -578,7 +403,7 @@ class GaitDaemon(BusDaemon):
                          "busy")
             return
         mid = 0.5 * (self.left + self.right)
-        mid[3] = self.left[3] + 0.5 * _wrap(float(self.right[3] - self.left[3]))
+        mid[3] = mean_angle(float(self.left[3]), float(self.right[3]))
         self.controller = WalkingController(gait_plan, self.config.controller,
                                             state.joint_positions, mid,
                                             heading_rate=self.heading_drift.rate())
@@ -619,61 +444,6 @@ class GaitDaemon(BusDaemon):
         self._last_status = 0.0
         self._publish_status()
 
-    def _on_stalled(self, gap_s: float) -> None:
-        """The loop stalled mid-walk: the robot's driver took over, the walk cannot go on."""
-        self.stats.add("control_stalls")
-        if self.controller is not None:
-            last = self.controller.last
-            support = int(last.reference.support) if last and last.reference else 0
-            self._stall_feet = (*self.controller.foot_estimates(), support)
-        self._finish(ExecutionState.FAILED, f"control loop stalled: no command for {gap_s:.2f} "
-                     "s of the robot's clock, the robot took its safe posture")
-        self.log.warning("%s; commanding nothing until the joints are still", self.detail)
-        self._settling, self._still_since = True, None
-
-    def _settled(self, state: RobotState) -> bool:
-        """After a stall: whether the joints have been still for STILL_S (then held there)."""
-        q = np.asarray(state.joint_positions, dtype=np.float64)
-        since = self._still_since
-        if since is None or float(np.max(np.abs(q - since[1]))) > STILL_RAD:
-            self._still_since = (state.tick, q.copy())  # (re)starts the rest period
-            return False
-        if (state.tick - since[0]) * self.dt < STILL_S:
-            return False
-        self._settling = False
-        self.hold = q.copy()
-        if self._stall_feet is not None:
-            left, right = self._feet_after_stall(q)
-            with self._feet_lock:
-                self.left, self.right = left, right
-            if self.estimator is not None:
-                self.estimator.start(q, state.imu_orientation, left, right, state.left_fsr,
-                                     state.right_fsr)
-                self._estimated_tick = state.tick
-            self.log.info("joints at rest after the stall: holding them, feet at left %s "
-                          "right %s", np.round(left, 3), np.round(right, 3))
-        return True
-
-    def _feet_after_stall(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The feet once the driver put the lifted one down: placed from the one that stood."""
-        assert self._stall_feet is not None
-        left, right, support = self._stall_feet
-        if support not in (1, 2):  # double support: neither foot moved
-            return left, right
-        stance, other = ("left", "right") if support == 1 else ("right", "left")
-        known = left if stance == "left" else right
-        soles = WholeBodyIk(self.config.controller.kinematics, q, self.stance_midpoint,
-                            self.dt).relative_sole_poses(q)  # in the torso frame
-        (p_s, r_s), (p_o, r_o) = soles[stance], soles[other]
-        offset = r_s.T @ (p_o - p_s)  # the other sole in the standing sole's frame
-        yaw = float(known[3])
-        c, s = math.cos(yaw), math.sin(yaw)
-        rel = r_s.T @ r_o
-        placed = np.array([known[0] + c * offset[0] - s * offset[1],
-                           known[1] + s * offset[0] + c * offset[1], known[2] + offset[2],
-                           _wrap(yaw + math.atan2(rel[1, 0], rel[0, 0]))])
-        return (known.copy(), placed) if stance == "left" else (placed, known.copy())
-
     def _finish(self, new_state: ExecutionState, detail: str) -> None:
         with self._feet_lock:
             self.exec_state = new_state
@@ -688,75 +458,7 @@ class GaitDaemon(BusDaemon):
         self.log.info("execution %s %s", new_state, detail)
         self._last_status = 0.0
 
-    def step_index(self) -> int:
-        """Index in the reported plan of the footstep being executed (-1 before a lift-off)."""
-        if self.controller is None:
-            return -1
-        current = self.controller.current_step()
-        offset = next((o for p, o in self._segments if p is self.plan), 0)
-        return current - offset if current >= 0 else -1
 
-    def _publish_status(self) -> None:
-        plan = self.plan
-        index = self.step_index() if self.exec_state == ExecutionState.EXECUTING else (
-            len(plan.footsteps) - 1 if plan is not None and self.exec_state ==
-            ExecutionState.DONE else -1)
-        now = time.monotonic()
-        changed = (self.exec_state, index) != self._last_reported
-        if not changed and now - self._last_status < 1.0 / self.config.status_rate_hz:
-            return
-        self._last_status = now
-        self._last_reported = (self.exec_state, index)
-        self.status_pub.put(ExecutionStatus(
-            plan_id=plan.plan_id if plan is not None else "", state=self.exec_state,
-            step_index=index, steps_total=len(plan.footsteps) if plan is not None else 0,
-            detail=self.detail))
 
-    def _estimate_base(self, state: RobotState) -> None:
-        """Advance the base pose estimate by this robot state and publish it (after the command)."""
-        estimator = self.estimator
-        if estimator is None:
-            return
-        if state.tick != self._estimated_tick:
-            if state.tick < self._estimated_tick:
-                return  # an older state: the estimate is already past it
-            dt = (state.tick - self._estimated_tick) * self.dt  # [s] skipped states included
-            try:
-                estimator.update(state.joint_positions, state.imu_orientation,
-                                 state.imu_angular_velocity, state.imu_linear_acceleration,
-                                 state.left_fsr, state.right_fsr, dt)
-            except (EstimatorInputError, np.linalg.LinAlgError) as exc:
-                count = self.stats.add("estimates_refused")
-                if count == 1 or count % LOG_EVERY == 0:
-                    self.log.warning("base pose estimate: state %d refused (%d so far): %s",
-                                     state.tick, count, exc)
-                return
-            self._estimated_tick = state.tick
-        estimate = estimator.estimate()
-        self.base_pose_pub.put(BasePose(
-            tick=state.tick, position=estimate.position,
-            orientation=quaternion_of(estimate.rotation), linear_velocity=estimate.velocity,
-            covariance=estimate.covariance, left_contact="left" in estimate.contacts,
-            right_contact="right" in estimate.contacts))
-
-    def _publish_gait_state(self, state: RobotState, reference: Any) -> None:
-        sim_time = state.tick * self.dt
-        if sim_time - self._last_gait_state < 1.0 / self.config.gait_state_rate_hz:
-            return
-        self._last_gait_state = sim_time
-        assert self.left is not None and self.right is not None
-        if reference is not None:
-            com, com_v, zmp = reference.com, reference.com_velocity, reference.zmp
-            left, right, support = reference.left_foot, reference.right_foot, reference.support
-            phase = 0.0
-        else:
-            left, right, support = self.left, self.right, 0
-            mid = 0.5 * (left[:3] + right[:3])
-            com = mid + np.array([0.0, 0.0, self.config.controller.gait.mpc.com_height])
-            com_v, zmp, phase = np.zeros(3), mid, 0.0
-        self.gait_pub.put(GaitState(
-            tick=state.tick, plan_id=self.plan.plan_id if self.plan is not None else "",
-            step_index=self.step_index(), support=SUPPORT_NAMES[int(support)], phase=phase,
-            com=np.asarray(com, dtype=np.float64), com_velocity=np.asarray(com_v, float),
-            zmp=np.asarray(zmp, dtype=np.float64), left_foot=np.asarray(left, float),
-            right_foot=np.asarray(right, float)))
+__all__ = ["GaitDaemon", "GaitDaemonConfig", "check_robot_state", "continuation_index",
+           "plan_id_of", "plan_stances"]
