@@ -39,7 +39,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from runtime.mapping._jit import njit
+from runtime.jit import njit
 from runtime.mapping.config import MappingConfig
 from runtime.mapping.grid import (
     ELEVATION,
