@@ -17,6 +17,7 @@ from protocol.codec import (
 )
 from protocol.errors import InputError, ProtocolError, VersionError
 from protocol.keys import Keys
+from protocol.message_base import CONTROL_PERIOD_S
 from protocol.messages import (
     MESSAGE_TYPES,
     Cancel,
@@ -42,6 +43,7 @@ from protocol.messages import (
 )
 
 __all__ = [
+    "CONTROL_PERIOD_S",
     "MESSAGE_TYPES",
     "PROTOCOL_MAJOR",
     "PROTOCOL_MINOR",

@@ -41,6 +41,10 @@ MAX_TREE_VERTICES = 262_144
 MAX_COUNTERS = 128
 QUATERNION_NORM_TOLERANCE = 1e-3  # [-] allowed | |q| - 1 |
 
+# The robot's clock: RobotState.tick x this is the robot's time (DESIGN 3: NAO's 100 Hz
+# sensor and joint cycle); the one default of every control period in the project.
+CONTROL_PERIOD_S = 0.01  # [s]
+
 STAMP_NS = Int(ge=0, le=2**63 - 1)
 TICK = Int(ge=0, le=UINT64_MAX)
 ID = Str(max_len=MAX_ID_LEN)

@@ -34,6 +34,7 @@ import numpy as np
 import numpy.typing as npt
 
 from protocol.errors import ConfigError
+from protocol.message_base import CONTROL_PERIOD_S
 from runtime.angles import wrap_angle
 from runtime.config import load_config, param
 from runtime.jit import njit, python_version
@@ -112,7 +113,7 @@ class StepTiming:
 
     single_support: float = param(0.30, unit="s", gt=0.0, doc="t_SS")
     double_support: float = param(0.18, unit="s", gt=0.0, doc="t_DS")
-    control_period: float = param(0.01, unit="s", gt=0.0,
+    control_period: float = param(CONTROL_PERIOD_S, unit="s", gt=0.0,
                                   doc="the robot's control tick (NAO: 100 Hz): RobotState.tick "
                                       "x this is the robot's clock")
 

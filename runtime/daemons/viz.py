@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from protocol import (
+    CONTROL_PERIOD_S,
     DepthFrame,
     ElevationMap,
     Envelope,
@@ -44,7 +45,6 @@ from runtime.viz.skeleton import Skeleton
 from runtime.viz.viewer import VIEWER_MODES, Viewer, ViewerError, grpc_url
 
 ROBOT_URDF = Path(__file__).resolve().parents[2] / "config" / "robots" / "nao_v5.urdf"
-CONTROL_PERIOD_S = 0.01  # [s] one RobotState tick (100 Hz, DESIGN 3)
 FLUSH_PERIOD_S = 0.1  # [s] wall time between sends of the buffered states (RerunLog.flush)
 
 

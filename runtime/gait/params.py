@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from protocol.errors import ConfigError
+from protocol.message_base import CONTROL_PERIOD_S
 from runtime.config import param
 
 PEAK_SPEED_FACTOR = 3.75  # peak of the swing path's speed x (t_SS / distance) across a riser
@@ -36,7 +37,8 @@ class TimingParams:
     final_double_support: float = param(
         0.48, unit="s", gt=0.0,
         doc="(ours) double support that brings the ZMP back to the final stance midpoint")
-    control_period: float = param(0.01, unit="s", gt=0.0, doc="MPC + IK period (NAO: 100 Hz)")
+    control_period: float = param(CONTROL_PERIOD_S, unit="s", gt=0.0,
+                                  doc="MPC + IK period (NAO: 100 Hz)")
     max_swing_speed: float = param(
         0.5, unit="m/s", ge=0.0,
         doc="(ours) peak sole speed allowed on the shared swing path; a step whose swing would "

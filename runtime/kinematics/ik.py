@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from protocol.message_base import CONTROL_PERIOD_S
 from runtime.angles import rz, wrap_angle, yaw_of
 from runtime.config import param
 
@@ -157,7 +158,8 @@ class WholeBodyIk:
     """
 
     def __init__(self, params: KinematicsParams, joint_positions: np.ndarray,
-                 stance_midpoint: np.ndarray, control_period: float = 0.01) -> None:
+                 stance_midpoint: np.ndarray,
+                 control_period: float = CONTROL_PERIOD_S) -> None:
         self.params = params
         self.dt = control_period
         # parsed once per URDF (a new plan builds a new controller inside the 100 Hz loop);
