@@ -76,3 +76,35 @@ def test_robot_refuses_what_it_cannot_or_must_not_do(planned):
     with pytest.raises(PlanRefused, match="height step"):
         validate_plan(high, left, right, limits, timing)
 
+
+
+def test_a_plan_reaches_the_gait_as_it_left_the_planner(planned):
+    """The one runtime<->wire conversion: poses, sides, apexes and swing samples survive it."""
+    from runtime.footsteps_wire import footstep_to_wire, plan_from_wire
+
+    gait_plan = plan_from_wire(planned)
+    left, right = feet(planned)
+    np.testing.assert_array_equal(gait_plan.start_left, left)
+    np.testing.assert_array_equal(gait_plan.start_right, right)
+    for ours, theirs in zip(gait_plan.footsteps, planned.footsteps, strict=True):
+        back = footstep_to_wire(ours)
+        assert back.side == theirs.side and back.swing_height == theirs.swing_height
+        assert (back.x, back.y, back.z, back.yaw) == (theirs.x, theirs.y, theirs.z, theirs.yaw)
+        np.testing.assert_array_equal(back.swing, theirs.swing)
+        assert len(theirs.swing) >= 2  # the planner's samples, carried to the gait
+
+
+@pytest.mark.parametrize("key, value", [("single_support", 0.32), ("double_support", 0.2),
+                                        ("control_period", 0.005)])
+def test_a_gait_timing_other_than_the_capability_is_refused_at_start(key, value):
+    """Else the gait starts and refuses every plan the planner stamps with the capability's."""
+    from protocol.errors import ConfigError
+    from runtime.config import load_config
+    from runtime.daemons.gait import GaitDaemonConfig
+
+    shipped = load_config(GaitDaemonConfig, "config/gait.toml")
+    assert shipped.controller.gait.timing.single_support == 0.30
+    with pytest.raises(ConfigError) as info:
+        load_config(GaitDaemonConfig, "config/gait.toml", [f"controller.gait.timing.{key}={value}"])
+    assert info.value.field == f"controller.gait.timing.{key}"
+    assert "capability's [timing]" in str(info.value) and "\n" not in str(info.value)
