@@ -77,7 +77,7 @@ from runtime.service import BusConfig, open_session, zenoh_config  # noqa: E402
 
 SECURE_LOCAL = ROOT / "config" / "zenoh" / "secure-local.json5"
 SCENARIO = ROOT / "config" / "scenarios" / "simple-staircase-4cm.toml"
-IDENTITIES = ("planner", "gait", "sim", "viz", "operator")
+IDENTITIES = ("planner", "gait", "sim", "viz", "operator", "guest")  # guest: no client
 SHIPPED_PORTS = {"planner": 7447, "gait": 7448, "sim": 7449, "viz": 7450}
 INTRUDERS = ("no-credentials", "wrong-password", "no-permission", "foreign-certificate")
 START_TIMEOUT_S = 90.0  # [s] daemons up (imports, warm-up) on two busy cores
@@ -473,6 +473,45 @@ def _authorized_goal(stack: Stack, observer: Observer) -> dict[str, Any]:
             "steps": 0 if reply is None else reply.steps}
 
 
+def _client_tool(stack: Stack, identity: str, *args: str) -> subprocess.CompletedProcess[str]:
+    """``stairs ARGS --config FILE`` as ``identity``: its own config, the secured Zenoh one."""
+    config = stack.work / f"client-{identity}.toml"
+    connect = ", ".join(f'"{stack.endpoint(name)}"' for name in SHIPPED_PORTS)
+    config.write_text(f'[bus]\nzenoh_config = "{SECURE_LOCAL}"\n'
+                      f'credentials = "{stack.files[identity]}"\nconnect = [{connect}]\n')
+    env = dict(os.environ)
+    env.pop("STAIRS_ZENOH_CREDENTIALS", None)
+    return subprocess.run([sys.executable, "-m", "runtime.cli", *args, "--config", str(config)],
+                          capture_output=True, text=True, timeout=120, env=env, cwd=str(ROOT))
+
+
+def _client_tools(stack: Stack, observer: Observer) -> dict[str, Any]:
+    """``stairs goal``, ``cancel`` and ``status`` on their own secured config, per identity.
+
+    ``operator`` is a client the config lists; ``guest`` has a valid certificate and
+    password but is not listed: its goal gets no answer (exit 5), its cancel is not taken.
+    """
+    wait_until(lambda: not observer.statuses or observer.statuses[-1].state.value != "executing",
+               30.0, "the authorized walk to end")
+    out: dict[str, Any] = {}
+    for identity in ("operator", "guest"):
+        goal = _client_tool(stack, identity, "goal", "0.2", "0.0", "--no-follow",
+                            "--plan-timeout", "20" if identity == "operator" else "4")
+        cancels = observer.counter("gait", "received.Cancel")
+        cancel = _client_tool(stack, identity, "cancel")
+        observer.await_fresh_heartbeats(("gait",))
+        status = _client_tool(stack, identity, "status")
+        out[identity] = {"goal_exit": goal.returncode, "goal_output": goal.stdout[-300:],
+                         "cancel_exit": cancel.returncode,
+                         "cancels_received": observer.counter("gait", "received.Cancel")
+                         - cancels,
+                         "status_exit": status.returncode,
+                         "status_daemons": sorted(
+                             name for name in ("planner", "gait", "sim")
+                             if any(line.startswith(name) for line in status.stdout.splitlines()))}
+    return out
+
+
 def run_access_trials(n: int = 100, work_dir: str | os.PathLike[str] | None = None,
                       progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Run the three intruders against the secured stack; return the figures.
@@ -489,7 +528,10 @@ def run_access_trials(n: int = 100, work_dir: str | os.PathLike[str] | None = No
         ``unauthorized_commands_accepted``, ``unauthorized_states_sent`` and
         ``unauthorized_states_accepted`` (undecodable payloads on the state keys, counted
         per daemon that would receive them), ``daemons_alive`` (after the attacks),
-        ``authorized_goal_accepted``, ``per_intruder`` (the counts of each) and
+        ``authorized_goal_accepted``, ``client_tools`` (``stairs goal``, ``cancel`` and
+        ``status`` on their own config as the listed ``operator`` and the unlisted
+        ``guest``: exit codes, cancels the gait received), ``per_intruder`` (the counts of
+        each) and
         ``control`` (the same traffic from the identities allowed to send it, counted
         the same way: what shows that the counts see what gets through).
 
@@ -519,6 +561,8 @@ def run_access_trials(n: int = 100, work_dir: str | os.PathLike[str] | None = No
         beats_before = {name: observer.beat_count(name) for name in ("planner", "gait", "sim")}
         authorized = _authorized_goal(stack, observer)
         say(f"authorized goal: {authorized}")
+        tools = _client_tools(stack, observer)
+        say(f"client tools on their own config: {tools}")
         stack.check_running()
         alive = all(observer.beat_count(name) > beats_before[name]
                     for name in ("planner", "gait", "sim"))
@@ -541,6 +585,7 @@ def run_access_trials(n: int = 100, work_dir: str | os.PathLike[str] | None = No
             "authorized_goal_reason": authorized["reason"],
             "per_intruder": per_intruder,
             "control": control,
+            "client_tools": tools,
         }
     finally:
         if observer_session is not None:

@@ -7,19 +7,31 @@ otherwise (:class:`GoalProgress`). ``stairs status`` prints each daemon's
 heartbeat with every counter it carries. Exit codes: 0 goal reached, 3 no
 plan, 4 execution failed/stopped/fallen, 5 no answer (stack not running), 2
 bad input.
+
+On a secured bus the client is an identity like any daemon: ``--config FILE``
+(a TOML file with a ``[bus]`` table, as the daemons' configs have:
+``zenoh_config``, ``credentials``, ``connect``, ...; paths relative to the
+file), or ``--zenoh-config`` and ``--credentials`` on the command line
+(``$STAIRS_ZENOH_CREDENTIALS`` otherwise). With ``secure-local.json5`` and the
+``operator`` identity the session is mutual TLS, so the daemons know who sends
+the goal and take it only from a client the config lists; the client in turn
+takes replies, status and heartbeats only from the daemons that own them.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import math
+import os
 import shutil
 import sys
 import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from typing import Any, TextIO
 
 import numpy as np
@@ -41,6 +53,7 @@ from protocol import (
     encode,
 )
 from runtime.bus import Bus
+from runtime.config import load_config, param
 from runtime.service import BusConfig, open_session
 
 DEFAULT_ENDPOINTS = ("tcp/127.0.0.1:7447", "tcp/127.0.0.1:7448", "tcp/127.0.0.1:7449",
@@ -72,6 +85,14 @@ COMMAND_HELP = {
 }
 
 
+@dataclass(frozen=True)
+class ClientConfig:
+    """A client's own configuration file (``--config``): its ``[bus]`` table."""
+
+    bus: BusConfig = param(default_factory=BusConfig,
+                           doc="the client's Zenoh session, as a daemon's [bus]")
+
+
 def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
     """Arguments of ``stairs goal``/``status``/``cancel``."""
     if name == "goal":
@@ -88,14 +109,51 @@ def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
                         help="Zenoh endpoint(s) of the stack (default: the local ports)")
     parser.add_argument("--plan-timeout", type=float, default=60.0,
                         help="wait this long for the planner's answer [s]")
+    parser.add_argument("--config", default=None, metavar="FILE",
+                        help="a TOML file with the client's [bus] table (zenoh_config, "
+                             "credentials, connect, ...), as the daemons' configs have")
+    parser.add_argument("--zenoh-config", default=None, metavar="FILE",
+                        help="a Zenoh json5 config, e.g. config/zenoh/secure-local.json5")
+    parser.add_argument("--credentials", default=None, metavar="FILE",
+                        help="this client's NAME.credentials (NAME.pem, NAME.key and ca.pem "
+                             "beside it); default $STAIRS_ZENOH_CREDENTIALS")
+
+
+def client_bus(args: argparse.Namespace) -> tuple[BusConfig, str]:
+    """The client's session settings and the folder relative paths are relative to.
+
+    Defaults, then ``--config``'s ``[bus]``, then the command line (``--robot`` if not
+    the default, ``--connect``, ``--zenoh-config``, ``--credentials``); without any
+    endpoint, the local stack's ports.
+
+    Raises:
+        protocol.errors.ConfigError: the file is missing, not TOML, or has a bad field.
+    """
+    config_file = getattr(args, "config", None)
+    bus = load_config(ClientConfig, config_file).bus if config_file else BusConfig()
+    base_dir = os.path.dirname(os.path.abspath(config_file)) if config_file else ""
+    changes: dict[str, Any] = {}
+    if args.robot != "nao" or not config_file:
+        changes["robot"] = args.robot
+    if args.connect:
+        changes["connect"] = tuple(args.connect)
+    elif not bus.connect:
+        changes["connect"] = DEFAULT_ENDPOINTS
+    for name in ("zenoh_config", "credentials"):
+        value = getattr(args, name, None)
+        if value:  # a path on the command line is the shell's, not the file's
+            changes[name] = os.path.abspath(value)
+    bus = dataclasses.replace(bus, **changes)
+    bus.validate()
+    return bus, base_dir
 
 
 @contextlib.contextmanager
 def _client(args: argparse.Namespace) -> Iterator[tuple[Any, Keys, Bus]]:
     """A session on the stack's endpoints, its keys and a bus; closed on exit."""
-    endpoints = tuple(args.connect) if args.connect else DEFAULT_ENDPOINTS
-    keys = Keys(robot=args.robot)
-    session = open_session(BusConfig(robot=args.robot, connect=endpoints))
+    bus_config, base_dir = client_bus(args)
+    keys = Keys(robot=bus_config.robot)
+    session = open_session(bus_config, base_dir)
     try:
         yield session, keys, Bus(session, keys, "client")
     finally:

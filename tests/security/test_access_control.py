@@ -57,3 +57,20 @@ def test_a_refused_peer_hears_nothing_a_valid_one_without_permission_does(trials
 def test_daemons_stay_healthy_and_serve_an_authorized_client(trials):
     assert trials["daemons_alive"]
     assert trials["authorized_goal_accepted"], trials["authorized_goal_reason"]
+
+
+def test_the_client_tools_on_their_own_config_speak_for_a_listed_client_only(trials):
+    # `stairs goal/cancel/status --config FILE`: the secured Zenoh config and an identity.
+    # operator is listed as a client: its goal is planned (exit 0, --no-follow), its cancel
+    # reaches the gait. guest has a valid certificate and password but is no client: its
+    # goal is never answered (exit 5), its cancel never arrives; reading the heartbeats
+    # (stairs status) is open to any identity of the installation.
+    tools = trials["client_tools"]
+    operator, guest = tools["operator"], tools["guest"]
+    assert operator["goal_exit"] == 0, operator["goal_output"]
+    assert "accepted" in operator["goal_output"]
+    assert operator["cancel_exit"] == 0 and operator["cancels_received"] == 1
+    assert guest["goal_exit"] == 5, guest["goal_output"]
+    assert guest["cancel_exit"] == 0 and guest["cancels_received"] == 0
+    for who in (operator, guest):
+        assert who["status_exit"] == 0 and who["status_daemons"] == ["gait", "planner", "sim"]
