@@ -22,7 +22,7 @@ from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from typing import Any, TypeVar
 
 from protocol.checks import finite_number, in_range, one_of
-from protocol.errors import ConfigError
+from protocol.errors import ConfigError, InputError
 
 T = TypeVar("T")
 
@@ -127,17 +127,30 @@ def _build(cls: type[T], table: dict[str, Any], prefix: str, source: str) -> T:
         kwargs[name] = value
     try:
         out = cls(**kwargs)
-    except (TypeError, ValueError) as exc:
+    except InputError as exc:  # a check in __post_init__ (reading another file, say)
+        raise _within(exc, prefix, source) from None
+    except (TypeError, ValueError) as exc:  # a plain message: it names no field of its own
         raise ConfigError(str(exc), field=prefix, source=source) from None
     validate = getattr(out, "validate", None)
     if callable(validate):
         try:
             validate()
-        except ConfigError as exc:  # named within ``out``: name it within the whole file
-            raise ConfigError(exc.detail, field=(f"{prefix}.{exc.field}" if prefix and exc.field
-                                                 else exc.field or prefix),
-                              source=source) from None
+        except ConfigError as exc:
+            raise _within(exc, prefix, source) from None
     return out
+
+
+def _within(exc: InputError, prefix: str, source: str) -> ConfigError:
+    """The error ``exc`` of the table at ``prefix``, named within the whole file ``source``.
+
+    An error that names its own source (another file the table refers to, as a
+    capability file) keeps it and its field in the message, under ``prefix``.
+    """
+    if exc.source and exc.source != source:
+        where = f"{exc.field}: " if exc.field else ""
+        return ConfigError(f"{exc.source}: {where}{exc.detail}", field=prefix, source=source)
+    field = f"{prefix}.{exc.field}" if prefix and exc.field else exc.field or prefix
+    return ConfigError(exc.detail, field=field, source=source)
 
 
 def parse_override(text: str) -> tuple[str, Any]:

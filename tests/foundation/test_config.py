@@ -106,3 +106,37 @@ def test_a_value_of_no_allowed_type_says_why_each_type_refused_it(tmp_path):
     assert info.value.field == "window.label"
     assert "as int: must be an integer" in str(info.value)
     assert "as str: must be a string" in str(info.value)
+
+
+@dataclass
+class Refers:
+    """A section that reads another file when it is built (as the gait's capability file)."""
+
+    other: str = "other.toml"
+    threads: int = 1
+
+    def __post_init__(self) -> None:
+        if self.threads < 0:  # a rule of this table, naming its key
+            raise ConfigError(f"must be >= 0, got {self.threads}", field="threads")
+        load_config(Outer, self.other)  # errors name the other file and its key
+
+
+@dataclass
+class Referring:
+    refers: Refers = param(default_factory=lambda: Refers("/nonexistent.toml"))
+
+
+def test_an_error_while_building_a_table_names_the_key_and_the_file_it_is_in(tmp_path):
+    other = write(tmp_path, "[window]\nlow = 2.0\n")
+    path = tmp_path / "main.toml"
+    path.write_text(f'[refers]\nother = "{other}"\nthreads = -1\n')
+    with pytest.raises(ConfigError) as info:  # this file's key, named once
+        load_config(Referring, path)
+    assert info.value.field == "refers.threads"
+    assert str(info.value) == f"{path}: refers.threads: must be >= 0, got -1"
+    path.write_text(f'[refers]\nother = "{other}"\n')
+    with pytest.raises(ConfigError) as info:  # the other file's key, under the key naming it
+        load_config(Referring, path)
+    assert info.value.field == "refers"
+    assert str(info.value) == (f"{path}: refers: {other}: window.high: must be > low (2.0 m), "
+                               "got 1.0 m")
