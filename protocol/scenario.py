@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from protocol.checks import finite_number
+from protocol.checks import finite_number, in_range, one_of
 from protocol.errors import ScenarioError
 from protocol.mapfile import GridMap
 
@@ -194,18 +194,13 @@ def parse_scenario(data: dict[str, Any], path: str = "") -> Scenario:
         goal = _check_keys(data["goal"], "goal", "goal")
         goal_position = _vector(goal["position"], 2, "goal.position")
         goal_radius = _number(goal.get("radius", 0.10), "goal.radius")
-        if goal_radius <= 0.0:
-            raise ScenarioError(f"must be positive, got {goal_radius}", field="goal.radius")
+        in_range(goal_radius, "goal.radius", gt=0.0, unit="m", error=ScenarioError)
 
         map_table = _check_keys(data["map"], "map", "map")
         source = map_table["source"]
-        if source not in MAP_SOURCES:
-            raise ScenarioError(f"must be one of {MAP_SOURCES}, got {source!r}",
-                                field="map.source")
+        one_of(source, MAP_SOURCES, "map.source", error=ScenarioError)
         resolution = _number(map_table.get("resolution", 0.01), "map.resolution")
-        if not 0.001 <= resolution <= 1.0:
-            raise ScenarioError(f"must be in [0.001, 1] m, got {resolution}",
-                                field="map.resolution")
+        in_range(resolution, "map.resolution", ge=0.001, le=1.0, unit="m", error=ScenarioError)
 
         patches_raw = data.get("patch", [])
         if not isinstance(patches_raw, list):
@@ -218,10 +213,8 @@ def parse_scenario(data: dict[str, Any], path: str = "") -> Scenario:
             size = _vector(table["size"], 2, f"{field}.size")
             if min(size) <= 0.0:
                 raise ScenarioError(f"must be positive, got {list(size)}", field=f"{field}.size")
-            height = _number(table["height"], f"{field}.height")
-            if height <= 0.0:
-                raise ScenarioError(f"must be above the floor (> 0), got {height}",
-                                    field=f"{field}.height")
+            height = _number(table["height"], f"{field}.height")  # above the floor
+            in_range(height, f"{field}.height", gt=0.0, unit="m", error=ScenarioError)
             yaw = _number(table.get("yaw", 0.0), f"{field}.yaw")
             # overlapping patches are fine: the terrain is their union (module docstring)
             patches.append(Patch((center[0], center[1]), (size[0], size[1]), height, yaw))
@@ -234,9 +227,7 @@ def parse_scenario(data: dict[str, Any], path: str = "") -> Scenario:
             field = f"footstep[{i}]"
             table = _check_keys(raw, "footstep", field)
             side = table["side"]
-            if side not in SIDES:
-                raise ScenarioError(f"must be 'left' or 'right', got {side!r}",
-                                    field=f"{field}.side")
+            one_of(side, SIDES, f"{field}.side", error=ScenarioError)
             footsteps.append(ScenarioFootstep(
                 side=side,
                 x=_number(table["x"], f"{field}.x"),
