@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pybullet as pb
 
+from protocol.message_base import CONTROL_PERIOD_S
 from protocol.scenario import Scenario
 from robot_sim import model
 from robot_sim.camera import forget_client, prepare_rendering
@@ -56,7 +57,8 @@ class SimParams:
 
     physics_dt: float = param(0.001, unit="s", gt=0.0, le=0.005,
                               doc="physics step (1 kHz keeps foot contacts stable)")
-    control_period: float = param(0.01, unit="s", gt=0.0, doc="NAO's 100 Hz joint loop")
+    control_period: float = param(CONTROL_PERIOD_S, unit="s", gt=0.0,
+                                  doc="NAO's 100 Hz joint loop (one RobotState tick)")
     solver_iterations: int = param(50, ge=10, doc="constraint solver iterations per step")
     friction: float = param(
         0.9, gt=0.0,

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from protocol import (
+    CONTROL_PERIOD_S,
     ExecutionState,
     ExecutionStatus,
     FootstepPlan,
@@ -40,7 +41,7 @@ from protocol.scenario import Scenario, load_scenario
 from robot_sim.handwritten_plan import handwritten_plan
 from robot_sim.judge import read_judge_file
 from robot_sim.landing_match import footstep_errors
-from robot_sim.walked_plans import judge_walk
+from robot_sim.walked_plans import WalkRecorder, judge_walk
 from runtime.bus import Bus
 from runtime.client import TERMINAL_STATES, send_goal
 from runtime.launch import DaemonSpec, LaunchError, Stack
@@ -158,8 +159,7 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
                                "max_torso_tilt_deg": 0.0, "max_footstep_error_m": 0.0,
                                "sim_time_s": 0.0, "wall_time_s": 0.0, "plan_status": "",
                                "reason": ""}
-    plan_box: list[FootstepPlan] = []
-    progress: list[tuple[str, int]] = []  # the gait's (plan_id, step_index) as it changed
+    walk = WalkRecorder()  # the plans heard and the gait's progress through them
     final_state: ExecutionStatus | None = None
     try:
         stack.start(timeout_s=READY_TIMEOUT_S)
@@ -169,16 +169,11 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
             bus = Bus(session, keys, "run")
             gait = bus.latest(keys.gait_state, GaitState)
             statuses = bus.latest(keys.execution_status, ExecutionStatus)
-            bus.subscribe(keys.plan, FootstepPlan, lambda _e, p: plan_box.append(p))
-
-            def on_gait(_envelope: Any, state: GaitState) -> None:
-                here = (state.plan_id, state.step_index)
-                if state.plan_id and (not progress or progress[-1] != here):
-                    progress.append(here)
-
-            bus.subscribe(keys.gait_state, GaitState, on_gait)
+            bus.subscribe(keys.plan, FootstepPlan, walk.on_plan)
+            bus.subscribe(keys.gait_state, GaitState, walk.on_gait)
             deadline = wall0 + options.timeout_s
-            while (gait.get() is None or gait.get().tick * 0.01 < options.settle_s):  # type: ignore[union-attr]
+            while (gait.get() is None  # the robot's own clock: ticks of the control period
+                   or gait.get().tick * CONTROL_PERIOD_S < options.settle_s):  # type: ignore[union-attr]
                 stack.check_alive()
                 if time.monotonic() > deadline:
                     raise LaunchError("gait", "no GaitState from the standing robot")
@@ -187,7 +182,7 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
             if scenario.footsteps:
                 reply = send_plan(bus, keys, handwritten_plan(
                     scenario, gait.get().left_foot, gait.get().right_foot),  # type: ignore[union-attr]
-                    plan_box)
+                    walk.plans)
             else:
                 gx, gy = scenario.goal_position
                 reply = send_goal(
@@ -206,7 +201,7 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
                     stack.check_alive()
                     status = statuses.get()
                     # a replanned walk ends under a later plan of the same goal
-                    ours = {p.plan_id for p in plan_box if p.goal_id == reply.goal_id
+                    ours = {p.plan_id for p in walk.plans if p.goal_id == reply.goal_id
                             and reply.goal_id} | {reply.plan_id}
                     if (status is not None and status.plan_id in ours
                             and status.state in TERMINAL_STATES):
@@ -214,7 +209,7 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
                         # joined it in time: the planner's next stage follows soon
                         if status.state != ExecutionState.DONE or _at_goal(
                                 gait.get(), scenario) or not _next_plan_comes(
-                                plan_box, ours, statuses, status, deadline):
+                                walk.plans, ours, statuses, status, deadline):
                             final_state = status
                             break
                     time.sleep(0.05)
@@ -226,11 +221,11 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
         summary["reason"] = str(exc)
     finally:
         stack.stop()
-    walk = judge_walk(plan_box, progress, out)
-    plans_walked = walk.plans_walked
+    walked = judge_walk(walk.plans, walk.progress, out)
+    plans_walked = walked.plans_walked
     judge = read_judge_file(out / "judge.json")
-    executed, error, yaw_error = footstep_errors(walk.judged, judge.get("landings", []))
-    planned = walk.steps_planned
+    executed, error, yaw_error = footstep_errors(walked.judged, judge.get("landings", []))
+    planned = walked.steps_planned
     final = judge.get("final_midpoint")
     goal_distance = (math.dist(final[:2], scenario.goal_position) if final is not None
                      else math.inf)

@@ -8,12 +8,36 @@ gait reported it (GaitState's plan_id and step_index).
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
-from protocol import FootstepPlan
+from protocol import FootstepPlan, GaitState
 from protocol.messages import Footstep
 from protocol.plan_json import plan_to_document
+
+
+@dataclass
+class WalkRecorder:
+    """What a run hears of a walk: every plan sent, and the gait's progress through them.
+
+    Its two methods are bus callbacks (``bus.subscribe(keys.plan, FootstepPlan,
+    recorder.on_plan)``, likewise ``on_gait`` for GaitState); the lists are what
+    :func:`judge_walk` takes.
+    """
+
+    plans: list[FootstepPlan] = field(default_factory=list)  # in the order heard
+    progress: list[tuple[str, int]] = field(default_factory=list)  # (plan_id, step_index)
+
+    def on_plan(self, _envelope: Any, plan: FootstepPlan) -> None:
+        """A plan heard on the bus."""
+        self.plans.append(plan)
+
+    def on_gait(self, _envelope: Any, state: GaitState) -> None:
+        """A GaitState: kept when its (plan_id, step_index) differs from the last kept."""
+        here = (state.plan_id, state.step_index)
+        if state.plan_id and (not self.progress or self.progress[-1] != here):
+            self.progress.append(here)
 
 
 @dataclass(frozen=True)
@@ -87,4 +111,4 @@ def executed_plan(plans: dict[str, FootstepPlan], progress: list[tuple[str, int]
                         foot_length=first.foot_length, foot_width=first.foot_width), used
 
 
-__all__ = ["WalkedPlans", "executed_plan", "judge_walk"]
+__all__ = ["WalkRecorder", "WalkedPlans", "executed_plan", "judge_walk"]
