@@ -343,7 +343,7 @@ def link_cut_phase(out: Path, trials: int, rng: np.random.Generator) -> dict[str
 
 
 def load_phase(out: Path, walks: int, rt_priority: int = 0,
-               unit_scheduling: bool = True) -> dict[str, Any]:
+               unit_scheduling: bool = True, loaded: bool = True) -> dict[str, Any]:
     """The gait's ticks while depth is fused at 30 fps, a planner plans back to back, viz records.
 
     A deadline missed is the robot's: a period whose JointCommand arrived after the
@@ -356,7 +356,8 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
     (``$STAIRS_RT_PRIORITY``, runtime.service), as a robot runs its control loop; 0: normal
     scheduling. ``unit_scheduling``: each daemon with its unit file's ``Nice=``,
     ``CPUWeight=``, ``CPUSchedulingPolicy=`` (the planner and viz yield, as shipped); False:
-    all with the scheduling the bench inherited (before).
+    all with the scheduling the bench inherited (before). ``loaded`` False: the robot alone
+    (simulator without camera, gait), the same walks: what the chain itself misses.
 
     The robot walks plans sent straight to its gait daemon (the shipped planner's, on the
     flat floor, from where its feet are), back and forth. The planner daemon fuses the
@@ -372,8 +373,9 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
     scenario = load_scenario(FLAT_WALK)
     out.mkdir(parents=True, exist_ok=True)
     save_map(out / "map.npz", scenario.rasterise())
-    ports = {name: free_port() for name in ("sim", "gait", "planner", "viz", "planner2")}
-    args = {"sim": sim_args(FLAT_WALK, camera=True),
+    names = ("sim", "gait", "planner", "viz", "planner2") if loaded else ("sim", "gait")
+    ports = {name: free_port() for name in names}
+    args = {"sim": sim_args(FLAT_WALK, camera=loaded),
             "gait": gait_args(scenario.start_midpoint()),
             "planner": planner_args(None, ["--set", "min_frames=10"]),
             "viz": viz_args(str(out / "load.rrd")),
@@ -419,10 +421,12 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
                 except Exception:  # the session closed at the end
                     return
 
-        wait(lambda: {"gait", "planner", "sim"} <= set(beats) and gait_states, 20, "heartbeats")
+        awaited = {"gait", "planner", "sim"} if loaded else {"gait", "sim"}
+        wait(lambda: awaited <= set(beats) and gait_states, 20, "heartbeats")
         time.sleep(2.0)
-        loader = threading.Thread(target=second_planner_load, daemon=True)
-        loader.start()
+        if loaded:
+            loader = threading.Thread(target=second_planner_load, daemon=True)
+            loader.start()
         time.sleep(2.0)
         before = dict(beats["gait"].counters)
         robot_before = dict(beats["sim"].counters)
@@ -463,6 +467,10 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
             return int(robot_after.get(key, 0)) - int(robot_before.get(key, 0))
 
         recent = [t for t in frames if t > started]
+        planner = beats["planner"].counters if "planner" in beats else {}
+        sections = {f"robot_{name}_ms_per_period": round(
+            robot(f"time_us.{name}") / max(1, robot("ticks")) / 1e3, 2)
+            for name in ("physics", "camera", "publish_state", "wait")}
         plans_after = load_beats[-1].counters.get("plans", 0) if load_beats else 0
         return {
             "gait_deadline_misses_under_load": robot("commands_late") + robot("periods_missing"),
@@ -481,12 +489,14 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
             "load_falls": falls,
             "load_walks": walks,
             "load_depth_fps": round(len(recent) / elapsed, 1),
-            "load_frames_fused": beats["planner"].counters.get("frames_fused", 0),
-            "load_planner_frames_skipped": beats["planner"].counters.get("frames_skipped", 0),
+            "load_frames_fused": planner.get("frames_fused", 0),
+            "load_planner_frames_skipped": planner.get("frames_skipped", 0),
             "load_back_to_back_plans": plans_after - plans_before,
             "load_seconds": round(elapsed, 1),
             "load_gait_rt_priority": rt_priority,
             "load_unit_scheduling": unit_scheduling,
+            "load_extras": loaded,
+            **sections,
             "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
             "load_crashed": crashed(children),
         }
@@ -539,6 +549,58 @@ def stalls_phase(quick: bool) -> dict[str, Any]:
 
 
 PHASES = ("fuzz", "infeasible", "kills", "cuts", "load", "access", "stalls")
+# the load phase's configurations: key prefix, what it runs
+LOAD_CONFIGS = {"inherited": "before_", "units": "", "alone": "alone_"}
+LOAD_SUMMED = ("gait_deadline_misses_under_load", "robot_periods_under_load",
+               "robot_commands_late_under_load", "robot_periods_missing_under_load",
+               "robot_own_overruns_under_load", "gait_ticks_over_period_under_load",
+               "gait_ticks_under_load", "load_walks_done", "load_falls", "load_walks",
+               "load_back_to_back_plans", "load_frames_fused", "load_seconds")
+LOAD_MAXED = ("gait_tick_p99_under_load_ms", "gait_tick_max_under_load_ms",
+              "robot_command_late_max_ms")
+
+
+def load_runs(out: Path, configs: list[str], repeats: int, walks: int,
+              rt_priority: int) -> dict[str, Any]:
+    """The load phase in each configuration, ``repeats`` times, the order reversed each time.
+
+    ``inherited`` (figures ``before_*``): every daemon with the bench's own scheduling;
+    ``units`` (the main figures): each with its unit file's (the planner and viz yield,
+    the gait and simulator ask for a short scheduler slice); ``alone`` (``alone_*``): the
+    simulator and gait only, the same walks. Counts are summed over the repeats, p99 and
+    maxima are the largest, and every run is listed (``load_runs``) with the load
+    average (1 min) at its start and end: other work on the host changes between runs.
+    """
+    figures: dict[str, Any] = {"load_crashed": [], "load_runs": []}
+    for repeat in range(repeats):
+        for config in configs if repeat % 2 == 0 else configs[::-1]:
+            log(f"load ({config}, run {repeat + 1} of {repeats}): depth 30 fps, viz, "
+                f"back-to-back plans, walks" if config != "alone" else
+                f"load ({config}, run {repeat + 1} of {repeats}): simulator and gait only")
+            run = load_phase(out / f"load-{config}-{repeat}", walks=walks,
+                             rt_priority=rt_priority, unit_scheduling=config != "inherited",
+                             loaded=config != "alone")
+            prefix = LOAD_CONFIGS[config]
+            figures["load_crashed"] += run.pop("load_crashed")
+            figures["load_runs"].append(
+                f"{config}: {run['gait_deadline_misses_under_load']} of "
+                f"{run['robot_periods_under_load']} periods late or missing, ticks over 10 ms "
+                f"{run['gait_ticks_over_period_under_load']} of {run['gait_ticks_under_load']}, "
+                f"tick p99 {run['gait_tick_p99_under_load_ms']} max "
+                f"{run['gait_tick_max_under_load_ms']} ms, load average "
+                f"{run['load_average_1min']}")
+            log(figures["load_runs"][-1])
+            for key, value in run.items():
+                name = prefix + key
+                if key in LOAD_SUMMED and name in figures:
+                    figures[name] += value
+                elif key in LOAD_MAXED and name in figures:
+                    figures[name] = max(figures[name], value)
+                elif key == "load_average_1min":
+                    figures.setdefault(name, []).append(value)
+                else:
+                    figures[name] = value
+    return figures
 
 
 def main() -> int:
@@ -551,9 +613,13 @@ def main() -> int:
     parser.add_argument("--gait-rt-priority", type=int, default=0, metavar="N",
                         help="load phase: the gait daemon under SCHED_FIFO at priority N "
                              "(1-99; default 0: normal scheduling)")
-    parser.add_argument("--load-before", action=argparse.BooleanOptionalAction, default=True,
-                        help="load phase: first with every daemon at the bench's own "
-                             "scheduling (before_* figures), then as the unit files ask")
+    parser.add_argument("--load-configs", default="inherited,units",
+                        help="load phase, in turn: inherited (every daemon at the bench's "
+                             "own scheduling, before_* figures), units (as the unit files "
+                             "ask), alone (the simulator and gait only, alone_*)")
+    parser.add_argument("--load-repeats", type=int, default=1, metavar="N",
+                        help="load phase: the configurations N times, the order reversed "
+                             "each time")
     parser.add_argument("--phases", default=",".join(PHASES),
                         help=f"comma-separated, of {','.join(PHASES)} (default: all)")
     args = parser.parse_args()
@@ -602,18 +668,11 @@ def main() -> int:
         log("link cuts between two network namespaces")
         figures.update(link_cut_phase(out / "cuts", 3 if args.quick else 5, rng))
     if "load" in phases:
-        walks = 2 if args.quick else 4
-        if args.load_before:  # the same load with every daemon as the bench started it
-            log("load, before: every daemon with the bench's own scheduling")
-            before = load_phase(out / "load-before", walks=walks,
-                                rt_priority=args.gait_rt_priority, unit_scheduling=False)
-            figures.update({f"before_{k}": v for k, v in before.items()
-                            if k != "load_crashed"})
-            figures["load_crashed"] = before["load_crashed"]
-        log("load: depth 30 fps, viz, walks; each daemon with its unit's scheduling")
-        shipped = load_phase(out / "load", walks=walks, rt_priority=args.gait_rt_priority)
-        shipped["load_crashed"] = figures.get("load_crashed", []) + shipped["load_crashed"]
-        figures.update(shipped)
+        configs = args.load_configs.split(",")
+        if not set(configs) <= set(LOAD_CONFIGS):
+            parser.error(f"--load-configs: of {','.join(LOAD_CONFIGS)}")
+        figures.update(load_runs(out, configs, args.load_repeats, 2 if args.quick else 4,
+                                 args.gait_rt_priority))
     if "stalls" in phases:
         log("stalls: the walking controller goes quiet mid-walk (offline)")
         figures.update(stalls_phase(args.quick))
@@ -686,7 +745,7 @@ def main() -> int:
             "gait_deadline_misses_under_load", "gait_tick_p99_under_load_ms")
     last = {k: figures[k] for k in keys if k in figures}
     last.update({k: v for k, v in figures.items() if k not in last and (not isinstance(
-        v, (list, dict)) or k.endswith("load_average_1min"))})
+        v, (list, dict)) or k.endswith("load_average_1min") or k == "load_runs")})
     print(json.dumps(last))
     return 0
 

@@ -37,9 +37,12 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 from runtime.supervisor.scheduling import ProcessScheduling, wrap_command
+
+if TYPE_CHECKING:
+    from runtime.supervisor.units import ServiceUnit
 
 log = logging.getLogger("launch")
 
@@ -113,6 +116,16 @@ def unit_name(args: Sequence[str]) -> str | None:
     return None
 
 
+def _unit(args: Sequence[str], unit_directory: Path) -> ServiceUnit | None:
+    from runtime.supervisor.units import ServiceUnit, load_unit
+
+    name = unit_name(args)
+    if name is None or not (unit_directory / name).is_file():
+        return None
+    unit = load_unit(name, [unit_directory], unit_directory.parents[1])
+    return unit if isinstance(unit, ServiceUnit) else None
+
+
 def unit_scheduling(args: Sequence[str], unit_directory: Path = UNIT_DIRECTORY
                     ) -> ProcessScheduling:
     """The scheduling settings of the unit that runs ``stairs ARGS`` (none if it has none).
@@ -120,13 +133,18 @@ def unit_scheduling(args: Sequence[str], unit_directory: Path = UNIT_DIRECTORY
     Raises:
         runtime.supervisor.units.UnitError: the unit file is there but unreadable or invalid.
     """
-    from runtime.supervisor.units import ServiceUnit, load_unit
+    unit = _unit(args, unit_directory)
+    return ProcessScheduling() if unit is None else unit.scheduling
 
-    name = unit_name(args)
-    if name is None or not (unit_directory / name).is_file():
-        return ProcessScheduling()
-    unit = load_unit(name, [unit_directory], unit_directory.parents[1])
-    return unit.scheduling if isinstance(unit, ServiceUnit) else ProcessScheduling()
+
+def unit_environment(args: Sequence[str], unit_directory: Path = UNIT_DIRECTORY
+                     ) -> dict[str, str]:
+    """The ``Environment=`` variables of the unit that runs ``stairs ARGS``.
+
+    E.g. the gait's ``STAIRS_SCHED_SLICE_US``, set as systemd and ``stairs up`` set them.
+    """
+    unit = _unit(args, unit_directory)
+    return {} if unit is None else dict(unit.environment)
 
 
 @dataclass
@@ -134,19 +152,23 @@ class DaemonSpec:
     """One child process: a name and the ``stairs`` arguments that start it.
 
     ``port`` 0 (the default) reserves a free one (:func:`free_tcp_port`); such
-    a port is replaced if the child finds it taken. ``scheduling`` None (the
-    default): its unit file's (:func:`unit_scheduling`).
+    a port is replaced if the child finds it taken. ``scheduling`` and
+    ``environment`` None (the default): its unit file's (:func:`unit_scheduling`,
+    :func:`unit_environment`).
     """
 
     name: str
     args: list[str]
     port: int = 0
     scheduling: ProcessScheduling | None = None
+    environment: dict[str, str] | None = None
     auto_port: bool = field(default=False, init=False)
 
     def __post_init__(self) -> None:
         if self.scheduling is None:
             self.scheduling = unit_scheduling(self.args)
+        if self.environment is None:
+            self.environment = unit_environment(self.args)
         if self.port == 0:
             self.port = free_tcp_port()
             self.auto_port = True
@@ -265,7 +287,8 @@ class Stack:
             notify.setblocking(False)
             log_path = self.log_dir / f"{spec.name}.log"
             log_file = open(log_path, "wb")  # closed in stop()
-            env = dict(os.environ, NOTIFY_SOCKET=notify_path, PYTHONUNBUFFERED="1")
+            env = dict(os.environ, **(spec.environment or {}), NOTIFY_SOCKET=notify_path,
+                       PYTHONUNBUFFERED="1")
             argv = wrap_command(spec.scheduling or ProcessScheduling(),
                                 self.executable + spec.args + self.bus_overrides(spec))
             log.info("starting %s: %s", spec.name, " ".join(spec.args))

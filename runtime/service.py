@@ -42,6 +42,7 @@ from typing import Any
 
 from protocol.errors import ConfigError
 from runtime.config import param
+from runtime.supervisor.scheduling import SchedulingError, slice_request_us, use_fair_slice
 
 STOP_TIMEOUT_S = 2.0  # [s] SIGTERM to exit, systemd's TimeoutStopSec is larger
 # [s] what teardown and the session's close may take of it: the main loop's last step
@@ -416,10 +417,17 @@ class Service:
         main = threading.current_thread() is threading.main_thread()
         try:
             priority = realtime_priority(os.environ) if main else 0
-        except ConfigError as exc:  # before anything is started: nothing to tear down
+            slice_us = slice_request_us(os.environ) if main and not priority else 0
+        except (ConfigError, SchedulingError) as exc:  # before anything is started
             self.log.error("%s", exc)
             return 2
         try:
+            if slice_us:  # a latency request, no privileges needed; Zenoh's threads inherit it
+                refused = use_fair_slice(slice_us)
+                if refused:
+                    self.log.warning("scheduler slice %d us refused (%s)", slice_us, refused)
+                else:
+                    self.log.info("scheduler slice %d us", slice_us)
             if priority:
                 # before the session opens: Zenoh's threads inherit the policy
                 refused = use_realtime_scheduling(priority)

@@ -156,6 +156,54 @@ def wrap_command(scheduling: ProcessScheduling, argv: Sequence[str]) -> list[str
             *argv]
 
 
+# --- the fair scheduler's slice: a latency request any user may make ---------------------
+
+SLICE_ENV = "STAIRS_SCHED_SLICE_US"  # a daemon's slice under the fair scheduler [us]
+SLICE_RANGE_US = (100, 100_000)  # [us] what the kernel accepts (0.1-100 ms)
+_SYS_SCHED_SETATTR = {"x86_64": 314, "aarch64": 274, "armv7l": 380, "i686": 351}
+
+
+class _SchedAttr(ctypes.Structure):
+    _fields_ = [("size", ctypes.c_uint32), ("sched_policy", ctypes.c_uint32),
+                ("sched_flags", ctypes.c_uint64), ("sched_nice", ctypes.c_int32),
+                ("sched_priority", ctypes.c_uint32), ("sched_runtime", ctypes.c_uint64),
+                ("sched_deadline", ctypes.c_uint64), ("sched_period", ctypes.c_uint64),
+                ("sched_util_min", ctypes.c_uint32), ("sched_util_max", ctypes.c_uint32)]
+
+
+def slice_request_us(environ: Mapping[str, str]) -> int:
+    """The slice ``$STAIRS_SCHED_SLICE_US`` asks for [us] (0: not set).
+
+    Raises:
+        SchedulingError: not an integer in :data:`SLICE_RANGE_US`.
+    """
+    text = environ.get(SLICE_ENV, "").strip()
+    if not text:
+        return 0
+    return _integer(SLICE_ENV, text, *SLICE_RANGE_US)
+
+
+def use_fair_slice(slice_us: int) -> str:
+    """Ask the fair scheduler (EEVDF, Linux 6.12+) for a slice of ``slice_us`` [us].
+
+    A task with a shorter slice than the one running gets the CPU as soon as it wakes
+    (the kernel's PREEMPT_SHORT), instead of after the other's slice (1.4 ms by default
+    on this 2-core host), at no cost in CPU share; threads and children inherit it. No
+    privileges are needed. Returns '' when it took effect, else why not (an older
+    kernel: the daemon runs on with the default slice).
+    """
+    number = _SYS_SCHED_SETATTR.get(os.uname().machine)
+    if number is None or os.sched_getscheduler(0) not in (os.SCHED_OTHER, os.SCHED_BATCH):
+        return "only for the fair scheduler's policies on a known architecture"
+    attr = _SchedAttr(size=ctypes.sizeof(_SchedAttr), sched_policy=os.sched_getscheduler(0),
+                      sched_nice=os.getpriority(os.PRIO_PROCESS, 0),
+                      sched_runtime=slice_us * 1000)
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.syscall(number, 0, ctypes.byref(attr), 0) != 0:
+        return os.strerror(ctypes.get_errno())
+    return ""
+
+
 # --- the trampoline: applies the settings to itself, then becomes the command ------------
 
 

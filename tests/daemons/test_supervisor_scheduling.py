@@ -15,9 +15,10 @@ from pathlib import Path
 
 import pytest
 
-from runtime.launch import DaemonSpec, unit_scheduling
+from runtime.launch import DaemonSpec, unit_environment, unit_scheduling
 from runtime.supervisor.scheduling import (
     EXIT_SETSCHEDULER,
+    SLICE_ENV,
     ProcessScheduling,
     nice_for_weight,
     wrap_command,
@@ -49,8 +50,12 @@ def test_the_shipped_units_make_the_planner_and_viz_yield_and_leave_gait_and_sim
         assert best_effort.nice is not None and best_effort.nice > 0
         assert best_effort.cpu_weight is not None and best_effort.cpu_weight < 100
         assert best_effort.policy == "batch"
-    assert unit_scheduling(["daemon", "gait"]).empty
-    assert unit_scheduling(["sim", "serve"]).empty
+    for robot_side in (["daemon", "gait"], ["sim", "serve"]):
+        assert unit_scheduling(robot_side).empty  # the defaults: nothing lowered
+        # a short scheduler slice, asked by the daemon itself (runtime.service)
+        assert unit_environment(robot_side)[SLICE_ENV] == "300"
+        assert DaemonSpec("r", robot_side, port=1).environment[SLICE_ENV] == "300"
+    assert SLICE_ENV not in unit_environment(["daemon", "planner"])
     assert unit_scheduling(["goal", "1", "0"]).empty  # a client, no unit
     assert DaemonSpec("p", ["daemon", "planner"], port=1).scheduling == planner
 

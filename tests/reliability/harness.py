@@ -23,7 +23,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import IO, Any
 
-from runtime.launch import unit_scheduling
+from runtime.launch import unit_environment, unit_scheduling
 from runtime.supervisor.scheduling import ProcessScheduling, wrap_command
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -67,8 +67,9 @@ class DaemonProcess:
                  scheduling: ProcessScheduling | None = None) -> None:
         """``prefix`` runs the command under another (``ip netns exec NS``); ``bus_args``
         replace the loopback mesh's ``--set bus.*`` arguments; ``scheduling`` None: the
-        daemon's unit file's (``Nice=``, ``CPUWeight=``, ..., as ``stairs up`` applies
-        them), ``ProcessScheduling()``: the scheduling inherited."""
+        daemon's unit file's (``Nice=``, ``CPUWeight=``, ..., and its ``Environment=``, as
+        ``stairs up`` applies them), ``ProcessScheduling()``: the scheduling and
+        environment inherited."""
         self.name = name
         self.port = port
         self.args = list(args) + (list(bus_args) if bus_args is not None
@@ -81,8 +82,9 @@ class DaemonProcess:
         self.log_path = Path(log_dir) / f"{name}.log"
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log: IO[bytes] = open(self.log_path, "ab")  # closed in close()
-        environ = dict(os.environ, NOTIFY_SOCKET=self.notify_path, PYTHONUNBUFFERED="1",
-                       **(env or {}))
+        unit_env = unit_environment(args) if scheduling is None else {}
+        environ = dict(os.environ, **unit_env)
+        environ.update(NOTIFY_SOCKET=self.notify_path, PYTHONUNBUFFERED="1", **(env or {}))
         environ.pop("WATCHDOG_USEC", None)
         environ.pop("WATCHDOG_PID", None)
         if watchdog_usec is not None:

@@ -82,3 +82,62 @@ def test_the_daemons_threads_run_under_sched_fifo():
         proc.send_signal(signal.SIGTERM)
         proc.communicate(timeout=20)
     assert proc.returncode == 0
+
+
+def _slice_ns(pid: int, tid: int) -> int | None:
+    try:
+        text = Path(f"/proc/{pid}/task/{tid}/sched").read_text()
+    except OSError:  # the thread ended meanwhile
+        return None
+    for line in text.splitlines():
+        if line.startswith("se.slice"):
+            return int(line.split(":")[1])
+    return None
+
+
+def test_a_daemon_asks_for_the_slice_its_unit_names_without_privileges():
+    # $STAIRS_SCHED_SLICE_US (the gait's and simulator's units): the main thread and the
+    # threads started after it (Zenoh's) run with that slice; no privilege is needed.
+    from runtime.supervisor.scheduling import SLICE_ENV, slice_request_us
+
+    assert slice_request_us({}) == 0 and slice_request_us({SLICE_ENV: "300"}) == 300
+    env = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(ROOT), **{SLICE_ENV: "300"})
+    env.pop("NOTIFY_SOCKET", None)
+    env.pop(RT_PRIORITY_ENV, None)
+    drop = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups"] if (
+        os.geteuid() == 0 and Path("/usr/bin/setpriv").exists()) else []
+    proc = subprocess.Popen([*drop, sys.executable, str(FIXTURE), str(free_port()), "ok"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=ROOT)
+    try:
+        deadline = time.monotonic() + 30
+        slices: dict[int, int | None] = {}
+        while time.monotonic() < deadline:
+            slices = {int(t): _slice_ns(proc.pid, int(t))
+                      for t in os.listdir(f"/proc/{proc.pid}/task")}
+            if sum(s == 300_000 for s in slices.values()) >= 3:
+                break
+            time.sleep(0.2)
+        if not Path(f"/proc/{proc.pid}/sched").read_text().count("se.slice"):
+            pytest.skip("this kernel shows no se.slice")
+        assert _slice_ns(proc.pid, proc.pid) == 300_000, slices
+        assert sum(s == 300_000 for s in slices.values()) >= 3, slices  # Zenoh's threads too
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        _out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err
+    assert "scheduler slice 300 us" in err
+
+
+def test_a_bad_slice_is_a_one_line_error_and_exit_2():
+    from runtime.supervisor.scheduling import SLICE_ENV
+
+    env = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(ROOT), **{SLICE_ENV: "5"})
+    env.pop("NOTIFY_SOCKET", None)
+    env.pop(RT_PRIORITY_ENV, None)
+    proc = subprocess.Popen([sys.executable, str(FIXTURE), str(free_port()), "ok"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2
+    errors = [line for line in err.splitlines() if "ERROR" in line]
+    assert len(errors) == 1 and SLICE_ENV in errors[0] and "Traceback" not in err
