@@ -1,6 +1,7 @@
 """A planning result as the protocol carries it: the FootstepPlan message and the plan document.
 
-The planner daemon sends :func:`plan_message` on the bus; ``stairs plan --json``
+The planner daemon sends :func:`plan_message` (and the search tree,
+:func:`tree_message`) on the bus; ``stairs plan --json``
 prints :func:`result_document`, which ``protocol.plan_json`` (the document's
 one writer) writes from the same message, so both carry the same plan.
 """
@@ -9,7 +10,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from protocol import FootstepPlan, Stance, validate
+import numpy as np
+
+from protocol import FootstepPlan, PlannerTree, Stance, validate
+from protocol.message_base import MAX_TREE_VERTICES
 from protocol.plan_json import plan_to_document
 from runtime.capability import StepTiming
 from runtime.footsteps import Stance as PlanStance
@@ -61,3 +65,22 @@ def result_document(result: PlanResult, foot: FootParams) -> dict[str, Any]:
                             tree_size=stats.tree_size, iterations=stats.iterations,
                             time_ms=stats.time_ms, start=stance_message(result.start),
                             foot_length=foot.length, foot_width=foot.width)
+
+
+def tree_message(result: PlanResult, plan_id: str, goal_id: str) -> PlannerTree:
+    """The planner tree as a message (vertices, parents, solution path)."""
+    tree = result.tree
+    # The first N vertices form a tree on their own (parents come first): an A*
+    # search can outgrow the message's cap, and the viewer needs no more.
+    n = min(tree.count, MAX_TREE_VERTICES)
+    support, swing = tree.support[:n], tree.swing[:n]
+    left_is_support = tree.support_left[:n].astype(bool)[:, None]
+    left = np.where(left_is_support, support, swing)
+    right = np.where(left_is_support, swing, support)
+    heading = np.arctan2(np.sin(left[:, 3]) + np.sin(right[:, 3]),
+                         np.cos(left[:, 3]) + np.cos(right[:, 3]))
+    mid = np.column_stack([0.5 * (left[:, :3] + right[:, :3]), heading])
+    return PlannerTree(plan_id=plan_id, goal_id=goal_id, midpoints=mid, left_feet=left,
+                       right_feet=right, parents=tree.parent[:n].astype(np.int32),
+                       path=np.asarray([v for v in result.vertices if v < n],
+                                       dtype=np.int32))

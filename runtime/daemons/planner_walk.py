@@ -1,0 +1,308 @@
+"""The planner daemon following a walk: replanning from a stance ahead, staging towards a goal.
+
+After a goal is accepted the planning thread follows the walk (``[replan]``): at
+each landing it replans from the stance a few steps ahead when the remaining
+steps break R1-R3 on the map as it is now, or when the plan is a stage towards a
+goal not yet on the known map (:mod:`runtime.planning.exploration`), or
+(``replan.on_landing``) when the landed foot is off its plan by the robot's
+estimate; the gait joins the new plan at a step boundary.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from protocol import FootstepPlan, GaitState, PlanAck
+from protocol.mapfile import GridMap
+from runtime.capability import Capability
+from runtime.daemons.base import BusDaemon
+from runtime.daemons.counters import SharedCounters
+from runtime.daemons.planner_config import PlannerDaemonConfig
+from runtime.estimation.body_frames import BodyFrames, Placement, in_world, quaternion_matrix
+from runtime.estimation.pose_buffer import ExtrapolationError, PoseBuffer
+from runtime.footsteps import FootPose, Stance
+from runtime.mapping.safe_zone import apply_safe_zone
+from runtime.planning.config import PlannerConfig
+from runtime.planning.exploration import DistanceField, distance_to_goal, staging_point
+from runtime.planning.model import Goal as PlanGoal
+from runtime.planning.model import PlanResult
+from runtime.planning.plan_message import tree_message
+from runtime.planning.planner import Planner
+
+WALK_LOST_S = 10.0  # [s] no ExecutionStatus this long (the gait sends >= 5 Hz): walk lost
+
+
+@dataclass
+class Walk:
+    """A goal being walked: the plan the robot executes now and whether it is a stage.
+
+    Attributes:
+        goal_id: The goal's id (every plan of the walk carries it).
+        goal: The goal region.
+        result: The plan executed now (its steps and tree, for replanning).
+        plan_id: That plan's id.
+        staged: The plan ends at a staging point, not in the goal region.
+    """
+
+    goal_id: str
+    goal: PlanGoal
+    result: PlanResult
+    plan_id: str
+    staged: bool
+
+
+class WalkFollowing(BusDaemon):
+    """The planner daemon's following of a walk (a part of ``PlannerDaemon``)."""
+
+    # the daemon's state this part reads and sets (runtime.daemons.planner.PlannerDaemon)
+    config: PlannerDaemonConfig
+    stats: SharedCounters
+    capability: Capability | None
+    file_map: GridMap | None
+    goals: Any  # DropOldestQueue of (query, Goal)
+    status: Any  # Latest[ExecutionStatus]
+    gait_state: Any  # Latest[GaitState]
+    tree_pub: Any  # TypedPublisher[PlannerTree]
+    poses: PoseBuffer
+    pose_lock: threading.Condition
+    body: BodyFrames
+    _field: DistanceField | None  # the last staging decision's way to the goal
+    _staging_config: PlannerConfig  # plans to staging points: a small budget
+    planning_map: Callable[[], GridMap | None]
+    _send: Callable[[FootstepPlan], PlanAck | None]
+    _message: Callable[[PlanResult, str], FootstepPlan]
+    _wait_for_gait_state: Callable[[], GaitState | None]
+
+    def _plan_towards(self, planner: Planner, grid: GridMap, start: Stance, goal: PlanGoal,
+                      previous: tuple[PlanResult, int] | None) -> tuple[PlanResult, bool]:
+        """A plan to ``goal``, or (exploring) to the staging point nearest to it; staged?
+
+        ``previous`` (plan, steps done) replans from that plan's stance, keeping the
+        part of its tree that still holds (``Planner.replan``).
+        """
+        seed = self.config.seed
+        if np.isfinite(grid.height_at(goal.x, goal.y)):
+            if previous is not None:
+                result = planner.replan(previous[0], previous[1], goal, seed=seed)
+            else:
+                result = planner.plan(start, goal, seed=seed)
+            if result.ok or not self.exploring:
+                return result, False
+        elif not self.exploring:
+            return planner.plan(start, goal, seed=seed), False
+        mx, my = start.midpoint
+        field = distance_to_goal(grid, goal.x, goal.y, self.config.planner.feasibility.dz_max)
+        self._field = field  # the staging decision's field, for _progresses
+        stager = Planner(grid, self._staging_config, self.capability)
+        tried: PlanResult | None = None
+        excluded: list[tuple[float, float]] = []
+        for _ in range(self.config.replan.staging_candidates):
+            point = staging_point(field, mx, my, self.config.replan.staging_reach,
+                                  excluded=excluded)
+            if point is None:
+                break
+            tried = stager.plan(start, PlanGoal(point[0], point[1], 0.10), seed=seed)
+            self.log.info("goal (%.2f, %.2f) not reachable on the known map: staging at "
+                          "(%.2f, %.2f), %.2f m left from there: %s", goal.x, goal.y,
+                          point[0], point[1], field.at(*point),
+                          "planned" if tried.ok else "no plan")
+            if tried.ok:
+                self.stats.add("stages")
+                return tried, True
+            excluded.append(point)
+        if tried is None:
+            tried = planner.plan(start, goal, seed=seed)  # fails: the reason says why
+        return tried, False
+
+    @property
+    def exploring(self) -> bool:
+        """Goals beyond the known map are walked to in stages.
+
+        Only on a map from depth: a map file is the whole world.
+        """
+        return (self.config.replan.enabled and self.config.replan.explore
+                and self.file_map is None)
+
+    def estimated_feet(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Where the robot's soles are now by its own estimate, (x, y, z, yaw) each."""
+        with self.pose_lock:
+            newest = self.poses.newest_pose_s
+            try:
+                pose = self.poses.lookup(newest)
+            except ExtrapolationError:
+                return None
+        torso = Placement(pose.position, quaternion_matrix(pose.quaternion))
+        frames = self.body.torso_frames(pose.joints)
+        return (in_world(torso, frames["left"]).xyz_yaw(),
+                in_world(torso, frames["right"]).xyz_yaw())
+
+    def follow(self, walk: Walk) -> None:
+        """Follow the walk to its end, replanning from a stance ahead when it is called for.
+
+        At each landing (the gait's first double support after a step): with
+        ``replan.on_landing``, when the landed foot is more than
+        ``replan.landing_tolerance`` from its plan (by the robot's estimate); when
+        the remaining steps break R1-R3 or the capability on
+        the map as it is now, or when the plan walked is a staging plan, a plan from
+        the stance ``replan.lead_steps`` steps ahead is made, sent and (if the gait
+        switches to it) followed instead. A new goal ends the following.
+        """
+        config = self.config.replan
+        seen = -1
+        replans = 0
+        while not self.stop_event.is_set() and len(self.goals) == 0:
+            self.alive("planning")
+            self.stop_event.wait(0.02)
+            status, gait = self.status.get(), self.gait_state.get()
+            if status is None or gait is None:
+                continue
+            if time.monotonic() - self.status.received_at > WALK_LOST_S:
+                self.log.warning("goal %s: no ExecutionStatus for %.0f s: no longer following "
+                                 "the walk", walk.goal_id, WALK_LOST_S)
+                return
+            if status.plan_id == walk.plan_id and str(status.state) != "executing":
+                if str(status.state) == "done" and walk.staged and replans < config.max_replans:
+                    replans += 1
+                    if not self._next_stage(walk):
+                        return
+                    seen = -1
+                    continue
+                return
+            if gait.plan_id != walk.plan_id or gait.step_index < 0:
+                continue  # the switch shows once the new plan's first step lifts
+            if str(gait.support) != "double" or gait.step_index <= seen:
+                continue
+            seen = gait.step_index
+            if replans >= config.max_replans:
+                continue
+            reason, shift = self._replan_reason(walk, gait.step_index)
+            if reason:
+                replans += 1
+                if self._replan(walk, gait.step_index, reason, shift):
+                    seen = -1
+
+    def _replan_reason(self, walk: Walk, landed: int) -> tuple[str, np.ndarray | None]:
+        """Why the walk needs a new plan after step ``landed`` ('' when it does not)."""
+        steps = walk.result.footsteps
+        step = steps[landed]
+        feet = self.estimated_feet() if self.config.replan.on_landing else None
+        if feet is not None:
+            got = feet[0] if step.side == "left" else feet[1]
+            offset = got[:2] - np.array([step.x, step.y])
+            if float(np.linalg.norm(offset)) > self.config.replan.landing_tolerance:
+                return (f"step {landed} landed {1e3 * float(np.linalg.norm(offset)):.0f} mm "
+                        "from its plan"), offset
+        if walk.staged:
+            return "staging plan: the map has grown", None
+        keep = min(landed + self.config.replan.lead_steps, len(steps))
+        grid = self.planning_map()
+        if grid is None or keep >= len(steps):
+            return "", None
+        planner = Planner(grid, self.config.planner, self.capability)
+        broken = planner.check_footsteps(walk.result.stance_after(keep), steps[keep:])
+        if broken >= 0:
+            return f"step {keep + broken} breaks R1-R3 on the new map", None
+        return "", None
+
+    def _replan(self, walk: Walk, landed: int, reason: str, shift: np.ndarray | None) -> bool:
+        """Plan from the stance ``lead_steps`` after ``landed``, send it; True if switched."""
+        started = time.monotonic()
+        keep = min(landed + self.config.replan.lead_steps, len(walk.result.footsteps))
+        grid = self.planning_map()
+        gait = self.gait_state.get()
+        if grid is None or gait is None:
+            return False
+        grid = apply_safe_zone(grid, list(map(float, gait.left_foot)),
+                               list(map(float, gait.right_foot)), self.config.mapping.safe_zone)
+        start = walk.result.stance_after(keep)
+        # the feet will stand there: whatever the map shows within a sole (and 2 cm
+        # around it: the edges of the robot's own feet, seen as it walked) is the foot
+        zone = self.config.mapping.safe_zone
+        soles = dataclasses.replace(zone, sole_length=zone.sole_length + 0.04,
+                                    sole_width=zone.sole_width + 0.04, behind=0.0,
+                                    ahead=0.0, side=0.0)
+        grid = apply_safe_zone(grid, start.left.as_array().tolist(),
+                               start.right.as_array().tolist(), soles)
+        planner = Planner(grid, self.config.planner, self.capability)
+        previous: tuple[PlanResult, int] | None = (walk.result, keep)
+        if shift is not None:  # where the feet will be by the estimate, not by the plan
+            dx, dy = float(shift[0]), float(shift[1])
+            start = Stance(left=FootPose(start.left.x + dx, start.left.y + dy, start.left.z,
+                                         start.left.yaw),
+                           right=FootPose(start.right.x + dx, start.right.y + dy,
+                                          start.right.z, start.right.yaw),
+                           support=start.support)
+            previous = None
+        with self.busy("planning", self.config.plan_stall_s):
+            result, staged = self._plan_towards(planner, grid, start, walk.goal, previous)
+        if not result.ok or not result.footsteps:
+            self.stats.add("replans_failed")
+            self.log.info("goal %s: replan after step %d (%s) found no plan: %s", walk.goal_id,
+                          landed, reason, result.reason or "the stance ahead is already there")
+            return False
+        if walk.staged and staged and not self._progresses(walk, result, grid):
+            return False
+        plan = self._message(result, walk.goal_id)
+        self.tree_pub.put(tree_message(result, plan.plan_id, walk.goal_id))
+        ack = self._send(plan)
+        latency_ms = 1e3 * (time.monotonic() - started)
+        if ack is None or not ack.accepted:
+            self.stats.add("replans_refused")
+            self.log.info("goal %s: replan after step %d (%s) refused: %s", walk.goal_id,
+                          landed, reason, ack.reason if ack is not None else "no answer")
+            return False
+        self.stats.add("replans")
+        self.stats.raise_to("replan_latency_ms_max", round(latency_ms))
+        self.log.info("goal %s: replan %s after step %d (%s): %d steps from step %d, "
+                      "latency %.0f ms%s", walk.goal_id, plan.plan_id, landed, reason,
+                      len(plan.footsteps), keep, latency_ms, " (staged)" if staged else "")
+        walk.result, walk.plan_id, walk.staged = result, plan.plan_id, staged
+        return True
+
+    def _progresses(self, walk: Walk, result: PlanResult, grid: GridMap) -> bool:
+        """Whether a new staging plan ends nearer to the goal than the one walked."""
+        field = self._field if self._field is not None else distance_to_goal(
+            grid, walk.goal.x, walk.goal.y, self.config.planner.feasibility.dz_max)
+        old = field.at(*walk.result.stance_after(len(walk.result.footsteps)).midpoint)
+        new = field.at(*result.stance_after(len(result.footsteps)).midpoint)
+        return new < old - self.config.replan.staging_progress
+
+    def _next_stage(self, walk: Walk) -> bool:
+        """The staging plan is walked: plan again from where the robot stands; False: stop."""
+        gait = self._wait_for_gait_state()
+        grid = self.planning_map()
+        if gait is None or grid is None:
+            return False
+        left, right = np.asarray(gait.left_foot), np.asarray(gait.right_foot)
+        grid = apply_safe_zone(grid, left.tolist(), right.tolist(),
+                               self.config.mapping.safe_zone)
+        planner = Planner(grid, self.config.planner, self.capability)
+        start = Stance(left=FootPose(*map(float, left)), right=FootPose(*map(float, right)),
+                       support=self.config.planner.rrt.first_support)
+        with self.busy("planning", self.config.plan_stall_s):
+            result, staged = self._plan_towards(planner, grid, start, walk.goal, None)
+        if not result.ok or not result.footsteps:
+            self.log.info("goal %s: no plan on from the staging point: %s", walk.goal_id,
+                          result.reason)
+            return False
+        plan = self._message(result, walk.goal_id)
+        self.tree_pub.put(tree_message(result, plan.plan_id, walk.goal_id))
+        ack = self._send(plan)
+        if ack is None or not ack.accepted:
+            self.log.info("goal %s: next stage refused: %s", walk.goal_id,
+                          ack.reason if ack is not None else "no answer")
+            return False
+        self.log.info("goal %s: next stage %s: %d steps%s", walk.goal_id, plan.plan_id,
+                      len(plan.footsteps), " (staged)" if staged else "")
+        walk.result, walk.plan_id, walk.staged = result, plan.plan_id, staged
+        return True
+
+
+__all__ = ["WALK_LOST_S", "Walk", "WalkFollowing"]
