@@ -37,7 +37,12 @@ would run it; the simulator's referee (ground truth) judges falls. Phases:
 7. link cut: the planner in one network namespace, the simulator and gait
    daemon in another (the shipped two-host lease, 3 s), the veth taken down
    mid-walk: the robot must stop in double support; back up, a new goal must
-   complete (needs root and iproute2; skipped with the reason otherwise).
+   complete (needs root and iproute2; skipped with the reason otherwise);
+
+8. restart: the simulator stopped (SIGTERM) for 3 s under a standing stack and started
+   again on the same port: nothing may crash, ``stairs status`` must name the silent
+   simulator, a goal meanwhile must be refused with its reason, and afterwards the gait
+   must follow the new robot and a goal walk to its end.
 
 Usage: python bench/faults.py [--quick] [--out DIR]
 """
@@ -405,6 +410,23 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
         bus.subscribe(keys.execution_status, ExecutionStatus, lambda _e, s: statuses.append(s))
         bus.subscribe(keys.gait_state, GaitState, lambda _e, g: gait_states.append(g))
         session.declare_subscriber(keys.depth, lambda _s: frames.append(time.monotonic()))
+        # the gait's response as a third process sees it: a robot state's arrival to the
+        # arrival of the joint command of the same tick (both delays include this
+        # process' own wake-up; the difference is the gait's, the two hops included)
+        state_seen: dict[int, float] = {}
+        responses: list[float] = []
+        bus.subscribe(keys.robot_state, RobotState,
+                      lambda _e, m: state_seen.__setitem__(m.tick, time.monotonic()))
+
+        def on_command(_e: Any, command: JointCommand) -> None:
+            seen = state_seen.pop(command.tick, None)
+            if seen is not None and measuring.is_set():
+                responses.append(time.monotonic() - seen)
+            if len(state_seen) > 1000:
+                state_seen.clear()
+
+        measuring = threading.Event()
+        bus.subscribe(keys.joint_command, JointCommand, on_command)
         load_bus = Bus(session, load_keys, "load")
         load_beats: list[Heartbeat] = []
         load_bus.subscribe(load_keys.heartbeat("planner"), Heartbeat,
@@ -435,6 +457,7 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
         plans_pub = bus.publisher(keys.plan, FootstepPlan)
         time.sleep(0.3)  # the gait hears of the new publisher
         started = time.monotonic()
+        measuring.set()
         p99s: list[int] = []
         done = falls = 0
         for i in range(walks):
@@ -459,6 +482,7 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
                 falls += 1
                 break  # the simulator stops stepping after a fall
         elapsed = time.monotonic() - started
+        measuring.clear()
         time.sleep(1.2)
         after = beats["gait"].counters
         robot_after = beats["sim"].counters
@@ -483,6 +507,12 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
             "gait_ticks_over_period_under_load": (after.get("overruns", 0)
                                                   - before.get("overruns", 0)),
             "gait_ticks_under_load": after.get("ticks", 0) - before.get("ticks", 0),
+            "gait_response_p99_under_load_ms": round(
+                1e3 * float(np.percentile(responses, 99)), 2) if responses else None,
+            "gait_response_max_under_load_ms": round(1e3 * max(responses), 2)
+            if responses else None,
+            "gait_responses_over_period_under_load": sum(r > 0.010 for r in responses),
+            "gait_responses_under_load": len(responses),
             "gait_tick_p99_under_load_ms": round(max(p99s or [0]) / 1e3, 2),
             "gait_tick_max_under_load_ms": round(after.get("tick_us_max", 0) / 1e3, 2),
             "load_walks_done": done,
@@ -509,6 +539,27 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
         for child in children.values():
             child.stop()
             child.close()
+
+
+def restart_phase(out: Path) -> dict[str, Any]:
+    """The simulator restarted under a running planner and gait (tests/reliability/sim_restart)."""
+    from tests.reliability.sim_restart import sim_restart_trial
+
+    stack = WalkingStack(out)
+    try:
+        stack.start()
+        trial = sim_restart_trial(stack, goal=(0.3, 0.0))
+    finally:
+        findings = stack.close()
+    log(f"sim restart: {trial}")
+    return {"sim_restart_crashes": len(trial.crashed),
+            "sim_restart_status_names_sim": trial.status_names_sim,
+            "sim_restart_goal_while_down": trial.goal_reason_while_down,
+            "sim_restart_gait_state_after_s": trial.gait_state_after_s,
+            "sim_restart_new_goal": trial.new_goal_state,
+            "sim_restart_falls": int(bool(findings.get("fell", False))),
+            "sim_restart_ok": trial.ok,
+            "sim_restart_problems": trial.problems}
 
 
 def stalls_phase(quick: bool) -> dict[str, Any]:
@@ -548,16 +599,18 @@ def stalls_phase(quick: bool) -> dict[str, Any]:
     return out
 
 
-PHASES = ("fuzz", "infeasible", "kills", "cuts", "load", "access", "stalls")
+PHASES = ("fuzz", "infeasible", "kills", "cuts", "load", "access", "stalls", "restart")
 # the load phase's configurations: key prefix, what it runs
 LOAD_CONFIGS = {"inherited": "before_", "units": "", "alone": "alone_"}
 LOAD_SUMMED = ("gait_deadline_misses_under_load", "robot_periods_under_load",
                "robot_commands_late_under_load", "robot_periods_missing_under_load",
                "robot_own_overruns_under_load", "gait_ticks_over_period_under_load",
-               "gait_ticks_under_load", "load_walks_done", "load_falls", "load_walks",
+               "gait_ticks_under_load", "gait_responses_over_period_under_load",
+               "gait_responses_under_load", "load_walks_done", "load_falls", "load_walks",
                "load_back_to_back_plans", "load_frames_fused", "load_seconds")
 LOAD_MAXED = ("gait_tick_p99_under_load_ms", "gait_tick_max_under_load_ms",
-              "robot_command_late_max_ms")
+              "robot_command_late_max_ms", "gait_response_p99_under_load_ms",
+              "gait_response_max_under_load_ms")
 
 
 def load_runs(out: Path, configs: list[str], repeats: int, walks: int,
@@ -587,7 +640,10 @@ def load_runs(out: Path, configs: list[str], repeats: int, walks: int,
                 f"{run['robot_periods_under_load']} periods late or missing, ticks over 10 ms "
                 f"{run['gait_ticks_over_period_under_load']} of {run['gait_ticks_under_load']}, "
                 f"tick p99 {run['gait_tick_p99_under_load_ms']} max "
-                f"{run['gait_tick_max_under_load_ms']} ms, load average "
+                f"{run['gait_tick_max_under_load_ms']} ms, response over 10 ms "
+                f"{run['gait_responses_over_period_under_load']} of "
+                f"{run['gait_responses_under_load']} (p99 "
+                f"{run['gait_response_p99_under_load_ms']} ms), load average "
                 f"{run['load_average_1min']}")
             log(figures["load_runs"][-1])
             for key, value in run.items():
@@ -595,7 +651,8 @@ def load_runs(out: Path, configs: list[str], repeats: int, walks: int,
                 if key in LOAD_SUMMED and name in figures:
                     figures[name] += value
                 elif key in LOAD_MAXED and name in figures:
-                    figures[name] = max(figures[name], value)
+                    known = [v for v in (figures[name], value) if v is not None]
+                    figures[name] = max(known) if known else None
                 elif key == "load_average_1min":
                     figures.setdefault(name, []).append(value)
                 else:
@@ -673,6 +730,9 @@ def main() -> int:
             parser.error(f"--load-configs: of {','.join(LOAD_CONFIGS)}")
         figures.update(load_runs(out, configs, args.load_repeats, 2 if args.quick else 4,
                                  args.gait_rt_priority))
+    if "restart" in phases:
+        log("restart: the simulator stopped for 3 s under a standing stack, then restarted")
+        figures.update(restart_phase(out / "restart"))
     if "stalls" in phases:
         log("stalls: the walking controller goes quiet mid-walk (offline)")
         figures.update(stalls_phase(args.quick))
@@ -686,7 +746,8 @@ def main() -> int:
         if not access.get("daemons_alive", True):
             figures["access_daemons_dead"] = 1
     dead = figures.get("fuzz_crashed", []) + walk_crashed + figures.get("load_crashed", [])
-    figures["daemon_crashes"] = len(dead) + figures.pop("access_daemons_dead", 0)
+    figures["daemon_crashes"] = (len(dead) + figures.pop("access_daemons_dead", 0)
+                                 + figures.get("sim_restart_crashes", 0))
     figures["wall_time_s"] = round(time.monotonic() - started, 1)
 
     rows = [("fuzzed messages (all keys + goal queryable)", figures.get("fuzzed_messages")),

@@ -64,6 +64,7 @@ EXIT_NO_ANSWER = 5
 TERMINAL_STATES = {ExecutionState.DONE, ExecutionState.FAILED, ExecutionState.STOPPED,
                    ExecutionState.FALLEN}
 HEARTBEAT_WAIT_S = 1.5  # [s] heartbeats come at 1 Hz
+STACK_DAEMONS = ("planner", "gait", "sim", "viz")  # the units of stairs.target
 # Counters an operator looks at first (by name or prefix); the others follow, sorted.
 KEY_COUNTERS = ("frames_fused", "plans", "overruns", "rejected", "dropped", "errors",
                 "callback_errors", "state_timeouts", "ticks")
@@ -391,6 +392,9 @@ def _run_status(args: argparse.Namespace) -> int:
         for _name, hb in sorted(heartbeats.items()):
             for line in format_heartbeat(hb, width):
                 print(line)
+        silent = [name for name in STACK_DAEMONS if name not in heartbeats]
+        if silent:  # e.g. the simulator restarting: why the robot does not move
+            print(f"no heartbeat from: {', '.join(silent)} (not running, or not reachable)")
         last = status.get()
         if last is not None:
             print(f"execution: {last.state} plan {last.plan_id or '-'} step {last.step_index}/"
