@@ -410,23 +410,6 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
         bus.subscribe(keys.execution_status, ExecutionStatus, lambda _e, s: statuses.append(s))
         bus.subscribe(keys.gait_state, GaitState, lambda _e, g: gait_states.append(g))
         session.declare_subscriber(keys.depth, lambda _s: frames.append(time.monotonic()))
-        # the gait's response as a third process sees it: a robot state's arrival to the
-        # arrival of the joint command of the same tick (both delays include this
-        # process' own wake-up; the difference is the gait's, the two hops included)
-        state_seen: dict[int, float] = {}
-        responses: list[float] = []
-        bus.subscribe(keys.robot_state, RobotState,
-                      lambda _e, m: state_seen.__setitem__(m.tick, time.monotonic()))
-
-        def on_command(_e: Any, command: JointCommand) -> None:
-            seen = state_seen.pop(command.tick, None)
-            if seen is not None and measuring.is_set():
-                responses.append(time.monotonic() - seen)
-            if len(state_seen) > 1000:
-                state_seen.clear()
-
-        measuring = threading.Event()
-        bus.subscribe(keys.joint_command, JointCommand, on_command)
         load_bus = Bus(session, load_keys, "load")
         load_beats: list[Heartbeat] = []
         load_bus.subscribe(load_keys.heartbeat("planner"), Heartbeat,
@@ -457,7 +440,6 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
         plans_pub = bus.publisher(keys.plan, FootstepPlan)
         time.sleep(0.3)  # the gait hears of the new publisher
         started = time.monotonic()
-        measuring.set()
         p99s: list[int] = []
         done = falls = 0
         for i in range(walks):
@@ -482,7 +464,6 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
                 falls += 1
                 break  # the simulator stops stepping after a fall
         elapsed = time.monotonic() - started
-        measuring.clear()
         time.sleep(1.2)
         after = beats["gait"].counters
         robot_after = beats["sim"].counters
@@ -507,12 +488,6 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
             "gait_ticks_over_period_under_load": (after.get("overruns", 0)
                                                   - before.get("overruns", 0)),
             "gait_ticks_under_load": after.get("ticks", 0) - before.get("ticks", 0),
-            "gait_response_p99_under_load_ms": round(
-                1e3 * float(np.percentile(responses, 99)), 2) if responses else None,
-            "gait_response_max_under_load_ms": round(1e3 * max(responses), 2)
-            if responses else None,
-            "gait_responses_over_period_under_load": sum(r > 0.010 for r in responses),
-            "gait_responses_under_load": len(responses),
             "gait_tick_p99_under_load_ms": round(max(p99s or [0]) / 1e3, 2),
             "gait_tick_max_under_load_ms": round(after.get("tick_us_max", 0) / 1e3, 2),
             "load_walks_done": done,
@@ -605,12 +580,10 @@ LOAD_CONFIGS = {"inherited": "before_", "units": "", "alone": "alone_"}
 LOAD_SUMMED = ("gait_deadline_misses_under_load", "robot_periods_under_load",
                "robot_commands_late_under_load", "robot_periods_missing_under_load",
                "robot_own_overruns_under_load", "gait_ticks_over_period_under_load",
-               "gait_ticks_under_load", "gait_responses_over_period_under_load",
-               "gait_responses_under_load", "load_walks_done", "load_falls", "load_walks",
+               "gait_ticks_under_load", "load_walks_done", "load_falls", "load_walks",
                "load_back_to_back_plans", "load_frames_fused", "load_seconds")
 LOAD_MAXED = ("gait_tick_p99_under_load_ms", "gait_tick_max_under_load_ms",
-              "robot_command_late_max_ms", "gait_response_p99_under_load_ms",
-              "gait_response_max_under_load_ms")
+              "robot_command_late_max_ms")
 
 
 def load_runs(out: Path, configs: list[str], repeats: int, walks: int,
@@ -640,10 +613,7 @@ def load_runs(out: Path, configs: list[str], repeats: int, walks: int,
                 f"{run['robot_periods_under_load']} periods late or missing, ticks over 10 ms "
                 f"{run['gait_ticks_over_period_under_load']} of {run['gait_ticks_under_load']}, "
                 f"tick p99 {run['gait_tick_p99_under_load_ms']} max "
-                f"{run['gait_tick_max_under_load_ms']} ms, response over 10 ms "
-                f"{run['gait_responses_over_period_under_load']} of "
-                f"{run['gait_responses_under_load']} (p99 "
-                f"{run['gait_response_p99_under_load_ms']} ms), load average "
+                f"{run['gait_tick_max_under_load_ms']} ms, load average "
                 f"{run['load_average_1min']}")
             log(figures["load_runs"][-1])
             for key, value in run.items():
