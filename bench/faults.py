@@ -58,6 +58,7 @@ import tempfile
 import threading
 import time
 from collections import Counter
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -346,9 +347,114 @@ def link_cut_phase(out: Path, trials: int, rng: np.random.Generator) -> dict[str
 
 # -- 4. load -----------------------------------------------------------------------------
 
+AB_CONFIGS = ("inherited", "units", "units-slice", "fifo")
+AB_SLICE_US = 300  # [us] "units-slice": the gait and simulator ask for this slice
+AB_FIFO_PRIORITY = 50  # "fifo": the gait's and simulator's threads under SCHED_FIFO (root)
+ROBOT_SIDE = ("sim", "gait")
+
+
+def _walk_on(stop: threading.Event, gait_states: list[Any], statuses: list[Any],
+             plans_pub: Any, walked: list[str]) -> None:
+    """Walk plans back and forth until ``stop``; each end's state goes to ``walked``."""
+    from protocol import ExecutionState
+
+    i = 0
+    while not stop.is_set():
+        state = gait_states[-1]
+        target = (0.5, 0.0) if i % 2 == 0 else (0.05, 0.0)
+        plan = plan_from(np.asarray(state.left_foot), np.asarray(state.right_foot),
+                         target=target, plan_id=f"ab-{i}")
+        plans_pub.put(plan)
+        deadline = time.monotonic() + 60.0
+        end = None
+        while time.monotonic() < deadline and end is None and not stop.is_set():
+            end = next((s for s in statuses if s.plan_id == plan.plan_id and s.state in (
+                ExecutionState.DONE, ExecutionState.FAILED, ExecutionState.STOPPED,
+                ExecutionState.FALLEN)), None)
+            time.sleep(0.1)
+        walked.append("no end" if end is None else end.state.value)
+        if end is not None and end.state == ExecutionState.FALLEN:
+            return
+        i += 1
+        time.sleep(0.5)
+
+
+def alternate_configurations(children: dict[str, DaemonProcess], args: dict[str, list[str]],
+                             beats: dict[str, Heartbeat], statuses: list[Any],
+                             gait_states: list[Any], plans_pub: Any, configs: Sequence[str],
+                             segment_s: float, rounds: int) -> dict[str, Any]:
+    """The configurations in turn on the running daemons while the robot walks on.
+
+    ``inherited``: every daemon at the bench's scheduling; ``units``: each as its unit file
+    asks (the planners and viz yield); ``units-slice``: the same, and the simulator and gait
+    ask for a 300 us scheduler slice (``$STAIRS_SCHED_SLICE_US``, no privileges needed);
+    ``fifo``: units, and the simulator's and gait's threads under SCHED_FIFO 50 (needs
+    privileges: what a robot would do).
+    """
+    from runtime.launch import unit_environment, unit_scheduling
+    from runtime.supervisor.scheduling import SLICE_ENV
+    from tests.reliability.scheduling_switch import apply_running, can_switch
+
+    if not can_switch():
+        raise RuntimeError("switching configurations needs root (to lower a niceness again)")
+    base_nice = os.getpriority(os.PRIO_PROCESS, 0)
+    stop = threading.Event()
+    walked: list[str] = []
+    walker = threading.Thread(target=_walk_on, args=(stop, gait_states, statuses, plans_pub,
+                                                     walked), daemon=True)
+    walker.start()
+    sums: dict[str, Counter[str]] = {c: Counter() for c in configs}
+    p99s: dict[str, list[float]] = {c: [] for c in configs}
+    loads: dict[str, list[float]] = {c: [] for c in configs}
+    try:
+        for repeat in range(rounds):
+            for config in configs if repeat % 2 == 0 else configs[::-1]:
+                for name, child in children.items():
+                    own = unit_scheduling(args[name])
+                    slice_us = int(unit_environment(args[name]).get(SLICE_ENV, 0))
+                    if config == "units-slice" and name in ROBOT_SIDE:
+                        slice_us = AB_SLICE_US
+                    apply_running(child.proc.pid,
+                                  ProcessScheduling() if config == "inherited" else own,
+                                  base_nice, slice_us,
+                                  AB_FIFO_PRIORITY if config == "fifo" and name in ROBOT_SIDE
+                                  else 0)
+                time.sleep(1.5)  # a heartbeat sent under this configuration
+                gait0, sim0 = dict(beats["gait"].counters), dict(beats["sim"].counters)
+                time.sleep(segment_s)
+                gait1, sim1 = dict(beats["gait"].counters), dict(beats["sim"].counters)
+                late = ("commands_late", "periods_missing")
+                deltas = {"misses": sum(int(sim1.get(k, 0)) - int(sim0.get(k, 0)) for k in late),
+                          "periods": int(sim1.get("ticks", 0)) - int(sim0.get("ticks", 0)),
+                          "ticks_over": int(gait1.get("overruns", 0))
+                          - int(gait0.get("overruns", 0)),
+                          "ticks": int(gait1.get("ticks", 0)) - int(gait0.get("ticks", 0))}
+                sums[config].update(deltas)
+                p99s[config].append(gait1.get("tick_us_p99", 0) / 1e3)
+                loads[config].append(round(os.getloadavg()[0], 1))
+                log(f"load a/b {config} (round {repeat + 1}): {deltas}, tick p99 "
+                    f"{p99s[config][-1]:.1f} ms, load average {loads[config][-1]}")
+    finally:
+        stop.set()
+        walker.join(70.0)
+    out: dict[str, Any] = {"ab_walks": len(walked), "ab_walks_done": walked.count("done"),
+                           "ab_walks_fallen": walked.count("fallen"),
+                           "ab_segment_s": segment_s, "ab_rounds": rounds}
+    for config in configs:
+        key = config.replace("-", "_")
+        out.update({f"ab_{key}_deadline_misses": sums[config]["misses"],
+                    f"ab_{key}_robot_periods": sums[config]["periods"],
+                    f"ab_{key}_ticks_over_period": sums[config]["ticks_over"],
+                    f"ab_{key}_ticks": sums[config]["ticks"],
+                    f"ab_{key}_tick_p99_max_ms": round(max(p99s[config]), 2),
+                    f"ab_{key}_load_average_1min": loads[config]})
+    return out
+
 
 def load_phase(out: Path, walks: int, rt_priority: int = 0,
-               unit_scheduling: bool = True, loaded: bool = True) -> dict[str, Any]:
+               unit_scheduling: bool = True, loaded: bool = True,
+               alternate: Sequence[str] = (), segment_s: float = 10.0,
+               rounds: int = 3) -> dict[str, Any]:
     """The gait's ticks while depth is fused at 30 fps, a planner plans back to back, viz records.
 
     A deadline missed is the robot's: a period whose JointCommand arrived after the
@@ -363,6 +469,12 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
     ``CPUWeight=``, ``CPUSchedulingPolicy=`` (the planner and viz yield, as shipped); False:
     all with the scheduling the bench inherited (before). ``loaded`` False: the robot alone
     (simulator without camera, gait), the same walks: what the chain itself misses.
+
+    ``alternate`` (configurations of :data:`AB_CONFIGS`): one stack, started with the
+    inherited scheduling, walks back and forth without pause while the configurations
+    take turns on the running daemons every ``segment_s`` [s], ``rounds`` times
+    (tests/reliability/scheduling_switch.py; needs root to switch back): each
+    configuration meets the same load from the rest of the host. Figures ``ab_*``.
 
     The robot walks plans sent straight to its gait daemon (the shipped planner's, on the
     flat floor, from where its feet are), back and forth. The planner daemon fuses the
@@ -387,7 +499,7 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
             "planner2": planner_args(str(out / "map.npz"), [
                 "--set", "bus.robot=load", "--set", "ack_timeout_s=0.1"])}
     env = {"gait": {"STAIRS_RT_PRIORITY": str(rt_priority)}} if rt_priority else {}
-    inherited = None if unit_scheduling else ProcessScheduling()
+    inherited = None if unit_scheduling and not alternate else ProcessScheduling()
     children = {name: DaemonProcess(name, args[name], port, out,
                                     [p for n, p in ports.items() if n != name],
                                     env=env.get(name), scheduling=inherited)
@@ -442,6 +554,9 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
         started = time.monotonic()
         p99s: list[int] = []
         done = falls = 0
+        if alternate:
+            return alternate_configurations(children, args, beats, statuses, gait_states,
+                                            plans_pub, alternate, segment_s, rounds)
         for i in range(walks):
             state = gait_states[-1]
             target = (0.5, 0.0) if i % 2 == 0 else (0.05, 0.0)
@@ -644,6 +759,12 @@ def main() -> int:
                         help="load phase, in turn: inherited (every daemon at the bench's "
                              "own scheduling, before_* figures), units (as the unit files "
                              "ask), alone (the simulator and gait only, alone_*)")
+    parser.add_argument("--load-alternate", default="", metavar="CONFIGS",
+                        help="load phase: instead, one stack walking on while the "
+                             f"configurations ({','.join(AB_CONFIGS)}) take turns on the "
+                             "running daemons (ab_* figures; needs root)")
+    parser.add_argument("--load-segment-s", type=float, default=10.0,
+                        help="--load-alternate: seconds per turn")
     parser.add_argument("--load-repeats", type=int, default=1, metavar="N",
                         help="load phase: the configurations N times, the order reversed "
                              "each time")
@@ -698,8 +819,17 @@ def main() -> int:
         configs = args.load_configs.split(",")
         if not set(configs) <= set(LOAD_CONFIGS):
             parser.error(f"--load-configs: of {','.join(LOAD_CONFIGS)}")
-        figures.update(load_runs(out, configs, args.load_repeats, 2 if args.quick else 4,
-                                 args.gait_rt_priority))
+        if args.load_alternate:
+            turns = args.load_alternate.split(",")
+            if not set(turns) <= set(AB_CONFIGS):
+                parser.error(f"--load-alternate: of {','.join(AB_CONFIGS)}")
+            figures.update(load_phase(out / "load-ab", walks=0,
+                                      rt_priority=args.gait_rt_priority, alternate=turns,
+                                      segment_s=args.load_segment_s,
+                                      rounds=max(2, args.load_repeats)))
+        else:
+            figures.update(load_runs(out, configs, args.load_repeats,
+                                     2 if args.quick else 4, args.gait_rt_priority))
     if "restart" in phases:
         log("restart: the simulator stopped for 3 s under a standing stack, then restarted")
         figures.update(restart_phase(out / "restart"))

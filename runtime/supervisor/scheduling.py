@@ -183,23 +183,25 @@ def slice_request_us(environ: Mapping[str, str]) -> int:
     return _integer(SLICE_ENV, text, *SLICE_RANGE_US)
 
 
-def use_fair_slice(slice_us: int) -> str:
+def use_fair_slice(slice_us: int, tid: int = 0) -> str:
     """Ask the fair scheduler (EEVDF, Linux 6.12+) for a slice of ``slice_us`` [us].
 
     A task with a shorter slice than the one running gets the CPU as soon as it wakes
     (the kernel's PREEMPT_SHORT), instead of after the other's slice (1.4 ms by default
     on this 2-core host), at no cost in CPU share; threads and children inherit it. No
-    privileges are needed. Returns '' when it took effect, else why not (an older
-    kernel: the daemon runs on with the default slice).
+    privileges are needed. ``tid`` 0: the calling thread; ``slice_us`` 0: the kernel's
+    default again. Returns '' when it took effect, else why not (an older kernel: the
+    daemon runs on with the default slice).
     """
     number = _SYS_SCHED_SETATTR.get(os.uname().machine)
-    if number is None or os.sched_getscheduler(0) not in (os.SCHED_OTHER, os.SCHED_BATCH):
+    policy = os.sched_getscheduler(tid)
+    if number is None or policy not in (os.SCHED_OTHER, os.SCHED_BATCH):
         return "only for the fair scheduler's policies on a known architecture"
-    attr = _SchedAttr(size=ctypes.sizeof(_SchedAttr), sched_policy=os.sched_getscheduler(0),
-                      sched_nice=os.getpriority(os.PRIO_PROCESS, 0),
+    attr = _SchedAttr(size=ctypes.sizeof(_SchedAttr), sched_policy=policy,
+                      sched_nice=os.getpriority(os.PRIO_PROCESS, tid),
                       sched_runtime=slice_us * 1000)
     libc = ctypes.CDLL(None, use_errno=True)
-    if libc.syscall(number, 0, ctypes.byref(attr), 0) != 0:
+    if libc.syscall(number, tid, ctypes.byref(attr), 0) != 0:
         return os.strerror(ctypes.get_errno())
     return ""
 

@@ -52,10 +52,9 @@ def test_the_shipped_units_make_the_planner_and_viz_yield_and_leave_gait_and_sim
         assert best_effort.policy == "batch"
     for robot_side in (["daemon", "gait"], ["sim", "serve"]):
         assert unit_scheduling(robot_side).empty  # the defaults: nothing lowered
-        # a short scheduler slice, asked by the daemon itself (runtime.service)
-        assert unit_environment(robot_side)[SLICE_ENV] == "300"
-        assert DaemonSpec("r", robot_side, port=1).environment[SLICE_ENV] == "300"
-    assert SLICE_ENV not in unit_environment(["daemon", "planner"])
+        assert unit_environment(robot_side)["PYTHONUNBUFFERED"] == "1"  # the unit's own
+        assert DaemonSpec("r", robot_side, port=1).environment == unit_environment(robot_side)
+        assert SLICE_ENV not in unit_environment(robot_side)  # measured, not shipped
     assert unit_scheduling(["goal", "1", "0"]).empty  # a client, no unit
     assert DaemonSpec("p", ["daemon", "planner"], port=1).scheduling == planner
 
