@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from protocol.checks import finite_number
+from protocol.checks import finite_number, one_of
 from protocol.codec import PROTOCOL_VERSION, validate
 from protocol.errors import ProtocolError
 from protocol.messages import FootPose, Footstep, FootstepPlan, Stance
@@ -143,9 +143,7 @@ def plan_from_document(doc: Any, *, plan_id: str, goal_id: str = "",
     for i, step in enumerate(steps_doc):
         where = f"footsteps[{i}]"
         side = _get(step, "side", where, source)
-        if side not in SIDES:
-            raise ProtocolError(f"must be 'left' or 'right', got {side!r}",
-                                field=f"{where}.side", source=source)
+        one_of(side, SIDES, f"{where}.side", error=ProtocolError, source=source)
         pose = _pose(step, where, source)
         if "swing_height" in step or default_swing_height is None:
             swing_height = _number(_get(step, "swing_height", where, source),

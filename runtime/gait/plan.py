@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from protocol import FootstepPlan as PlanMessage
-from protocol.checks import in_range
+from protocol.checks import in_range, one_of
 from protocol.errors import InputError, ProtocolError
 from protocol.plan_json import plan_from_document
 from runtime.footsteps import SIDES, Footstep, FootstepPlan
@@ -91,9 +91,7 @@ def plan_from_steps(start_left: Iterable[float], start_right: Iterable[float],
 
 def _check_footsteps(footsteps: tuple[Footstep, ...]) -> None:
     for i, step in enumerate(footsteps):
-        if step.side not in SIDES:
-            raise PlanError(f"must be 'left' or 'right', got {step.side!r}",
-                            field=f"footsteps[{i}].side")
+        one_of(step.side, SIDES, f"footsteps[{i}].side", error=PlanError)
         if step.pose.shape != (4,) or not np.all(np.isfinite(step.pose)):
             raise PlanError("must be 4 finite numbers (x, y, z, yaw)",
                             field=f"footsteps[{i}]")
