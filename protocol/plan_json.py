@@ -12,8 +12,8 @@ The document::
 with ``P = {"x", "y", "z", "yaw"}``. :func:`plan_to_document` writes it from a
 FootstepPlan message (the planner's command line, the simulation harness);
 :func:`plan_from_document` reads it into one (the gait's command line, tests).
-Timing is not part of the document: a plan read from it has the timing its
-reader is given.
+Timing is not part of the document: a plan read from it has the FootstepPlan
+record's default timing, and the gait that executes it runs its own.
 """
 
 from __future__ import annotations
@@ -105,22 +105,20 @@ def _pose(doc: Any, where: str, source: str) -> FootPose:
 
 
 def plan_from_document(doc: Any, *, plan_id: str, goal_id: str = "",
-                       t_s: float = 0.48, t_ss: float = 0.30, t_ds: float = 0.18,
                        default_swing_height: float | None = None,
                        source: str = "") -> FootstepPlan:
     """FootstepPlan message from a DESIGN 4.3 document (status must be "ok").
 
     A hand-written document may leave out ``status`` (then "ok"), a pose's
     ``yaw`` (then 0), a footstep's ``swing`` (then not sampled) and, when
-    ``default_swing_height`` is given, a footstep's ``swing_height``.
+    ``default_swing_height`` is given, a footstep's ``swing_height``. The
+    document holds no timing: the message has the FootstepPlan record's default
+    (the gait reading a plan file runs its own timing).
 
     Args:
         doc: The parsed JSON document.
         plan_id: Id of the message (the document holds none).
         goal_id: The goal it answers.
-        t_s: Step duration [s] of the message (the document holds no timing).
-        t_ss: Single-support duration [s].
-        t_ds: Double-support duration [s].
         default_swing_height: Apex [m] of a footstep without ``swing_height``
             (None: the field is required).
         source: Where the document came from (named in errors).
@@ -164,7 +162,7 @@ def plan_from_document(doc: Any, *, plan_id: str, goal_id: str = "",
                                                 "start.left", source),
                                      right=_pose(_get(start, "right", "start", source),
                                                  "start.right", source)),
-                        footsteps=footsteps, t_s=t_s, t_ss=t_ss, t_ds=t_ds,
+                        footsteps=footsteps,
                         foot_length=foot.get("length", DEFAULT_FOOT_LENGTH),
                         foot_width=foot.get("width", DEFAULT_FOOT_WIDTH))
     try:
