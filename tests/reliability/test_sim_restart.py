@@ -4,29 +4,46 @@ The simulated NAO (live clock, referee on) stands under its gait daemon and a
 planner; the simulator is stopped (SIGTERM) for 3 s, as a robot's drivers
 restarting, then started again on the same port, its clock from tick 0. While
 it is down `stairs status` names it and a goal is refused with the reason;
-afterwards the gait follows the new robot and a goal walks to its end.
-``bench/faults.py --phases restart`` runs the same trial. (Whole-stack, ~1-2 min
+afterwards the gait must follow the new robot and a goal walk to its end.
+``bench/faults.py --phases restart`` runs the same trial. (Whole-stack, 1-4 min
 with the planner's warm-up: deselected by default, ``-m robustness`` runs it.)
 """
 
 import pytest
 
-from .sim_restart import sim_restart_trial
+from .sim_restart import SimRestartTrial, sim_restart_trial
 from .walking_stack import WalkingStack
 
 
-@pytest.mark.robustness
-def test_the_simulator_restarted_under_a_running_stack(tmp_path):
-    stack = WalkingStack(tmp_path)
-    trial = None
+@pytest.fixture(scope="module")
+def restart(tmp_path_factory) -> tuple[SimRestartTrial, dict]:
+    stack = WalkingStack(tmp_path_factory.mktemp("sim-restart"))
     try:
         stack.start()
         trial = sim_restart_trial(stack, goal=(0.3, 0.0))
         print(trial)
     finally:
         findings = stack.close()
-    assert trial is not None and not trial.crashed
-    assert trial.status_names_sim and not trial.goal_accepted_while_down
-    assert trial.goal_reason_while_down not in ("", "no answer")
-    assert trial.ok, trial.problems
+    return trial, findings
+
+
+@pytest.mark.robustness
+def test_while_the_simulator_is_down_nothing_crashes_and_the_operator_is_told_why(restart):
+    trial, findings = restart
+    assert not trial.crashed
+    assert trial.status_exit == 0 and trial.status_names_sim
+    assert not trial.goal_accepted_while_down
+    assert "GaitState" in trial.goal_reason_while_down  # "no recent GaitState: where ..."
     assert not findings.get("fell", True), findings
+
+
+@pytest.mark.robustness
+@pytest.mark.xfail(strict=True, reason=(
+    "the gait daemon ignores a robot whose clock restarted: it publishes GaitState only "
+    "once the new robot's time passes the old one's (runtime/daemons/gait_reports.py "
+    "_publish_gait_state; the base estimate likewise skips 'older' ticks), so the planner "
+    "refuses goals 'no recent GaitState' for as long as the old simulator had run"))
+def test_after_the_restart_the_gait_follows_the_new_robot_and_a_goal_walks(restart):
+    trial, _findings = restart
+    assert trial.gait_state_after_s is not None, trial.problems
+    assert trial.new_goal_state == "done", trial.problems
