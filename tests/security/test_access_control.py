@@ -68,7 +68,7 @@ def test_the_client_tools_on_their_own_config_speak_for_a_listed_client_only(tri
     tools = trials["client_tools"]
     operator, guest = tools["operator"], tools["guest"]
     assert operator["goal_exit"] == 0, operator["goal_output"]
-    assert "accepted" in operator["goal_output"]
+    assert "plan " in operator["goal_output"] and " steps" in operator["goal_output"]
     assert operator["cancel_exit"] == 0 and operator["cancels_received"] == 1
     assert guest["goal_exit"] == 5, guest["goal_output"]
     assert guest["cancel_exit"] == 0 and guest["cancels_received"] == 0
