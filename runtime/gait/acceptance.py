@@ -12,7 +12,7 @@ daemon calls it off its control loop and answers a refusal with its reason.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Protocol
 
 import numpy as np
 
@@ -56,12 +56,26 @@ class PlanLimits:
         return self._capability
 
 
+class PhaseTiming(Protocol):
+    """The phases of a step the gait runs (``TimingParams``; the capability's ``StepTiming``)."""
+
+    @property
+    def single_support(self) -> float:
+        """t_SS [s]."""
+        ...
+
+    @property
+    def double_support(self) -> float:
+        """t_DS [s]."""
+        ...
+
+
 class PlanRefused(Exception):
     """A plan the robot will not execute; the message is the PlanAck reason."""
 
 
 def validate_plan(plan: FootstepPlan, left: np.ndarray, right: np.ndarray,
-                  limits: PlanLimits, timing: Any) -> GaitPlan:
+                  limits: PlanLimits, timing: PhaseTiming) -> GaitPlan:
     """Check a received plan against the robot's state and limits; return it for the gait.
 
     Args:
