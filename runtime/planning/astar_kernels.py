@@ -17,7 +17,11 @@ Arrays, grouped as tuples so the kernels' signatures stay readable:
 - ``heap`` = (f, g, vertex) and ``table`` = (keys [T, 7], vertex [T], g [T],
   closed [T]);
 - ``counters``: int64 [5] = vertex count, heap size, table entries used,
-  expansions done, inconsistent states waiting for the next pass (ARA*).
+  expansions done, inconsistent states waiting for the next pass (ARA*);
+- ``bounds`` = (goal (x, y, radius), hops [nby, nbx], hops_geometry (ox, oy,
+  block size), level [2, bins, ny, nx], feet [2, bins, ny, nx], lattice [8],
+  scalars (reach [m], unit)): the heuristic's tables (``cost_to_go.CostToGo.bounds``);
+- ``primitives`` = (offsets for a right support, offsets for a left support) [n, 3].
 """
 
 from __future__ import annotations
@@ -29,10 +33,11 @@ import numpy as np
 from runtime.angles import wrap_angle
 from runtime.capability import OK, step_violation
 from runtime.jit import njit
-from runtime.planning.dial_kernels import UNSEEN, costs_to_go
 from runtime.planning.feasibility_kernels import CODE_CAPABILITY, CODE_OK, check_packed
+from runtime.planning.foot_bound_kernels import foot_cost
 from runtime.planning.lattice_kernels import lattice_cost
-from runtime.planning.step_cost import W_STEP, step_cost
+from runtime.planning.step_cost import step_cost
+from runtime.planning.tree_kernels import add_vertex
 
 # counters layout
 C_COUNT, C_HEAP, C_USED, C_EXPANSIONS, C_INCONSISTENT = range(5)
@@ -157,138 +162,17 @@ def table_rehash(old: tuple, new: tuple) -> None:
         nclosed[j] = oclosed[i]
 
 
-# -- the per-foot bound ----------------------------------------------------------------------
-
-FOOT_NO_FOOTHOLD = -2  # foot_cost_to_go: no foothold in that cell at that yaw (no bound)
-
-
-@njit
-def foot_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float, oy: float,
-                    cell: float, turns: np.ndarray, moves: np.ndarray, move_overlap: np.ndarray,
-                    move_cost: np.ndarray, move_count: np.ndarray, goal: np.ndarray,
-                    dz_max: float, band: float) -> np.ndarray:
-    """Least cost of one foot's own swings to the goal, from each (yaw bin, cell) it may stand on.
-
-    A swing is two catalogue steps (the other foot's, then this foot's) seen from
-    this foot. When the sole at lift-off and the one at touch-down share a map
-    cell (``move_overlap``), R2 holds both footsteps within the flatness band of
-    that cell, so their heights differ by at most ``band`` (twice the
-    tolerance): a foot changes level only by a swing longer than its sole
-    (never by a backward or short step). Otherwise each of the two steps rises
-    at most ``dz_max``. Every real pose lies in its cell and its landing within
-    the square of cells its move lists, so the costs bound the real ones from
-    below (the other foot, R3 and the capability left out). Dial's algorithm
-    (``dial_kernels.costs_to_go``), backwards from the goal.
-
-    Args:
-        valid: [bins, ny, nx] cells that may hold a foothold centre at that yaw.
-        lo: [bins, ny, nx] lowest footstep height [m] there.
-        hi: [bins, ny, nx] highest footstep height [m] there.
-        ox: World x [m] of the grid's outer corner.
-        oy: World y [m] of the grid's outer corner.
-        cell: Cell edge [m].
-        turns: int32 [t] the swings' yaw changes [bins].
-        moves: int32 [bins, t, m, 2] cell offsets (dix, diy) a swing from a foot at
-            that yaw bin, turning by ``turns[t]``, may land on.
-        move_overlap: [bins, t, m] that swing's soles share a cell.
-        move_cost: int32 [bins, t, m] cost units (>= 1) of the step that ends it.
-        move_count: int32 [bins, t] moves in use.
-        goal: (x, y, radius): the circle the foot must reach (cost 0 there).
-        dz_max: R1 limit [m] of one step.
-        band: Largest height difference [m] of two footsteps over one cell.
-
-    Returns:
-        int32 [bins, ny, nx]: cost units to the goal circle, -1 where none gets there,
-        :data:`FOOT_NO_FOOTHOLD` where no foothold is (a start stance may stand there:
-        the map under the robot's own feet may be unknown).
-    """
-    bins, ny, nx = valid.shape
-    dist = np.full((bins, ny, nx), FOOT_NO_FOOTHOLD, dtype=np.int32)
-    for yb in range(bins):
-        for iy in range(ny):
-            for ix in range(nx):
-                if valid[yb, iy, ix]:
-                    dist[yb, iy, ix] = UNSEEN
-    seeds = np.empty(bins * ny * nx, dtype=np.int64)
-    n_seeds = 0
-    near = goal[2] + 0.5 * cell * math.sqrt(2.0)  # a pose in the cell may be in the circle
-    for iy in range(ny):
-        ay = oy + (iy + 0.5) * cell
-        for ix in range(nx):
-            ax = ox + (ix + 0.5) * cell
-            if math.sqrt((ax - goal[0]) ** 2 + (ay - goal[1]) ** 2) > near:
-                continue
-            for yb in range(bins):
-                if valid[yb, iy, ix]:
-                    dist[yb, iy, ix] = 0
-                    seeds[n_seeds] = (yb * ny + iy) * nx + ix
-                    n_seeds += 1
-    # the moves into a foot at yaw bin yb_b: every swing that ends there, from yb_b - turn
-    first = np.zeros(bins + 1, dtype=np.int64)
-    for yb_b in range(bins):
-        first[yb_b + 1] = first[yb_b]
-        for t in range(turns.shape[0]):
-            first[yb_b + 1] += move_count[(yb_b - turns[t]) % bins, t]
-    total = first[bins]
-    move_layer = np.empty(total, dtype=np.int64)
-    move_shift = np.empty((total, 2), dtype=np.int64)
-    move_cost_of = np.empty(total, dtype=np.int64)
-    move_rise = np.empty(total)
-    for yb_b in range(bins):
-        i = first[yb_b]
-        for t in range(turns.shape[0]):
-            yb_a = (yb_b - turns[t]) % bins
-            for m in range(move_count[yb_a, t]):
-                move_layer[i] = yb_a
-                move_shift[i, 0] = moves[yb_a, t, m, 0]
-                move_shift[i, 1] = moves[yb_a, t, m, 1]
-                move_cost_of[i] = move_cost[yb_a, t, m]
-                move_rise[i] = band if move_overlap[yb_a, t, m] else 2.0 * dz_max
-                i += 1
-    costs_to_go(dist, seeds[:n_seeds], lo, hi, np.arange(bins), first, move_layer, move_shift,
-                move_cost_of, move_rise)
-    return dist
-
-
-@njit
-def foot_cost(feet: np.ndarray, lattice: np.ndarray, x: float, y: float, yaw: float,
-              left: bool) -> float:
-    """Lower bound on the cost of the swings left to the foot at (x, y, yaw) (``feet[left]``).
-
-    ``lattice`` as for ``lattice_kernels.lattice_cost`` (its index 6: cost per
-    unit). 0 where the bound knows nothing (off the grid or the yaw lattice, no
-    foothold there, or no per-foot costs), -1 where the foot cannot reach the goal.
-    """
-    if lattice[5] <= 0.0 or feet.shape[1] == 1 or math.isnan(yaw):
-        return 0.0
-    k = (yaw - lattice[3]) / lattice[4]
-    kr = math.floor(k + 0.5)
-    if abs(k - kr) > 1e-6:
-        return 0.0
-    yb = int(kr) % feet.shape[1]
-    ix = int(math.floor((x - lattice[0]) / lattice[2]))
-    iy = int(math.floor((y - lattice[1]) / lattice[2]))
-    if ix < 0 or iy < 0 or iy >= feet.shape[2] or ix >= feet.shape[3]:
-        return 0.0
-    value = feet[1 if left else 0, yb, iy, ix]
-    if value == FOOT_NO_FOOTHOLD:
-        return 0.0
-    if value < 0:
-        return -1.0
-    return value * lattice[6]
-
-
 # -- the search ------------------------------------------------------------------------------
 
 @njit
 def cost_to_go(x: float, y: float, yaw: float, placed_left: bool, other: np.ndarray,
-               dist: float, goal: np.ndarray, reach: float, unit: float, hops: np.ndarray,
-               hops_geometry: np.ndarray, level: np.ndarray, feet: np.ndarray,
-               lattice: np.ndarray) -> float:
+               dist: float, bounds: tuple) -> float:
     """Admissible cost left once a foot is placed at (x, y, yaw); -1 when none can reach.
 
-    ``other``: the pose of the other foot (the one that moves next). The largest
-    of: the planar bound (one step moves the midpoint at most one reach) and the
+    ``other``: the pose of the other foot (the one that moves next); ``dist``: the
+    feet midpoint's distance [m] to the goal centre. The largest of (``bounds``,
+    module docstring): the planar bound (one step moves the midpoint at most one
+    reach) and the
     foothold hops from the map block of (x, y) (``hops_geometry`` = (ox, oy,
     block size); -1 = unreachable, -2 = no foothold, no bound), both in steps
     times ``unit`` (the cheapest step); the oriented lattice's cost
@@ -296,6 +180,9 @@ def cost_to_go(x: float, y: float, yaw: float, placed_left: bool, other: np.ndar
     both feet's own swings (:func:`foot_cost`: a foot changes level only by a
     swing longer than its sole).
     """
+    goal, hops, hops_geometry, level, feet, lattice, scalars = bounds
+    reach = scalars[0]
+    unit = scalars[1]  # the cheapest step's cost
     gap = dist - goal[2]
     steps = 0 if gap <= 0.0 else int(math.ceil(gap / reach - 1e-9))
     bx = int(math.floor((x - hops_geometry[0]) / hops_geometry[2]))
@@ -316,56 +203,18 @@ def cost_to_go(x: float, y: float, yaw: float, placed_left: bool, other: np.ndar
 
 
 @njit
-def _add_vertex(tree: tuple, counters: np.ndarray, x: float, y: float, z: float, yaw: float,
-                near: int, h: float, g_value: float) -> int:
-    (support, swing, support_left, parent, depth, apex, cost, mid_x, mid_y, mid_z, heading,
-     active, bucket_head, bucket_next, geometry, ny, nx) = tree
-    new = counters[C_COUNT]
-    support[new, 0] = x
-    support[new, 1] = y
-    support[new, 2] = z
-    support[new, 3] = yaw
-    for k in range(4):
-        swing[new, k] = support[near, k]
-    support_left[new] = not support_left[near]
-    parent[new] = near
-    depth[new] = depth[near] + 1
-    apex[new] = h
-    cost[new] = g_value
-    mx = 0.5 * (x + support[near, 0])
-    my = 0.5 * (y + support[near, 1])
-    mid_x[new] = mx
-    mid_y[new] = my
-    mid_z[new] = 0.5 * (z + support[near, 2])
-    syaw = support[near, 3]
-    heading[new] = math.atan2(math.sin(yaw) + math.sin(syaw), math.cos(yaw) + math.cos(syaw))
-    active[new] = True
-    bx = min(max(int(math.floor((mx - geometry[0]) / geometry[2])), 0), nx - 1)
-    by = min(max(int(math.floor((my - geometry[1]) / geometry[2])), 0), ny - 1)
-    bucket_next[new] = bucket_head[by * nx + bx]
-    bucket_head[by * nx + bx] = new
-    counters[C_COUNT] = new + 1
-    return new
-
-
-@njit
-def open_roots(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: np.ndarray,
-               reach: float, hops: np.ndarray, hops_geometry: np.ndarray, level: np.ndarray,
-               feet: np.ndarray, lattice: np.ndarray, weight: float, bound: float,
-               quantum: np.ndarray, unit: float) -> None:
-    """Open every vertex already in the tree (the start, or a carried-over subtree).
-
-    ``unit``: the cheapest step's cost (steps to go times it bound the cost to go).
-    """
+def open_roots(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, bounds: tuple,
+               weight: float, bound: float, quantum: np.ndarray) -> None:
+    """Open every vertex already in the tree (the start, or a carried-over subtree)."""
     support, swing, support_left = tree[0], tree[1], tree[2]
     cost, mid_x, mid_y = tree[6], tree[7], tree[8]
     keys, slot_vertex, slot_g = table[0], table[1], table[2]
+    goal = bounds[0]
     key = np.empty(7, dtype=np.int64)
     for i in range(counters[C_COUNT]):
         dist = math.sqrt((mid_x[i] - goal[0]) ** 2 + (mid_y[i] - goal[1]) ** 2)
         h = 0.0 if dist <= goal[2] else cost_to_go(
-            support[i, 0], support[i, 1], support[i, 3], support_left[i], swing[i], dist, goal,
-            reach, unit, hops, hops_geometry, level, feet, lattice)
+            support[i, 0], support[i, 1], support[i, 3], support_left[i], swing[i], dist, bounds)
         if h < 0.0 or cost[i] + h >= bound - _EPS:
             continue
         state_key(key, support[i], swing[i], support_left[i], quantum[0], quantum[1])
@@ -381,10 +230,8 @@ def open_roots(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goa
 
 
 @njit
-def reopen(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: np.ndarray,
-           reach: float, hops: np.ndarray, hops_geometry: np.ndarray, level: np.ndarray,
-           feet: np.ndarray, lattice: np.ndarray, weight: float, bound: float,
-           unit: float, keep_closed: bool) -> None:
+def reopen(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, bounds: tuple,
+           weight: float, bound: float, keep_closed: bool) -> None:
     """Start a new pass over an earlier pass's states, with a new ``weight`` (and heuristic).
 
     The heap is rebuilt with the new keys, and only states that could still beat
@@ -399,6 +246,7 @@ def reopen(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: n
     support, swing, support_left = tree[0], tree[1], tree[2]
     mid_x, mid_y = tree[7], tree[8]
     slot_vertex, slot_g, slot_closed = table[1], table[2], table[3]
+    goal = bounds[0]
     counters[C_HEAP] = 0
     counters[C_INCONSISTENT] = 0  # queued here with the open ones
     for slot in range(slot_vertex.shape[0]):
@@ -409,22 +257,17 @@ def reopen(tree: tuple, heap: tuple, table: tuple, counters: np.ndarray, goal: n
         g = slot_g[slot]
         dist = math.sqrt((mid_x[v] - goal[0]) ** 2 + (mid_y[v] - goal[1]) ** 2)
         h = 0.0 if dist <= goal[2] else cost_to_go(
-            support[v, 0], support[v, 1], support[v, 3], support_left[v], swing[v], dist, goal,
-            reach, unit, hops, hops_geometry, level, feet, lattice)
+            support[v, 0], support[v, 1], support[v, 3], support_left[v], swing[v], dist, bounds)
         if h < 0.0 or g + h >= bound - _EPS:
             continue
         heap_push(heap, counters, g + weight * h, g, v)
 
 
 @njit
-def expand(terrain: tuple, feas: np.ndarray, offsets_right_support: np.ndarray,
-           offsets_left_support: np.ndarray, goal: np.ndarray, reach: float,
-           hops: np.ndarray, hops_geometry: np.ndarray, level: np.ndarray, feet: np.ndarray,
-           lattice: np.ndarray, weight: float, bound: float, quantum: np.ndarray,
-           max_expansions: int,
-           weights: np.ndarray, rules: np.ndarray, tree: tuple, heap: tuple, table: tuple,
-           counters: np.ndarray, rejections: np.ndarray,
-           track_inconsistent: bool) -> tuple[int, int]:
+def expand(terrain: tuple, feas: np.ndarray, primitives: tuple, bounds: tuple, weight: float,
+           bound: float, quantum: np.ndarray, max_expansions: int, weights: np.ndarray,
+           rules: np.ndarray, tree: tuple, heap: tuple, table: tuple, counters: np.ndarray,
+           rejections: np.ndarray, track_inconsistent: bool) -> tuple[int, int]:
     """Run (weighted) A* until a goal stance is expanded, the heap empties, or a limit.
 
     f = g + weight * h with g the cost so far (``step_cost.step_cost`` with
@@ -444,13 +287,14 @@ def expand(terrain: tuple, feas: np.ndarray, offsets_right_support: np.ndarray,
     support, swing, support_left = tree[0], tree[1], tree[2]
     mid_x, mid_y = tree[7], tree[8]
     keys, slot_vertex, slot_g, slot_closed = table
+    offsets_right_support, offsets_left_support = primitives
+    goal = bounds[0]
     capacity = support.shape[0]
     heap_capacity = heap[0].shape[0]
     table_size = keys.shape[0]
     n_prims = offsets_right_support.shape[0]
     key = np.empty(7, dtype=np.int64)
     pose = np.empty(4)
-    unit = weights[W_STEP]  # every step costs at least this
     while counters[C_HEAP] > 0:
         if counters[C_EXPANSIONS] >= max_expansions:
             return SEARCH_LIMIT, -1
@@ -497,8 +341,7 @@ def expand(terrain: tuple, feas: np.ndarray, offsets_right_support: np.ndarray,
             my = 0.5 * (y + sy)
             dist = math.sqrt((mx - goal[0]) ** 2 + (my - goal[1]) ** 2)
             h = 0.0 if dist <= goal[2] else cost_to_go(x, y, yaw, not sup_left, support[near],
-                                                       dist, goal, reach, unit, hops,
-                                                       hops_geometry, level, feet, lattice)
+                                                       dist, bounds)
             if h < 0.0 or g_low + h >= bound - _EPS:
                 rejections[rejections.shape[0] - 1] += 1
                 continue
@@ -521,7 +364,9 @@ def expand(terrain: tuple, feas: np.ndarray, offsets_right_support: np.ndarray,
                 continue
             if not known:
                 counters[C_USED] += 1
-            child = _add_vertex(tree, counters, x, y, z, yaw, near, apex, g_child)
+            child = counters[C_COUNT]
+            add_vertex(tree, child, x, y, z, yaw, near, apex, g_child)
+            counters[C_COUNT] = child + 1
             keys[child_slot] = key
             slot_vertex[child_slot] = child
             slot_g[child_slot] = g_child

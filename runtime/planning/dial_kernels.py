@@ -54,23 +54,76 @@ def costs_to_go(dist: np.ndarray, seeds: np.ndarray, lo: np.ndarray, hi: np.ndar
         move_rise: float64 [moves] largest height difference [m] across the move.
     """
     layers, ny, nx = dist.shape
-    plane = ny * nx
+    # The search runs on flat copies with a border as wide as the longest move, where no
+    # state is: a move is then one added offset and needs no bounds test (the ~100 M
+    # relaxations of a 3 m map are the whole cost), and a cell's (lo, hi) share a line.
+    pad = 0
     span = 1
+    for i in range(move_cost.shape[0]):
+        pad = max(pad, abs(move_shift[i, 0]), abs(move_shift[i, 1]))
+        span = max(span, move_cost[i] + 1)
     most = 1  # moves into one state, at most
     for b in range(layers):
         most = max(most, first[b + 1] - first[b])
-    for i in range(move_cost.shape[0]):
-        span = max(span, move_cost[i] + 1)
-    # the pool: room for every state once; it grows when a state improves more than once
-    capacity = layers * plane + 16
+    width = nx + 2 * pad
+    plane = (ny + 2 * pad) * width
+    flat = np.full(layers * plane, UNSEEN - 1, dtype=np.int32)
+    for layer in range(layers):
+        for iy in range(ny):
+            row = layer * plane + (iy + pad) * width + pad
+            for ix in range(nx):
+                flat[row + ix] = dist[layer, iy, ix]
+    bins = lo.shape[0]
+    band = np.zeros(2 * bins * plane)  # [2 k]: lo, [2 k + 1]: hi of flat cell k
+    for yb in range(bins):
+        for iy in range(ny):
+            row = yb * plane + (iy + pad) * width + pad
+            for ix in range(nx):
+                band[2 * (row + ix)] = lo[yb, iy, ix]
+                band[2 * (row + ix) + 1] = hi[yb, iy, ix]
+    # a move into the same state as another, dearer and allowing no more rise, changes no
+    # cost: left out (the lattice's moves are half such duplicates: neighbouring primitives'
+    # landing squares share cells)
+    n_moves = move_cost.shape[0]
+    state_offset = np.empty(n_moves, dtype=np.int64)  # A's flat index minus B's cell
+    band_offset = np.empty(n_moves, dtype=np.int64)  # A's (lo, hi) index minus B's cell
+    step_cost = np.empty(n_moves, dtype=np.int32)
+    rise_of = np.empty(n_moves)
+    kept_first = np.zeros(layers + 1, dtype=np.int64)
+    kept = 0
+    for b in range(layers):
+        for i in range(first[b], first[b + 1]):
+            dominated = False
+            for j in range(first[b], first[b + 1]):
+                if (j == i or move_layer[j] != move_layer[i]
+                        or move_shift[j, 0] != move_shift[i, 0]
+                        or move_shift[j, 1] != move_shift[i, 1]
+                        or move_cost[j] > move_cost[i] or move_rise[j] < move_rise[i]):
+                    continue
+                if (move_cost[j] < move_cost[i] or move_rise[j] > move_rise[i]) or j < i:
+                    dominated = True
+                    break
+            if dominated:
+                continue
+            shift = move_shift[i, 1] * width + move_shift[i, 0]
+            state_offset[kept] = move_layer[i] * plane - shift
+            band_offset[kept] = layer_yaw[move_layer[i]] * plane - shift
+            step_cost[kept] = move_cost[i]
+            rise_of[kept] = move_rise[i] + _EPS
+            kept += 1
+        kept_first[b + 1] = kept
+    # the pool: an entry per state queued (a state improved again adds one); grown on demand
+    capacity = layers * ny * nx + 16
     entry_state = np.empty(capacity, dtype=np.int64)
     entry_cost = np.empty(capacity, dtype=np.int64)
     entry_next = np.empty(capacity, dtype=np.int64)
     head = np.full(span, -1, dtype=np.int64)
     used = 0
     live = 0
-    for state in seeds:
-        cost = dist[state // plane, (state // nx) % ny, state % nx]
+    for seed in seeds:
+        layer = seed // (ny * nx)
+        state = layer * plane + ((seed // nx) % ny + pad) * width + seed % nx + pad
+        cost = flat[state]
         entry_state[used] = state
         entry_cost[used] = cost
         entry_next[used] = head[cost % span]
@@ -94,10 +147,7 @@ def costs_to_go(dist: np.ndarray, seeds: np.ndarray, lo: np.ndarray, hi: np.ndar
                 continue
             state = entry_state[e]
             e = nxt
-            ix_b = state % nx
-            iy_b = (state // nx) % ny
-            layer_b = state // plane
-            if dist[layer_b, iy_b, ix_b] != k:
+            if flat[state] != k:
                 continue  # stale: reached more cheaply since
             if used + most > entry_state.shape[0]:  # grow the pool
                 bigger = 2 * entry_state.shape[0]
@@ -108,31 +158,34 @@ def costs_to_go(dist: np.ndarray, seeds: np.ndarray, lo: np.ndarray, hi: np.ndar
                 ec[:used] = entry_cost[:used]
                 en[:used] = entry_next[:used]
                 entry_state, entry_cost, entry_next = es, ec, en
-            yb = layer_yaw[layer_b]
-            lo_b = lo[yb, iy_b, ix_b]
-            hi_b = hi[yb, iy_b, ix_b]
-            for i in range(first[layer_b], first[layer_b + 1]):
-                ix = ix_b - move_shift[i, 0]
-                iy = iy_b - move_shift[i, 1]
-                if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
-                    continue
-                layer_a = move_layer[i]
-                old = dist[layer_a, iy, ix]
-                cost = k + move_cost[i]
+            layer_b = state // plane
+            cell = state - layer_b * plane
+            at_b = 2 * (layer_yaw[layer_b] * plane + cell)
+            lo_b = band[at_b]
+            hi_b = band[at_b + 1]
+            for i in range(kept_first[layer_b], kept_first[layer_b + 1]):
+                a = cell + state_offset[i]
+                old = flat[a]
+                cost = k + step_cost[i]
                 if old < UNSEEN or 0 <= old <= cost:
-                    continue  # no state there, or reached as cheaply
-                ya = layer_yaw[layer_a]
-                rise = move_rise[i] + _EPS
-                if lo_b - hi[ya, iy, ix] > rise or lo[ya, iy, ix] - hi_b > rise:
+                    continue  # no state there (the border too), or reached as cheaply
+                at_a = 2 * (cell + band_offset[i])
+                rise = rise_of[i]
+                if lo_b - band[at_a + 1] > rise or band[at_a] - hi_b > rise:
                     continue
-                dist[layer_a, iy, ix] = cost
-                entry_state[used] = (layer_a * ny + iy) * nx + ix
+                flat[a] = cost
+                entry_state[used] = a
                 entry_cost[used] = cost
                 entry_next[used] = head[cost % span]
                 head[cost % span] = used
                 used += 1
                 live += 1
         current += 1
+    for layer in range(layers):
+        for iy in range(ny):
+            row = layer * plane + (iy + pad) * width + pad
+            for ix in range(nx):
+                dist[layer, iy, ix] = flat[row + ix]
 
 
 __all__ = ["UNSEEN", "costs_to_go"]

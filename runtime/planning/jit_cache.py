@@ -23,6 +23,8 @@ KERNEL_SOURCES = (  # every module whose compiled functions the planning kernels
     _RUNTIME / "angles.py",
     _RUNTIME / "capability.py",
     _RUNTIME / "planning" / "dial_kernels.py",
+    _RUNTIME / "planning" / "foot_bound_kernels.py",
+    _RUNTIME / "planning" / "tree_kernels.py",
     _RUNTIME / "planning" / "terrain_kernels.py",
     _RUNTIME / "planning" / "feasibility_kernels.py",
     _RUNTIME / "planning" / "lattice_kernels.py",

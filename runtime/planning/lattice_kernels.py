@@ -1,6 +1,6 @@
 """A*'s foothold lattice, compiled: which map blocks hold footholds and the steps between them.
 
-The lattice bounds A*'s remaining steps from below (``astar.Heuristic``):
+The lattice bounds A*'s remaining steps from below (``cost_to_go.CostToGo``):
 :func:`oriented_footholds` finds the cells that can hold a foothold centre per
 heading, :func:`foothold_hops` counts the hops over blocks, and
 :func:`lattice_cost_to_go` the cost to the goal over the lattice, read by
@@ -29,7 +29,7 @@ def lattice_cost(level: np.ndarray, lattice: np.ndarray, x: float, y: float, yaw
     """Lower bound on the cost to go from ``lattice_cost_to_go`` for a foot placed last there.
 
     ``lattice`` = (ox, oy, cell, yaw0, bin width, enabled, cost per unit, offset):
-    the bound is units * cost per unit - offset (see ``astar.LatticeBound``).
+    the bound is units * cost per unit - offset (see ``lattice_bound.LatticeBound``).
     Returns 0 where it knows nothing (disabled, off the grid or off the yaw
     lattice) and :data:`LATTICE_UNREACHABLE` where no foothold chain reaches the goal.
     """

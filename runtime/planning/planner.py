@@ -28,6 +28,7 @@ from runtime.angles import wrap_angle
 from runtime.capability import Capability
 from runtime.planning import astar, rrt
 from runtime.planning.config import PlannerConfig
+from runtime.planning.cost_to_go import CostToGo
 from runtime.planning.feasibility import StepChecker
 from runtime.planning.feasibility_kernels import CODE_NAMES, CODE_OK, REJECTION_SLOTS
 from runtime.planning.model import Footstep, Goal, PlanResult, PlanStats, Stance, Tree
@@ -61,13 +62,13 @@ class Planner:
         self.config = config if config is not None else PlannerConfig()
         self.capability = capability
         self.checker = StepChecker(grid, self.config, capability)
-        self._cost_to_go: dict[tuple[float, ...], astar.CostToGo] = {}
+        self._cost_to_go: dict[tuple[float, ...], CostToGo] = {}
 
-    def cost_to_go(self, goal: Goal, yaw0: float, lattice: bool = True) -> astar.CostToGo:
+    def cost_to_go(self, goal: Goal, yaw0: float, lattice: bool = True) -> CostToGo:
         """The A* heuristic for ``goal`` on this map (built once, then cached)."""
         key = (*_bound_key(goal, yaw0), lattice)
         if key not in self._cost_to_go:
-            self._cost_to_go[key] = astar.CostToGo(self.checker, goal, yaw0, lattice)
+            self._cost_to_go[key] = CostToGo(self.checker, goal, yaw0, lattice)
         return self._cost_to_go[key]
 
     # -- stances -----------------------------------------------------------------------

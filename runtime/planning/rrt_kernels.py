@@ -33,6 +33,7 @@ from runtime.planning.feasibility_kernels import (
     check_packed,
 )
 from runtime.planning.step_cost import step_cost
+from runtime.planning.tree_kernels import add_vertex
 
 GROW_GOAL = 0  # a new vertex's midpoint is in the goal region
 GROW_LIMIT = 1  # the iteration limit (or the chunk end) was reached
@@ -154,8 +155,9 @@ def grow_tree(rng: np.random.Generator, terrain: tuple, feas: np.ndarray, tree: 
     ox = feas[F_OX]
     oy = feas[F_OY]
     res = feas[F_RES]
-    (support, swing, support_left, parent, depth, apex, cost, mid_x, mid_y, mid_z, heading,
-     active, bucket_head, bucket_next, geometry, ny, nx) = tree
+    support, swing, support_left, cost = tree[0], tree[1], tree[2], tree[6]
+    mid_x, mid_y, mid_z, heading, active = tree[7], tree[8], tree[9], tree[10], tree[11]
+    bucket_head, bucket_next, geometry, ny, nx = tree[12], tree[13], tree[14], tree[15], tree[16]
     offsets_right_support, offsets_left_support = primitives
     alpha = search[S_ALPHA]
     exploitation_probability = search[S_EXPLOITATION]
@@ -212,27 +214,9 @@ def grow_tree(rng: np.random.Generator, terrain: tuple, feas: np.ndarray, tree: 
         my = 0.5 * (y + sy)
         dist = math.sqrt((mx - gx) ** 2 + (my - gy) ** 2)
         new = count
-        support[new, 0] = x
-        support[new, 1] = y
-        support[new, 2] = z
-        support[new, 3] = yaw
-        for k in range(4):
-            swing[new, k] = support[near, k]
-        support_left[new] = not sup_left
-        parent[new] = near
-        depth[new] = depth[near] + 1
-        apex[new] = h
-        cost[new] = cost[near] + step_cost(support[near], swing[near], sup_left, x, y, z, yaw,
-                                           weights)
-        mid_x[new] = mx
-        mid_y[new] = my
-        mid_z[new] = 0.5 * (z + support[near, 2])
-        heading[new] = math.atan2(math.sin(yaw) + math.sin(syaw), math.cos(yaw) + math.cos(syaw))
-        active[new] = True
-        bx = min(max(int(math.floor((mx - geometry[0]) / geometry[2])), 0), nx - 1)
-        by = min(max(int(math.floor((my - geometry[1]) / geometry[2])), 0), ny - 1)
-        bucket_next[new] = bucket_head[by * nx + bx]
-        bucket_head[by * nx + bx] = new
+        add_vertex(tree, new, x, y, z, yaw, near, h,
+                   cost[near] + step_cost(support[near], swing[near], sup_left, x, y, z, yaw,
+                                          weights))
         count += 1
         if dist <= gr:
             return GROW_GOAL, i, count, new

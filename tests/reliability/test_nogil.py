@@ -10,6 +10,7 @@ it released they do.
 
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -17,11 +18,14 @@ import runtime.angles as angles
 import runtime.capability as capability
 import runtime.planning.astar as astar
 import runtime.planning.astar_kernels as astar_kernels
+import runtime.planning.dial_kernels as dial_kernels
 import runtime.planning.feasibility_kernels as feasibility_kernels
+import runtime.planning.foot_bound_kernels as foot_bound_kernels
 import runtime.planning.lattice_kernels as lattice_kernels
 import runtime.planning.rrt_kernels as rrt_kernels
 import runtime.planning.step_cost as step_cost
 import runtime.planning.terrain_kernels as terrain_kernels
+import runtime.planning.tree_kernels as tree_kernels
 from protocol.scenario import load_scenario
 from runtime.planning.config import load_planning
 from runtime.planning.model import Goal
@@ -31,9 +35,19 @@ SCENARIO = "config/scenarios/obstacle-avoidance.toml"
 LONG_CALL_S = 0.02  # [s] kernel calls at least this long are checked (~20 beats of the ticker)
 
 
-@pytest.mark.parametrize("module", [angles, capability, terrain_kernels, feasibility_kernels,
-                                    lattice_kernels, step_cost, astar_kernels, rrt_kernels],
-                         ids=lambda m: m.__name__)
+KERNEL_MODULES = [angles, capability, terrain_kernels, feasibility_kernels, dial_kernels,
+                  lattice_kernels, foot_bound_kernels, tree_kernels, step_cost, astar_kernels,
+                  rrt_kernels]
+
+
+def test_every_planning_module_with_kernels_is_checked():
+    # a new kernel module is checked too: every planning source that compiles a function
+    with_kernels = {f"runtime.planning.{path.stem}"
+                    for path in Path("runtime/planning").glob("*.py") if "@njit" in path.read_text()}
+    assert with_kernels - {m.__name__ for m in KERNEL_MODULES} == set()
+
+
+@pytest.mark.parametrize("module", KERNEL_MODULES, ids=lambda m: m.__name__)
 def test_every_planning_kernel_releases_the_gil(module):
     # the module's own kernels (one called from another runs inside it, GIL or not)
     dispatchers = {name: f for name, f in vars(module).items() if hasattr(f, "targetoptions")
