@@ -15,6 +15,15 @@
 3. ``first_plan_cold_ms``: a fresh process with an empty numba cache runs the
    planner daemon's warm-up, then plans obstacle-avoidance: that plan's time.
 
+4. The heuristic tables (``cost_to_go.CostToGo`` with the lattice and per-foot
+   bounds: the costly part of a plan on a new map, paid once per map and goal)
+   built on every map of part 2: wall and CPU time. ``--baseline REV`` builds
+   the same tables with the code of git revision REV in a subprocess, in the
+   same run, side by side.
+5. Under a CPU hog (two busy processes, one per core): every map of part 2
+   planned again by the shipped planner (seed 0) while they run; the plan must
+   be the one made on the quiet machine (``plans_equal_under_cpu_hog``).
+
 ``--against KEY=VALUE`` (repeatable) plans every map of part 2 a second time
 with the shipped configuration so changed (for example the anytime passes of
 an earlier version) and shows its cost ratio and time beside the shipped one's,
@@ -27,7 +36,7 @@ terrain envelope), paid once per map. The anytime budget is counted
 speed; ``anytime_steps_vs_optimal_500ms`` (the DESIGN 4.4 key) is the ratio of
 its steps to A*'s at the end of that budget.
 
-Usage: python bench/planning.py [--quick] [--against KEY=VALUE ...]
+Usage: python bench/planning.py [--quick] [--against KEY=VALUE ...] [--baseline REV] [--no-hog]
 """
 
 from __future__ import annotations
@@ -50,7 +59,7 @@ from runtime.capability import Capability
 from runtime.config import load_config
 from runtime.planning import Goal, Planner, PlannerConfig
 from runtime.planning.config import load_planning
-from runtime.planning.model import PlanResult
+from runtime.planning.model import PlanResult, Stance
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "config" / "scenarios"
@@ -123,16 +132,17 @@ def walk_figures(result: PlanResult) -> dict:
     after a backward one), or whose turn (relative to the other foot) goes the
     other way than the step before.
     """
-    feet = {"left": result.start.left, "right": result.start.right}
+    # each foot's last pose (x, y, z, yaw), float64 [4] as a Footstep's pose
+    feet = {"left": result.start.left.as_array(), "right": result.start.right.as_array()}
     turning = 0.0
     reversals = 0
     previous = (0.0, 0.0)  # (forward [m], turn [rad]) of the last step
     for step in result.footsteps:
         other = feet["right" if step.side == "left" else "left"]
-        c, s = math.cos(other.yaw), math.sin(other.yaw)
-        forward = c * (step.x - other.x) + s * (step.y - other.y)
-        turn = _wrap(step.yaw - other.yaw)
-        turning += abs(_wrap(step.yaw - feet[step.side].yaw))
+        c, s = math.cos(other[3]), math.sin(other[3])
+        forward = c * (step.x - other[0]) + s * (step.y - other[1])
+        turn = _wrap(step.yaw - other[3])
+        turning += abs(_wrap(step.yaw - feet[step.side][3]))
         if previous[0] * forward < 0.0 and min(abs(previous[0]), abs(forward)) > 0.005:
             reversals += 1
         if previous[1] * turn < 0.0 and min(abs(previous[1]), abs(turn)) > 1e-3:
@@ -152,9 +162,15 @@ def compare(sc: Scenario, config: PlannerConfig, capability: Capability | None,
     planner = Planner(sc.rasterise(), config, capability)
     start = planner.start_stance(*sc.start)
     goal = Goal(*sc.goal_position, sc.goal_radius)
+    yaw0 = _support_yaw(start)
+    wall, cpu = time.perf_counter(), time.thread_time()
+    planner.cost_to_go(goal, yaw0, lattice=True)  # cached: the plans below reuse it
+    build = {"wall_ms": 1e3 * (time.perf_counter() - wall),
+             "cpu_ms": 1e3 * (time.thread_time() - cpu)}
     astar = planner.plan(start, goal, algorithm="astar")
-    anytime = [walk_figures(planner.plan(start, goal, seed=seed, algorithm="anytime"))
-               for seed in range(seeds)]
+    plans = [planner.plan(start, goal, seed=seed, algorithm="anytime") for seed in range(seeds)]
+    quiet = plans[0]
+    anytime = [walk_figures(plan) for plan in plans]
     first = [walk_figures(planner.plan(start, goal, seed=seed, algorithm="rrt"))
              for seed in range(seeds)]
     other: list[dict] = []
@@ -164,8 +180,106 @@ def compare(sc: Scenario, config: PlannerConfig, capability: Capability | None,
                  for seed in range(seeds)]
         planner.config = config
     return {"astar": walk_figures(astar), "astar_expansions": astar.stats.iterations,
+            "heuristic_build": build, "anytime_footsteps": _footsteps_of(quiet),
             "astar_lower_bound": astar.stats.lower_bound, "anytime": anytime, "rrt": first,
             "against": other}
+
+
+def _support_yaw(start: Stance) -> float:
+    """Yaw [rad] of the start's support foot: the origin of the heuristic's yaw lattice."""
+    return float(getattr(start, start.support).yaw)
+
+
+def _footsteps_of(result: PlanResult) -> list[tuple]:
+    """A plan's footsteps as plain numbers (two plans are the same plan when these are equal)."""
+    return [(s.side, *map(float, s.pose), float(s.swing_height)) for s in result.footsteps]
+
+
+def plans_under_cpu_hog(worlds: list[Scenario], config: PlannerConfig,
+                        capability: Capability | None, table: dict) -> dict:
+    """Plan every map again (seed 0) with every core busy; compare with the quiet plans."""
+    hogs = [subprocess.Popen([sys.executable, "-c", HOG_SCRIPT, str(HOG_SECONDS)])
+            for _ in range(os.cpu_count() or 2)]
+    rows = {}
+    try:
+        for sc in worlds:
+            planner = Planner(sc.rasterise(), config, capability)
+            start = planner.start_stance(*sc.start)
+            result = planner.plan(start, Goal(*sc.goal_position, sc.goal_radius), seed=0,
+                                  algorithm="anytime")
+            rows[sc.name] = {"equal": _footsteps_of(result) == table[sc.name]["anytime_footsteps"],
+                             "ms": result.stats.time_ms, "capped": result.stats.capped,
+                             "quiet_ms": table[sc.name]["anytime"][0]["ms"]}
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait(5)
+    return rows
+
+
+HOG_SECONDS = 900  # [s] each hog stops itself after this long, whatever happens to the bench
+HOG_SCRIPT = "import sys, time\nt = time.time() + float(sys.argv[1])\nwhile time.time() < t: pass\n"
+
+BASELINE_SCRIPT = """
+import sys, time, json
+import numpy as np
+from protocol.mapfile import GridMap
+from runtime.planning import Goal, Planner
+from runtime.planning.config import load_planning
+try:
+    from runtime.planning.cost_to_go import CostToGo
+except ImportError:  # before the heuristic had a module of its own
+    from runtime.planning.astar import CostToGo
+setup = load_planning(sys.argv[1], list(sys.argv[3:]))
+maps = np.load(sys.argv[2])
+out = {}
+for k, name in enumerate(json.loads(str(maps["names"]))):
+    grid = GridMap(elevation=maps[f"elevation{k}"], resolution=float(maps[f"resolution{k}"]),
+                   origin=maps[f"origin{k}"])
+    planner = Planner(grid, setup.config, setup.capability)
+    goal = Goal(*maps[f"goal{k}"])
+    yaw0 = float(maps[f"yaw0{k}"])
+    if k == 0:
+        CostToGo(planner.checker, goal, yaw0, True)  # compiled (or loaded) first
+    wall, cpu = time.perf_counter(), time.thread_time()
+    CostToGo(planner.checker, goal, yaw0, True)
+    out[name] = {"wall_ms": 1e3 * (time.perf_counter() - wall),
+                 "cpu_ms": 1e3 * (time.thread_time() - cpu)}
+print(json.dumps(out))
+"""
+
+
+def baseline_builds(rev: str, worlds: list[Scenario], config: PlannerConfig,
+                    overrides: list[str]) -> dict | None:
+    """The heuristic tables of every map built by the code of git revision ``rev``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        tree = Path(tmp) / "tree"
+        tree.mkdir()
+        try:
+            archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], check=True,
+                                     capture_output=True, timeout=120).stdout
+            subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True,
+                           timeout=120)
+            arrays: dict[str, np.ndarray] = {"names": np.array(json.dumps(
+                [sc.name for sc in worlds]))}
+            for k, sc in enumerate(worlds):
+                grid = sc.rasterise()
+                planner = Planner(grid, config)
+                arrays[f"elevation{k}"] = grid.elevation
+                arrays[f"resolution{k}"] = np.array(grid.resolution)
+                arrays[f"origin{k}"] = np.asarray(grid.origin)
+                arrays[f"goal{k}"] = np.array([*sc.goal_position, sc.goal_radius])
+                arrays[f"yaw0{k}"] = np.array(_support_yaw(planner.start_stance(*sc.start)))
+            np.savez(Path(tmp) / "maps.npz", **arrays)  # type: ignore[arg-type]
+            out = subprocess.run([sys.executable, "-c", BASELINE_SCRIPT,
+                                  str(tree / "config" / "planner.toml"),
+                                  str(Path(tmp) / "maps.npz"), *overrides],
+                                 check=True, capture_output=True, text=True, timeout=1800,
+                                 cwd=tree, env={**os.environ, "PYTHONPATH": str(tree)})
+            return json.loads(out.stdout.strip().splitlines()[-1])  # type: ignore[no-any-return]
+        except (subprocess.SubprocessError, OSError, ValueError) as exc:
+            print(f"(no baseline figures for {rev}: {exc})", file=sys.stderr)
+            return None
 
 
 def _median(rows: list[dict], key: str) -> float:
@@ -233,11 +347,36 @@ def _against_figures(table: dict, names: list[str], overrides: list[str]) -> dic
                                           if planned else None)}
 
 
+def _baseline_figures(rev: str, base: dict) -> dict:
+    """The baseline revision's heuristic build times (JSON keys ``baseline_*``)."""
+    wall = [b["wall_ms"] for b in base.values()]
+    cpu = [b["cpu_ms"] for b in base.values()]
+    return {"baseline": rev,
+            "baseline_heuristic_build_ms_median": float(np.median(wall)),
+            "baseline_heuristic_build_ms_max": float(np.max(wall)),
+            "baseline_heuristic_build_cpu_ms_median": float(np.median(cpu)),
+            "baseline_heuristic_build_cpu_ms_max": float(np.max(cpu))}
+
+
+def _hog_figures(hog: dict) -> dict:
+    """Plans under the CPU hog against the quiet ones (JSON keys ``*_under_cpu_hog``)."""
+    return {"plans_under_cpu_hog": len(hog),
+            "plans_equal_under_cpu_hog": int(sum(h["equal"] for h in hog.values())),
+            "plans_capped_under_cpu_hog": int(sum(h["capped"] for h in hog.values())),
+            "plan_ms_max_under_cpu_hog": float(max(h["ms"] for h in hog.values())),
+            "plan_ms_max_quiet": float(max(h["quiet_ms"] for h in hog.values()))}
+
+
 def main() -> int:
     """Run the benchmark; the last line is one JSON object."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true",
                         help="10 RRT seeds, 1 anytime seed, 4 generated maps")
+    parser.add_argument("--baseline", metavar="REV",
+                        help="also build the heuristic tables of part 2's maps with the code "
+                             "of git revision REV (side by side, same run)")
+    parser.add_argument("--no-hog", action="store_true",
+                        help="skip planning every map again under a CPU hog")
     parser.add_argument("--against", action="append", default=[], metavar="KEY=VALUE",
                         help="also plan part 2 with the shipped config changed so "
                              "(planner.toml keys, e.g. anytime.reuse=restart); repeatable")
@@ -289,6 +428,9 @@ def main() -> int:
           f"{'RRT steps':>9s} {'turn':>5s} {'rev':>3s}"
           + (f" | {'against':>7s} {'ms':>6s}" if against is not None else ""))
     table = {}
+    warm = Planner(worlds[0].rasterise(), config, setup.capability)  # the heuristic's kernels
+    warm.cost_to_go(Goal(*worlds[0].goal_position, worlds[0].goal_radius),  # loaded before
+                    _support_yaw(warm.start_stance(*worlds[0].start)))  # any build is timed
     for sc in worlds:
         r = compare(sc, config, setup.capability, any_seeds, against)
         table[sc.name] = r
@@ -320,6 +462,27 @@ def main() -> int:
     if cold is not None:
         print(f"\nFresh process, empty numba cache: warm-up {cold['warm_up_s']:.1f} s, then the "
               f"first plan (obstacle-avoidance) {cold['first_plan_ms']:.0f} ms")
+
+    # 4. the heuristic tables, against the baseline revision's
+    builds = {n: table[n]["heuristic_build"] for n in table}
+    base = (baseline_builds(args.baseline, worlds, config,
+                            [*EXACT_MAP, f"astar.max_expansions={astar_limit}"])
+            if args.baseline else None)
+    print("\nHeuristic tables (lattice and per-foot bounds) per map [ms], wall / CPU"
+          + (f"; baseline = {args.baseline}" if base else ""))
+    for name, b in builds.items():
+        old = (f"   baseline {base[name]['wall_ms']:6.0f} / {base[name]['cpu_ms']:6.0f}"
+               if base and name in base else "")
+        print(f"{name[:30]:30s} {b['wall_ms']:6.0f} / {b['cpu_ms']:6.0f}{old}")
+
+    # 5. the same plans under a CPU hog
+    hog = None if args.no_hog else plans_under_cpu_hog(worlds, config, setup.capability, table)
+    if hog is not None:
+        print(f"\nUnder a CPU hog ({os.cpu_count()} busy processes): seed 0 planned again")
+        for name, h in hog.items():
+            print(f"{name[:30]:30s} {'same plan' if h['equal'] else 'DIFFERENT'}  "
+                  f"{h['ms']:6.0f} ms (quiet {h['quiet_ms']:6.0f})"
+                  + (" (capped)" if h["capped"] else ""))
 
     def ratios(key: str, names: list[str]) -> list[float]:
         return [table[n][key] for n in names if math.isfinite(table[n][key])]
@@ -355,6 +518,13 @@ def main() -> int:
         "first_plan_cold_ms": cold["first_plan_ms"] if cold is not None else None,
         "warm_up_cold_s": cold["warm_up_s"] if cold is not None else None,
         "astar_unfinished": [n for n in all_names if not table[n]["astar"]["ok"]],
+        "heuristic_build_ms_median": float(np.median([b["wall_ms"] for b in builds.values()])),
+        "heuristic_build_ms_max": float(np.max([b["wall_ms"] for b in builds.values()])),
+        "heuristic_build_cpu_ms_median": float(np.median([b["cpu_ms"]
+                                                          for b in builds.values()])),
+        "heuristic_build_cpu_ms_max": float(np.max([b["cpu_ms"] for b in builds.values()])),
+        **(_baseline_figures(args.baseline, base) if base else {}),
+        **(_hog_figures(hog) if hog is not None else {}),
         **(_against_figures(table, all_names, args.against) if against is not None else {}),
         "scenarios": len(all_names),
         "seeds": seeds,
