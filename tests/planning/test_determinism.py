@@ -54,3 +54,17 @@ def test_same_plan_twice_and_under_a_cpu_hog(cpu_hogs):
     assert _plan(Planner(grid, config), sc, seed=0) == quiet
     cpu_hogs()
     assert _plan(Planner(grid, config), sc, seed=0) == quiet
+
+
+def test_same_plan_under_a_cpu_hog_where_the_heuristic_tables_are_built(cpu_hogs):
+    """Obstacle-avoidance (its ground truth, as `stairs sim run` plans it): the anytime passes
+    build the lattice and per-foot tables of a new map inside the plan, which the wall-clock
+    safety cap counts; with every core busy the plan is still the quiet one."""
+    sc = load("obstacle-avoidance")
+    config = load_config(PlannerDaemonConfig, "config/planner.toml",
+                         ["planner.feasibility.flatness_tolerance=0.0"]).planner
+    quiet_planner = Planner(sc.rasterise(), config)
+    quiet = _plan(quiet_planner, sc, seed=0)
+    assert any(key[-1] for key in quiet_planner._cost_to_go), "no lattice tables built"
+    cpu_hogs()
+    assert _plan(Planner(sc.rasterise(), config), sc, seed=0) == quiet
