@@ -22,6 +22,7 @@ one an open-loop controller cannot.
 
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass
 
@@ -184,13 +185,20 @@ class HeadingDrift:
     standing robot does not turn, so the slope of its heading over the last
     ``window`` seconds is the drift, which the next plan takes out. Walking
     clears it (the feet turn then).
+
+    The window is long because the plan walks with what is left of the fit:
+    the slope of the gyro's random walk (0.03 deg/s/sqrt(Hz), robot_sim.sensors)
+    over T seconds is uncertain by about 0.033 / sqrt(T) deg/s, 0.015 deg/s over
+    5 s and 0.006 over 30 s; over a 30 s walk that is a heading 0.45 against
+    0.18 deg off, landings 12 against 5 mm off at 1.5 m. A robot waiting for
+    its plan stands 10-20 s (the stack in lockstep); all of it is used.
     """
 
-    def __init__(self, window: float = 5.0, minimum: float = 1.5) -> None:
+    def __init__(self, window: float = 30.0, minimum: float = 1.5) -> None:
         self.window = window  # [s] longest history kept
         self.minimum = minimum  # [s] shorter than this tells nothing better than the prepare
-        self._t: list[float] = []
-        self._yaw: list[float] = []
+        self._t: collections.deque[float] = collections.deque()
+        self._yaw: collections.deque[float] = collections.deque()
 
     def add(self, t: float, quaternion: np.ndarray) -> None:
         """One reading at time ``t`` [s] of the inertial unit's orientation (x, y, z, w)."""
@@ -201,8 +209,8 @@ class HeadingDrift:
         self._t.append(float(t))
         self._yaw.append(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
         while self._t and self._t[-1] - self._t[0] > self.window:
-            self._t.pop(0)
-            self._yaw.pop(0)
+            self._t.popleft()
+            self._yaw.popleft()
 
     def clear(self) -> None:
         """Forget the history."""

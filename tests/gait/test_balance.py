@@ -172,3 +172,29 @@ def test_heading_drift_of_a_standing_robot_is_its_slope():
     assert drift.rate() == pytest.approx(0.0023, rel=0.01)
     drift.clear()
     assert drift.rate() is None
+
+
+def test_a_long_stand_tells_the_heading_drift_better_than_a_short_one():
+    """NAO's gyro noise (0.03 deg/s/sqrt(Hz), robot_sim.sensors) random-walks the heading;
+    the whole of a 20 s stand fits the gyro's yaw bias better than its last 5 s (the slope of a random walk is
+    uncertain as 1 / sqrt(T))."""
+    from runtime.gait.balance import HeadingDrift
+
+    deg = math.pi / 180.0
+    bias = 0.2 * deg  # [rad/s]
+    errors: dict[float, list[float]] = {5.0: [], 30.0: []}
+    period = 0.05  # [s] readings at 20 Hz keep the test short; the noise is per sqrt(s)
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        yaw = np.cumsum(bias * period + rng.normal(0.0, 0.03 * deg * math.sqrt(period), 400))
+        for window in errors:
+            drift = HeadingDrift(window=window)
+            for k, heading in enumerate(yaw):  # a 20 s stand
+                drift.add(k * period, _quaternion(yaw=float(heading)))
+            rate = drift.rate()
+            assert rate is not None
+            errors[window].append(abs(rate - bias))
+    short, long = (float(np.sqrt(np.mean(np.square(errors[w])))) for w in (5.0, 30.0))
+    assert long < 0.75 * short  # theory: sqrt(5 / 20) = 0.5; measured 0.64 over these seeds
+    assert long < 0.012 * deg  # [rad/s]: under 0.36 deg of heading over a 30 s walk
+    assert HeadingDrift().window >= 20.0  # the daemons' default keeps a whole stand
