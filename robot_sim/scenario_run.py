@@ -125,25 +125,47 @@ def daemon_specs(scenario: Scenario, options: RunOptions, out: Path) -> list[Dae
     ]
 
 
+RESEND_S = 0.5  # [s] a plan is sent again after this long without an answer
+REFUSAL_GRACE_S = 1.0  # [s] after a refusal, how long an acceptance of a later copy may take
+
+
 def send_plan(bus: Bus, keys: Keys, plan: FootstepPlan, plans: list[FootstepPlan],
               timeout_s: float = 5.0) -> GoalReply:
-    """Send a hand-written plan straight to the gait (SPEC 6.2) and await its PlanAck."""
+    """Send a hand-written plan straight to the gait (SPEC 6.2) and await its PlanAck.
+
+    The plan is sent again every :data:`RESEND_S` until the gait answers (the
+    first sample may go out before the gait's subscription is matched). The
+    copies are one plan, so the gait's answers to them are one answer: any
+    acceptance is the answer. A refusal may be the gait's queue dropping an
+    older copy for a newer one (a loaded host: two copies queued before the
+    first was validated); sending then stops, and the refusal stands only if
+    no acceptance follows within :data:`REFUSAL_GRACE_S`.
+    """
     acks: list[PlanAck] = []
     bus.subscribe(keys.plan_ack, PlanAck, lambda _e, ack: acks.append(ack))
     publisher = bus.publisher(keys.plan, FootstepPlan)
     deadline = time.monotonic() + timeout_s
+    next_send = time.monotonic()
+    refused_at: float | None = None
     while time.monotonic() < deadline:
-        publisher.put(plan)  # until the gait has heard it (it ignores repeats while busy)
-        for _ in range(10):
-            mine = [a for a in acks if a.plan_id == plan.plan_id]
-            if mine:
-                if mine[0].accepted:
-                    plans.append(plan)
-                return GoalReply(goal_id="run", accepted=mine[0].accepted,
-                                 reason=mine[0].reason, plan_id=plan.plan_id,
-                                 steps=len(plan.footsteps))
-            time.sleep(0.05)
-    return GoalReply(goal_id="run", accepted=False, reason="the robot did not acknowledge")
+        mine = [a for a in acks if a.plan_id == plan.plan_id]
+        if any(a.accepted for a in mine):
+            plans.append(plan)
+            return GoalReply(goal_id="run", accepted=True, plan_id=plan.plan_id,
+                             steps=len(plan.footsteps))
+        now = time.monotonic()
+        if mine and refused_at is None:
+            refused_at = now
+        if refused_at is not None and now - refused_at > REFUSAL_GRACE_S:
+            return GoalReply(goal_id="run", accepted=False, reason=mine[-1].reason,
+                             plan_id=plan.plan_id, steps=len(plan.footsteps))
+        if refused_at is None and now >= next_send:
+            publisher.put(plan)
+            next_send = now + RESEND_S
+        time.sleep(0.05)
+    refusals = [a for a in acks if a.plan_id == plan.plan_id]
+    return GoalReply(goal_id="run", accepted=False, plan_id=plan.plan_id,
+                     reason=refusals[-1].reason if refusals else "the robot did not acknowledge")
 
 
 def run_scenario(options: RunOptions) -> dict[str, Any]:
