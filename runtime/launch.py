@@ -287,8 +287,9 @@ class Stack:
             notify.setblocking(False)
             log_path = self.log_dir / f"{spec.name}.log"
             log_file = open(log_path, "wb")  # closed in stop()
-            env = dict(os.environ, **(spec.environment or {}), NOTIFY_SOCKET=notify_path,
-                       PYTHONUNBUFFERED="1")
+            # the unit's Environment= may name PYTHONUNBUFFERED too: later keys win
+            env = {**os.environ, **(spec.environment or {}), "NOTIFY_SOCKET": notify_path,
+                   "PYTHONUNBUFFERED": "1"}
             argv = wrap_command(spec.scheduling or ProcessScheduling(),
                                 self.executable + spec.args + self.bus_overrides(spec))
             log.info("starting %s: %s", spec.name, " ".join(spec.args))
