@@ -178,7 +178,7 @@ class LatticeBound:
 
     @classmethod
     def swings(cls, checker: StepChecker, left: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`one_foot_swings`, computed once per catalogue, capability, sole and cell size.
+        """:meth:`one_foot_swings`, once per catalogue, capability, sole and map resolution.
 
         They do not depend on the map, so a planner on a new map (the daemon makes
         one per goal) reuses them. Returns copies.
@@ -247,7 +247,7 @@ _SWINGS_KEPT = 8  # configurations whose swings are kept
 
 
 def _swings_key(checker: StepChecker, left: bool) -> bytes:
-    """What one foot's swings depend on: catalogue, capability rules, step cost, sole, cell."""
+    """What one foot's swings depend on: catalogue, capability, step cost, sole, resolution."""
     parts = [np.asarray(a, dtype=np.float64).tobytes()
              for a in (checker.offsets(False), checker.offsets(True), checker.rules,
                        checker.weights)]
