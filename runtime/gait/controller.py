@@ -6,15 +6,9 @@ IK, command). The encoders initialise the kinematic controller's configuration;
 after that the planned CoM is tracked, open loop as the thesis does or closed
 through the balance feedback of :mod:`runtime.gait.stabilizer` (CoM and ZMP
 estimated from the encoders, the inertial unit and the foot force sensors).
-The feet on the ground are held where they are estimated to be: a foot that
-touches down stays where its swing ended; once it carries its share of the
-load it is re-anchored, by the encoders, relative to the other foot, and its
-target moves there at a bounded rate (so the legs never fight each other in
-double support and a foot that slipped or landed short is not dragged back).
-The support foot's yaw is followed from the change of its heading since
-lift-off (gyro + encoders: the absolute yaw of NAO's inertial unit drifts).
-Each swing starts from that estimate and ends exactly on the planned pose. It
-never reads simulator ground truth.
+The feet on the ground are held where they are estimated to be, and each
+swing starts from that estimate and ends exactly on the planned pose
+(:mod:`runtime.gait.foot_estimate`). It never reads simulator ground truth.
 
 The IS-MPC runs on its own model state (as the thesis does). Restarting its
 QPs from the estimated CoM state instead (Scianca et al., T-RO 2020), by
@@ -36,9 +30,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from runtime.angles import mean_angle, quaternion_matrix, rz, wrap_angle, yaw_of
+from runtime.angles import mean_angle
 from runtime.config import load_config, param
 from runtime.gait.balance import BalanceEstimate, BalanceEstimator, BalanceParams
+from runtime.gait.foot_estimate import FootEstimator
 from runtime.gait.generator import GaitGenerator, GaitReference
 from runtime.gait.mpc import MpcState
 from runtime.gait.params import SIMULATED_NAO_GAIT, GaitParams
@@ -179,16 +174,7 @@ class WalkingController:
         self._prepare_ticks = self._prepare_duration_ticks(heading_rate is not None)
         self._done_after = self.generator.schedule.duration + params.settle_time
         self.last: TickOutput | None = None
-        self._foot_estimate = {"left": plan.start_left.copy(), "right": plan.start_right.copy()}
-        self._landed_index = {"left": -1, "right": -1}
-        self._lift_offset = {"left": np.zeros(4), "right": np.zeros(4)}
-        self._lifted = -1
-        self._anchor_pending = {"left": False, "right": False}
-        self._anchor_target: dict[str, np.ndarray | None] = {"left": None, "right": None}
-        self._heading_offset: float | None = None  # [rad] plan yaw - IMU yaw
-        self._heading_rate = heading_rate or 0.0  # [rad/s] IMU heading drift (gyro bias)
-        self._heading_rate_known = heading_rate is not None
-        self._heading_samples: list[tuple[float, float]] = []
+        self.feet = FootEstimator(params, plan, self.ik, dt, heading_rate, self._prepare_ticks)
         self._toe_off_plan: FootstepPlan | None = None
         self._toe_off_cache: frozenset[int] = frozenset()
 
@@ -229,7 +215,7 @@ class WalkingController:
         After a walk this is the start stance for the next plan: it includes the
         touch-down corrections from the encoders, not just the planned poses.
         """
-        return self._foot_estimate["left"].copy(), self._foot_estimate["right"].copy()
+        return self.feet.estimates()
 
     def current_step(self) -> int:
         """Index of the footstep in the air, or of the last one landed (-1 before any)."""
@@ -348,17 +334,19 @@ class WalkingController:
             if self.params.foot_feedback and _valid(measured_joints, imu_quaternion,
                                                     len(self.ik.joint_names)):
                 # standing still: the inertial unit's heading drift is measured already
-                self._measure_feet(np.asarray(measured_joints, dtype=np.float64),
-                                   np.asarray(imu_quaternion, dtype=np.float64))
+                self.feet.measure(np.asarray(measured_joints, dtype=np.float64),
+                                  np.asarray(imu_quaternion, dtype=np.float64), self.ticks)
         else:
             reference = self.generator.tick()
             com = reference.com
             measured = None
             if self.params.foot_feedback and _valid(measured_joints, imu_quaternion,
                                                     len(self.ik.joint_names)):
-                measured = self._measure_feet(np.asarray(measured_joints, dtype=np.float64),
-                                              np.asarray(imu_quaternion, dtype=np.float64))
-            left, right = self._foot_targets(reference, measured)
+                measured = self.feet.measure(np.asarray(measured_joints, dtype=np.float64),
+                                             np.asarray(imu_quaternion, dtype=np.float64),
+                                             self.ticks)
+            left, right = self.feet.targets(reference, measured, self.generator.schedule,
+                                            self.last_balance)
             phase = "done" if self.finished else "walk"
         contacts: tuple[str, ...] = ("left", "right")
         damping: StabilizerOutput | None = None  # this period's correction, if sensed
@@ -404,158 +392,6 @@ class WalkingController:
                                left_target=np.asarray(left).copy(),
                                right_target=np.asarray(right).copy())
         return self.last
-
-    def _measure_feet(self, joints: np.ndarray, quaternion: np.ndarray
-                      ) -> dict[str, np.ndarray]:
-        """Each sole relative to the torso, in world orientation: (dx, dy, dz, yaw).
-
-        The yaw is the inertial unit's heading (integrated from the gyro on NAO,
-        so it drifts) offset to the plan's frame at the first walking period: it
-        drifts with the gyro's yaw bias (about 0.2 deg/s on NAO): its rate is fitted
-        while the robot stands in the prepare phase and taken out of every reading.
-        """
-        torso = quaternion_matrix(quaternion)
-        out = {}
-        for side, (position, rotation) in self.ik.relative_sole_poses(joints).items():
-            out[side] = np.array([*(torso @ position), yaw_of(torso @ rotation)])
-        seen = mean_angle(out["left"][3], out["right"][3])
-        if self._heading_offset is None:
-            believed = mean_angle(self._foot_estimate["left"][3],
-                                   self._foot_estimate["right"][3])
-            self._heading_offset = wrap_angle(float(believed - seen))
-            self._heading_samples = []
-        if self.ticks <= self._prepare_ticks:
-            # standing still on the start stance: the heading's drift rate is the gyro's
-            # yaw bias; fitted over the prepare phase, then taken out for the whole plan
-            self._heading_samples.append((self.ticks * self.dt, seen))
-            if (self.ticks == self._prepare_ticks and len(self._heading_samples) >= 10
-                    and not self._heading_rate_known):
-                t, yaw = np.array(self._heading_samples).T
-                self._heading_rate = float(np.polyfit(t, np.unwrap(yaw), 1)[0])
-                self._heading_offset -= self._heading_rate * float(t[-1] - t[0])
-            elif self.ticks > 1 and self._heading_rate_known:
-                self._heading_offset -= self._heading_rate * self.dt
-        else:
-            self._heading_offset -= self._heading_rate * self.dt
-        turn = rz(self._heading_offset)  # the offset turns the relative positions too
-        for side in out:
-            out[side][:3] = turn @ out[side][:3]
-            out[side][3] = out[side][3] + self._heading_offset
-        return out
-
-    def _foot_targets(self, reference: GaitReference,
-                      measured: dict[str, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
-        """IK targets of the soles.
-
-        A foot that touches down is held exactly where its swing ended (its
-        planned pose: heights, roll and pitch come from the plan and the map, so
-        a foot that is still settling is never captured high or tilted). Once it
-        carries its share of the load in the double support that follows, its
-        pose relative to the other foot is read from the encoders, and the
-        difference (x, y, yaw only) is blended into its estimate at a bounded
-        rate: a foot in contact never has its target jumped. The support foot's
-        yaw is followed during single support from the change of its measured
-        heading since lift-off (gyro-integrated, so the inertial unit's drifting
-        absolute yaw cancels out). The swing foot follows the planned path,
-        starting from its estimate and blending linearly in s into the exact
-        planned pose.
-        """
-        schedule = self.generator.schedule
-        p = self.params
-        swing = schedule.active_swing(reference.t)
-        planned = {"left": reference.left_foot, "right": reference.right_foot}
-        estimate = self._foot_estimate
-        for side in ("left", "right"):
-            if swing is not None and swing.side == side:
-                continue
-            index = self._swing_index(side, reference.t)
-            if index == self._landed_index[side]:
-                continue
-            self._landed_index[side] = index  # touch-down of this foot
-            estimate[side] = planned[side].copy()
-            self._anchor_target[side] = None
-            self._anchor_pending[side] = index >= 0 and measured is not None
-        if measured is not None and swing is None:
-            self._reanchor(measured)
-        out = {}
-        for side in ("left", "right"):
-            if swing is not None and swing.side == side:
-                support = "right" if side == "left" else "left"
-                if self._lifted != swing.index:  # lift-off
-                    self._lifted = swing.index
-                    self._anchor_pending[side] = False
-                    self._anchor_target[side] = None
-                    if measured is not None:
-                        estimate[support][3] = measured[support][3]
-                    offset = estimate[side] - swing.start
-                    offset[3] = wrap_angle(float(offset[3]))
-                    self._lift_offset[side] = offset
-                elif measured is not None and p.support_yaw_gain > 0.0:
-                    # the support foot's yaw is observable (gyro + encoders), its position not
-                    error = wrap_angle(float(measured[support][3] - estimate[support][3]))
-                    estimate[support][3] += p.support_yaw_gain * error
-                phase = (reference.t - swing.t_lift) / (swing.t_land - swing.t_lift)
-                out[side] = planned[side] + (1.0 - phase) * self._lift_offset[side]
-            else:
-                self._blend_anchor(side)
-                out[side] = estimate[side].copy()
-        return out["left"], out["right"]
-
-    def _reanchor(self, measured: dict[str, np.ndarray]) -> None:
-        """In double support: a landed foot that carries its share gets its measured pose."""
-        balance = self.last_balance
-        p = self.params
-        for side in ("left", "right"):
-            if not self._anchor_pending[side]:
-                continue
-            if balance is not None:
-                total = balance.force["left"] + balance.force["right"]
-                if total <= 0.0 or balance.force[side] < p.reanchor_load_share * total:
-                    continue  # not settled yet
-            anchor = "right" if side == "left" else "left"
-            est = self._foot_estimate
-            target = est[side].copy()
-            target[:2] = est[anchor][:2] + measured[side][:2] - measured[anchor][:2]
-            if p.reanchor_height:
-                # the map's heights are a few mm off (R2 tolerates 7 mm): take the measured
-                # height, within that band around the plan (encoder noise must not walk)
-                seen = est[anchor][2] + measured[side][2] - measured[anchor][2]
-                target[2] = est[side][2] + float(np.clip(seen - est[side][2],
-                                                         -p.reanchor_max_height,
-                                                         p.reanchor_max_height))
-            target[3] = measured[side][3]
-            est[anchor][3] = measured[anchor][3]
-            shift = float(np.linalg.norm(target[:2] - est[side][:2]))
-            turn = abs(wrap_angle(float(target[3] - est[side][3])))
-            self._anchor_pending[side] = False
-            if shift <= p.reanchor_max_shift and turn <= p.reanchor_max_turn:
-                self._anchor_target[side] = target  # else: a bad reading, keep the plan
-
-    def _blend_anchor(self, side: str) -> None:
-        """Move a grounded foot's estimate towards its re-anchored pose at a bounded rate."""
-        target = self._anchor_target[side]
-        if target is None:
-            return
-        est = self._foot_estimate[side]
-        step = self.params.reanchor_speed * self.dt  # [m] per period
-        delta = target[:2] - est[:2]
-        dist = float(np.linalg.norm(delta))
-        if dist > step:
-            delta *= step / dist
-        est[:2] += delta
-        dz = float(target[2] - est[2])
-        est[2] += max(-step, min(step, dz))
-        dyaw = wrap_angle(float(target[3] - est[3]))
-        max_turn = step / 0.05  # [rad] the same speed at the sole's 5 cm lever
-        est[3] += max(-max_turn, min(max_turn, dyaw))
-        if dist <= step and abs(dyaw) <= max_turn and abs(dz) <= step:
-            self._anchor_target[side] = None
-
-    def _swing_index(self, side: str, t: float) -> int:
-        done = [s.index for s in self.generator.schedule.swings
-                if s.side == side and s.t_land <= t]
-        return done[-1] if done else -1
-
 
 def _valid(joints: np.ndarray | None, quaternion: np.ndarray | None, n: int) -> bool:
     """Sensor values usable for the estimates (a bad reading is skipped, never used)."""

@@ -63,7 +63,7 @@ def test_landed_foot_is_re_anchored_from_the_encoders_without_a_jump():
     assert np.linalg.norm(out.left_target[:2] - swing.end[:2]) <= 1e-3 + 1e-9
     assert out.left_target[2] == swing.end[2]
     measured_pose = ctrl.ik.relative_sole_poses(short)
-    right = ctrl._foot_estimate["right"]
+    right = ctrl.feet.estimates()[1]
     expected = right[:2] + measured_pose["left"][0][:2] - measured_pose["right"][0][:2]
     assert np.linalg.norm(expected - swing.end[:2]) > 3e-3  # it really landed short
     previous = out.left_target
