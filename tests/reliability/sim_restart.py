@@ -21,7 +21,9 @@ from dataclasses import dataclass, field
 from protocol import ExecutionState
 
 from .harness import ROOT
-from .walking_stack import WalkingStack
+from .walking_stack import WalkingStack, wait
+
+CONTROL_PERIOD_S = 0.01  # [s] the robot's tick (GaitState.tick counts them)
 
 
 @dataclass
@@ -55,9 +57,16 @@ def _status(stack: WalkingStack) -> subprocess.CompletedProcess[str]:
 
 
 def sim_restart_trial(stack: WalkingStack, goal: tuple[float, float], down_s: float = 3.0,
-                      step_time_s: float = 0.8) -> SimRestartTrial:
-    """Stop the simulator of a standing stack for ``down_s`` [s], restart it, walk to ``goal``."""
+                      step_time_s: float = 0.8, ran_s: float = 30.0) -> SimRestartTrial:
+    """Stop the simulator of a standing stack for ``down_s`` [s], restart it, walk to ``goal``.
+
+    The old simulator first runs ``ran_s`` [s] of its clock: a gait that waited for the
+    new robot's clock to pass the old one's would stay silent longer than the 20 s the
+    trial gives it, whatever the host's load.
+    """
     trial = SimRestartTrial(down_s=down_s)
+    wait(lambda: stack.gait is not None and stack.gait.tick * CONTROL_PERIOD_S >= ran_s,
+         10 * ran_s, f"{ran_s:.0f} s of the robot's clock")
     sim = stack.children["sim"]
     sim.stop(signal.SIGTERM)
     stopped = time.monotonic()
