@@ -83,8 +83,9 @@ class DaemonProcess:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log: IO[bytes] = open(self.log_path, "ab")  # closed in close()
         unit_env = unit_environment(args) if scheduling is None else {}
-        environ = dict(os.environ, **unit_env)
-        environ.update(NOTIFY_SOCKET=self.notify_path, PYTHONUNBUFFERED="1", **(env or {}))
+        # later keys win: the unit's Environment=, then ours, then the caller's
+        environ = {**os.environ, **unit_env, "NOTIFY_SOCKET": self.notify_path,
+                   "PYTHONUNBUFFERED": "1", **(env or {})}
         environ.pop("WATCHDOG_USEC", None)
         environ.pop("WATCHDOG_PID", None)
         if watchdog_usec is not None:
