@@ -79,6 +79,9 @@ from runtime.kinematics.ik import preload as ik_preload
 IDLE_BEAT_S = 0.1  # [s] longest the validation thread goes without reporting progress
 VALIDATION_STALL_S = 2.0  # [s] validating one plan (<= 0.1 s at 1024 steps) past this: hung
 
+ROBOT_RESTART_TICKS = 10  # a robot state this many ticks older than the last: a new robot
+
+
 class GaitDaemon(PlanSwitching, StallRecovery, GaitReports, BusDaemon):
     """RobotState in, JointCommand out, one tick per sensor cycle."""
 
@@ -119,7 +122,8 @@ class GaitDaemon(PlanSwitching, StallRecovery, GaitReports, BusDaemon):
                                      "plans_refused", "plans_superseded", "tick_us_max",
                                      "state_timeouts", "states_refused", "cancels_dropped",
                                      "planner_lost_stops", "estimates_refused",
-                                     "plan_switches", "control_stalls"))
+                                     "plan_switches", "control_stalls",
+                                     "robot_restarts"))
         self.estimator: BaseEstimator | None = None  # from the first robot state on
         self._estimated_tick = -1
         self._validation_thread: threading.Thread | None = None
@@ -132,6 +136,7 @@ class GaitDaemon(PlanSwitching, StallRecovery, GaitReports, BusDaemon):
         self._cancelled = False
         self._state_lost = False  # no robot state for state_timeout_s while walking
         self._commanded_tick: int | None = None  # robot tick the last command answered
+        self._last_state_tick: int | None = None  # the newest robot state's tick
         # after a stall: the robot tick the joints came to rest, and where they were then
         self._still_since: tuple[int, np.ndarray] | None = None
         # after a stall: the feet as the walk had them, and the support then (0, 1 left, 2)
@@ -291,6 +296,10 @@ class GaitDaemon(PlanSwitching, StallRecovery, GaitReports, BusDaemon):
             if count == 1 or count % LOG_EVERY == 0:
                 self.log.warning("robot state refused (%d so far): %s", count, problem)
             return
+        if self._last_state_tick is not None and (
+                state.tick + ROBOT_RESTART_TICKS < self._last_state_tick):
+            self._on_robot_restart(state)
+        self._last_state_tick = state.tick
         started = time.perf_counter()
         self.tick(state)
         elapsed_us = int((time.perf_counter() - started) * 1e6)
@@ -443,6 +452,37 @@ class GaitDaemon(PlanSwitching, StallRecovery, GaitReports, BusDaemon):
         self.log.warning("%s", self.detail)
         self._last_status = 0.0
         self._publish_status()
+
+    def _on_robot_restart(self, state: RobotState) -> None:
+        """The robot's clock went back: its drivers restarted, a new robot stands there.
+
+        Whatever the daemon knew of the old one (where its feet were, the walk, the
+        base estimate, the ticks it answered) is dropped; the next tick starts from
+        this state as at start-up. Without this the gait waited, silent, until the
+        new clock passed the old one (the planner then refused every goal: "no
+        recent GaitState"), and a walk under way would have gone on commanding the
+        old robot's joint targets.
+        """
+        count = self.stats.add("robot_restarts")
+        self.log.warning("the robot's clock went back from tick %s to %d: its drivers "
+                         "restarted (%d so far); starting again from its state",
+                         self._last_state_tick, state.tick, count)
+        if self.exec_state == ExecutionState.EXECUTING:
+            self._finish(ExecutionState.FAILED, "the robot restarted (its clock went back)")
+        with self._feet_lock:
+            if self.exec_state == ExecutionState.FALLEN:
+                self.exec_state = ExecutionState.IDLE  # the new robot stands
+            self.left = self.right = None
+        self.controller = None
+        self._segments = []
+        self.hold = None  # the next tick initialises from this state
+        self.estimator = None
+        self._estimated_tick = -1
+        self._last_gait_state = -1e9
+        self._commanded_tick = None
+        self._settling, self._still_since, self._stall_feet = False, None, None
+        self.heading_drift.clear()
+        self._last_status = 0.0
 
     def _finish(self, new_state: ExecutionState, detail: str) -> None:
         with self._feet_lock:

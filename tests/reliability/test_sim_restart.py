@@ -38,11 +38,6 @@ def test_while_the_simulator_is_down_nothing_crashes_and_the_operator_is_told_wh
 
 
 @pytest.mark.robustness
-@pytest.mark.xfail(strict=True, reason=(
-    "the gait daemon ignores a robot whose clock restarted: it publishes GaitState only "
-    "once the new robot's time passes the old one's (runtime/daemons/gait_reports.py "
-    "_publish_gait_state; the base estimate likewise skips 'older' ticks), so the planner "
-    "refuses goals 'no recent GaitState' for as long as the old simulator had run"))
 def test_after_the_restart_the_gait_follows_the_new_robot_and_a_goal_walks(restart):
     trial, _findings = restart
     assert trial.gait_state_after_s is not None, trial.problems
