@@ -11,12 +11,18 @@ Per run: reached (the judge's ground truth: the final feet midpoint in the goal
 circle, no fall), the plans the robot walked (the first one and each replan it
 switched to at a step boundary), sim time to the goal, the largest landing error
 against the plan executing when the foot landed, and, from the planner's log,
-each accepted replan's latency: from the landing that called for it (the
-planner sees it in the gait's state) to the gait's PlanAck of the new plan.
+each accepted replan's latency: from the depth frame newest in the map the
+replan was decided on (its arrival at the planner) to the gait's PlanAck of the
+new plan, and where it went (``runtime.daemons.planner_walk.ReplanTiming``:
+fusion, the wait for the trigger check at a landing, the check, the planning
+map, safe zones, step checker, staging field, heuristic tables, search,
+messages, the gait's validation and join), printed as a table of phases.
 
 Last line JSON: ``success_rate``, ``replans_per_run``, ``time_to_goal_median_s``
-(sim time, reached runs), ``replan_latency_p99_ms``, ``plan_switches`` (total),
-``max_landing_error_m``, ``runs``.
+(sim time, reached runs), ``replan_latency_p99_ms`` (frame -> PlanAck),
+``replan_compute_p99_ms`` (the replan alone: decided -> PlanAck, the figure
+before the frame was counted), ``replan_sent_p99_ms`` (frame -> plan sent, the
+gait's join left out), ``plan_switches`` (total), ``max_landing_error_m``, ``runs``.
 
 ``--quick``: the first two scenarios only.
 
@@ -40,6 +46,11 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ("explore-stairs-beyond-view", "explore-behind-platform", "explore-side-patch",
              "explore-stairs-up-down")
 LATENCY = re.compile(r"replan \w+ after step \d+ .*latency (\d+) ms")
+# the planner's breakdown of each accepted replan: "(replan N ms; phase ms, phase ms, ...)"
+BREAKDOWN = re.compile(r"replan \w+ after step \d+ .*latency \d+ ms \(replan (\d+) ms; "
+                       r"([^)]*)\)")
+PHASES = ("fuse", "wait", "check", "map", "zone", "checker", "field", "stager", "tables",
+          "search", "message", "ack")
 
 
 def stairs_command() -> list[str]:
@@ -76,6 +87,10 @@ def run_one(name: str, out: Path, timeout_s: float) -> dict:
     except OSError:
         log_text = ""
     summary["replan_latencies_ms"] = [int(m) for m in LATENCY.findall(log_text)]
+    summary["replan_breakdowns"] = [
+        {"replan": float(total), **{name: float(ms) for name, ms in
+                                    (part.rsplit(" ", 1) for part in phases.split(", ") if part)}}
+        for total, phases in BREAKDOWN.findall(log_text)]
     summary["bench_wall_s"] = round(time.monotonic() - started, 1)
     return summary
 
@@ -102,6 +117,17 @@ def main() -> None:
               f"{r.get('plans_walked', 0):>5d} {r.get('sim_time_s', 0.0):>6.1f} "
               f"{1e3 * r.get('max_footstep_error_m', 0.0):>7.1f} "
               f"{(max(lat) if lat else 0):>15d}  {str(r.get('reason', ''))[:60]}")
+    breakdowns = [b for r in results.values() for b in r["replan_breakdowns"]]
+    if breakdowns:
+        print(f"\nwhere an accepted replan's latency goes ({len(breakdowns)} replans; ms, "
+              "wall time): the depth frame newest in the map it was decided on -> PlanAck")
+        print(f"{'phase':10s} {'median':>8s} {'p99':>8s} {'max':>8s}")
+        for name in (*PHASES, "replan"):
+            values = [b.get(name, 0.0) for b in breakdowns]
+            print(f"{name:10s} {np.median(values):8.0f} {np.percentile(values, 99):8.0f} "
+                  f"{max(values):8.0f}")
+    replan_ms = [b["replan"] for b in breakdowns]
+    sent_ms = [sum(v for k, v in b.items() if k not in ("replan", "ack")) for b in breakdowns]
     reached = [r for r in results.values() if r.get("reached_goal")]
     figures = {
         "success_rate": round(len(reached) / max(1, len(results)), 3),
@@ -111,6 +137,10 @@ def main() -> None:
                                        2) if reached else None,
         "replan_latency_p99_ms": round(float(np.percentile(latencies, 99)), 1)
         if latencies else None,
+        # the replan alone (decided -> PlanAck), and the frame -> plan sent (no gait join)
+        "replan_compute_p99_ms": round(float(np.percentile(replan_ms, 99)), 1)
+        if replan_ms else None,
+        "replan_sent_p99_ms": round(float(np.percentile(sent_ms, 99)), 1) if sent_ms else None,
         "plan_switches": int(sum(r.get("replans", 0) for r in results.values())),
         "max_landing_error_m": round(max((r.get("max_footstep_error_m", 0.0)
                                           for r in results.values()), default=0.0), 5),

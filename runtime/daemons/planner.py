@@ -119,6 +119,7 @@ class PlannerDaemon(WalkFollowing, DepthMapping):
                                      "replan_latency_ms_max", "stages"))
         self._threads: list[threading.Thread] = []
         self._frames_seen = 0
+        self.newest_fused = (0.0, 0.0)  # [s, monotonic] the newest fused frame arrived, fused
         self.jit_watch: JitWatch | None = None  # set by warm_up
         # the robot's recent poses and joint angles on its clock (tf2's buffer)
         self.poses = PoseBuffer(config.pose_history_s)

@@ -61,6 +61,7 @@ class DepthMapping(BusDaemon):
     gait_state: Any  # Latest[GaitState]
     map_pub: Any  # TypedPublisher[ElevationMap]
     _frames_seen: int
+    newest_fused: tuple[float, float]  # [s, monotonic] the newest fused frame arrived, fused
     check_jit: Callable[[str], None]
 
     def _warm_up_mapping(self) -> GridMap:
@@ -157,11 +158,12 @@ class DepthMapping(BusDaemon):
             self.alive("mapping")
             if self.config.map_source == "depth" and self.depth.wait(0.1):
                 received = self.depth.received
+                received_at = self.depth.received_at
                 frame = self.depth.take()
                 self.stats.add("frames_skipped", max(0, received - self._frames_seen - 1))
                 self._frames_seen = received
                 if frame is not None:
-                    self._fuse(frame)
+                    self._fuse(frame, received_at)
             elif self.config.map_source == "file":
                 self.stop_event.wait(0.1)
             now = time.monotonic()
@@ -172,7 +174,8 @@ class DepthMapping(BusDaemon):
                     self.map_pub.put(ElevationMap.from_grid(grid))
                 self.check_jit("mapping")
 
-    def _fuse(self, frame: DepthFrame) -> None:
+    def _fuse(self, frame: DepthFrame, received_at: float = 0.0) -> None:
+        """Fuse one frame into the map; ``received_at`` [s, monotonic] when it arrived."""
         camera: CameraPose | None = None
         rotation_cov = None
         estimate: StampedPose | None = None
@@ -213,6 +216,8 @@ class DepthMapping(BusDaemon):
                 return
         if report.accepted:
             self.stats.add("frames_fused")
+            # the newest frame in the map: (arrived, fused) [s, monotonic], for replan latencies
+            self.newest_fused = (received_at or time.monotonic(), time.monotonic())
         else:
             self.stats.add("frames_dropped")
             self.reject("depth_frame")

@@ -58,6 +58,48 @@ class Walk:
     staged: bool
 
 
+@dataclass
+class ReplanTiming:
+    """Where one replan's latency went, phase by phase [ms] (wall time, monotonic clock).
+
+    From the depth frame newest in the map the replan was decided on to the
+    gait's PlanAck: ``fuse`` (the frame's arrival to its fusion), ``wait`` (its
+    fusion to the trigger check, which runs at landings), ``check`` (the
+    trigger decision: the map and R1-R3 on the remaining steps), then the
+    replan: ``map`` (the planning map), ``zone`` (safe zones), ``checker``
+    (the step checker's tables), ``field`` (the staging distance field),
+    ``tables`` (the A* heuristic tables), ``search`` (the search itself),
+    ``message`` (plan and tree messages), ``ack`` (the plan sent to the gait's
+    PlanAck: its validation and join).
+    """
+
+    phases: dict[str, float] = dataclasses.field(default_factory=dict)
+
+    def add(self, phase: str, ms: float) -> None:
+        """Add ``ms`` [ms] to ``phase``."""
+        self.phases[phase] = self.phases.get(phase, 0.0) + ms
+
+    def since(self, phase: str, started: float) -> float:
+        """Add the time since ``started`` [s, monotonic] to ``phase``; now [s]."""
+        now = time.monotonic()
+        self.add(phase, 1e3 * (now - started))
+        return now
+
+    @property
+    def total_ms(self) -> float:
+        """[ms] the frame's arrival to the PlanAck."""
+        return sum(self.phases.values())
+
+    @property
+    def replan_ms(self) -> float:
+        """[ms] the replan itself: its start to the PlanAck (the trigger decided)."""
+        return sum(v for k, v in self.phases.items() if k not in ("fuse", "wait", "check"))
+
+    def text(self) -> str:
+        """``phase ms, ...`` in the order the phases ran."""
+        return ", ".join(f"{k} {v:.0f}" for k, v in self.phases.items())
+
+
 class WalkFollowing(BusDaemon):
     """The planner daemon's following of a walk (a part of ``PlannerDaemon``)."""
 
@@ -79,28 +121,51 @@ class WalkFollowing(BusDaemon):
     _send: Callable[[FootstepPlan], PlanAck | None]
     _message: Callable[[PlanResult, str], FootstepPlan]
     _wait_for_gait_state: Callable[[], GaitState | None]
+    newest_fused: tuple[float, float]  # [s, monotonic] the newest fused frame arrived, fused
 
     def _plan_towards(self, planner: Planner, grid: GridMap, start: Stance, goal: PlanGoal,
-                      previous: tuple[PlanResult, int] | None) -> tuple[PlanResult, bool]:
+                      previous: tuple[PlanResult, int] | None,
+                      timing: ReplanTiming | None = None) -> tuple[PlanResult, bool]:
         """A plan to ``goal``, or (exploring) to the staging point nearest to it; staged?
 
         ``previous`` (plan, steps done) replans from that plan's stance, keeping the
-        part of its tree that still holds (``Planner.replan``).
+        part of its tree that still holds (``Planner.replan``). ``timing`` gets the
+        phases' times (field, checker, tables, search).
         """
+        timing = timing if timing is not None else ReplanTiming()
+        started = time.monotonic()
+        try:
+            return self._plan_towards_timed(planner, grid, start, goal, previous, timing)
+        finally:
+            # what is not the field, the stager's checker or the tables is the search
+            spent = 1e3 * (time.monotonic() - started)
+            timing.add("search", spent - sum(timing.phases.get(k, 0.0) for k in
+                                             ("field", "stager", "tables")))
+
+    def _plan_towards_timed(self, planner: Planner, grid: GridMap, start: Stance,
+                            goal: PlanGoal, previous: tuple[PlanResult, int] | None,
+                            timing: ReplanTiming) -> tuple[PlanResult, bool]:
         seed = self.config.seed
+        tables0 = planner.tables_ms
         if np.isfinite(grid.height_at(goal.x, goal.y)):
             if previous is not None:
                 result = planner.replan(previous[0], previous[1], goal, seed=seed)
             else:
                 result = planner.plan(start, goal, seed=seed)
+            timing.add("tables", planner.tables_ms - tables0)
             if result.ok or not self.exploring:
                 return result, False
         elif not self.exploring:
-            return planner.plan(start, goal, seed=seed), False
+            result = planner.plan(start, goal, seed=seed)
+            timing.add("tables", planner.tables_ms - tables0)
+            return result, False
         mx, my = start.midpoint
+        t0 = time.monotonic()
         field = distance_to_goal(grid, goal.x, goal.y, self.config.planner.feasibility.dz_max)
         self._field = field  # the staging decision's field, for _progresses
+        t0 = timing.since("field", t0)
         stager = Planner(grid, self._staging_config, self.capability)
+        timing.since("stager", t0)
         tried: PlanResult | None = None
         excluded: list[tuple[float, float]] = []
         for _ in range(self.config.replan.staging_candidates):
@@ -108,7 +173,9 @@ class WalkFollowing(BusDaemon):
                                   excluded=excluded)
             if point is None:
                 break
+            tables0 = stager.tables_ms
             tried = stager.plan(start, PlanGoal(point[0], point[1], 0.10), seed=seed)
+            timing.add("tables", stager.tables_ms - tables0)
             self.log.info("goal (%.2f, %.2f) not reachable on the known map: staging at "
                           "(%.2f, %.2f), %.2f m left from there: %s", goal.x, goal.y,
                           point[0], point[1], field.at(*point),
@@ -182,10 +249,17 @@ class WalkFollowing(BusDaemon):
             seen = gait.step_index
             if replans >= config.max_replans:
                 continue
+            arrived, fused = self.newest_fused  # the newest frame in the map checked now
+            timing = ReplanTiming()
+            checked = time.monotonic()
+            if fused > 0.0:  # a map from depth (a map file has no frames)
+                timing.add("fuse", 1e3 * (fused - arrived))
+                checked = timing.since("wait", fused)
             reason, shift = self._replan_reason(walk, gait.step_index)
+            timing.since("check", checked)
             if reason:
                 replans += 1
-                if self._replan(walk, gait.step_index, reason, shift):
+                if self._replan(walk, gait.step_index, reason, shift, timing):
                     seen = -1
 
     def _replan_reason(self, walk: Walk, landed: int) -> tuple[str, np.ndarray | None]:
@@ -211,14 +285,17 @@ class WalkFollowing(BusDaemon):
             return f"step {keep + broken} breaks R1-R3 on the new map", None
         return "", None
 
-    def _replan(self, walk: Walk, landed: int, reason: str, shift: np.ndarray | None) -> bool:
+    def _replan(self, walk: Walk, landed: int, reason: str, shift: np.ndarray | None,
+                timing: ReplanTiming | None = None) -> bool:
         """Plan from the stance ``lead_steps`` after ``landed``, send it; True if switched."""
-        started = time.monotonic()
+        timing = timing if timing is not None else ReplanTiming()
+        t0 = time.monotonic()
         keep = min(landed + self.config.replan.lead_steps, len(walk.result.footsteps))
         grid = self.planning_map()
         gait = self.gait_state.get()
         if grid is None or gait is None:
             return False
+        t0 = timing.since("map", t0)
         grid = apply_safe_zone(grid, list(map(float, gait.left_foot)),
                                list(map(float, gait.right_foot)), self.config.mapping.safe_zone)
         start = walk.result.stance_after(keep)
@@ -230,7 +307,9 @@ class WalkFollowing(BusDaemon):
                                     ahead=0.0, side=0.0)
         grid = apply_safe_zone(grid, start.left.as_array().tolist(),
                                start.right.as_array().tolist(), soles)
+        t0 = timing.since("zone", t0)
         planner = Planner(grid, self.config.planner, self.capability)
+        timing.since("checker", t0)
         previous: tuple[PlanResult, int] | None = (walk.result, keep)
         if shift is not None:  # where the feet will be by the estimate, not by the plan
             dx, dy = float(shift[0]), float(shift[1])
@@ -241,7 +320,8 @@ class WalkFollowing(BusDaemon):
                            support=start.support)
             previous = None
         with self.busy("planning", self.config.plan_stall_s):
-            result, staged = self._plan_towards(planner, grid, start, walk.goal, previous)
+            result, staged = self._plan_towards(planner, grid, start, walk.goal, previous,
+                                                timing)
         if not result.ok or not result.footsteps:
             self.stats.add("replans_failed")
             self.log.info("goal %s: replan after step %d (%s) found no plan: %s", walk.goal_id,
@@ -249,10 +329,13 @@ class WalkFollowing(BusDaemon):
             return False
         if walk.staged and staged and not self._progresses(walk, result, grid):
             return False
+        t0 = time.monotonic()
         plan = self._message(result, walk.goal_id)
         self.tree_pub.put(tree_message(result, plan.plan_id, walk.goal_id))
+        t0 = timing.since("message", t0)
         ack = self._send(plan)
-        latency_ms = 1e3 * (time.monotonic() - started)
+        timing.since("ack", t0)
+        latency_ms = timing.total_ms
         if ack is None or not ack.accepted:
             self.stats.add("replans_refused")
             self.log.info("goal %s: replan after step %d (%s) refused: %s", walk.goal_id,
@@ -261,8 +344,9 @@ class WalkFollowing(BusDaemon):
         self.stats.add("replans")
         self.stats.raise_to("replan_latency_ms_max", round(latency_ms))
         self.log.info("goal %s: replan %s after step %d (%s): %d steps from step %d, "
-                      "latency %.0f ms%s", walk.goal_id, plan.plan_id, landed, reason,
-                      len(plan.footsteps), keep, latency_ms, " (staged)" if staged else "")
+                      "latency %.0f ms (replan %.0f ms; %s)%s", walk.goal_id, plan.plan_id,
+                      landed, reason, len(plan.footsteps), keep, latency_ms, timing.replan_ms,
+                      timing.text(), " (staged)" if staged else "")
         walk.result, walk.plan_id, walk.staged = result, plan.plan_id, staged
         return True
 
@@ -305,4 +389,4 @@ class WalkFollowing(BusDaemon):
         return True
 
 
-__all__ = ["WALK_LOST_S", "Walk", "WalkFollowing"]
+__all__ = ["WALK_LOST_S", "ReplanTiming", "Walk", "WalkFollowing"]

@@ -63,12 +63,15 @@ class Planner:
         self.capability = capability
         self.checker = StepChecker(grid, self.config, capability)
         self._cost_to_go: dict[tuple[float, ...], CostToGo] = {}
+        self.tables_ms = 0.0  # [ms] spent building heuristic tables (for latency reports)
 
     def cost_to_go(self, goal: Goal, yaw0: float, lattice: bool = True) -> CostToGo:
         """The A* heuristic for ``goal`` on this map (built once, then cached)."""
         key = (*_bound_key(goal, yaw0), lattice)
         if key not in self._cost_to_go:
+            t0 = time.perf_counter()
             self._cost_to_go[key] = CostToGo(self.checker, goal, yaw0, lattice)
+            self.tables_ms += 1e3 * (time.perf_counter() - t0)
         return self._cost_to_go[key]
 
     # -- stances -----------------------------------------------------------------------
