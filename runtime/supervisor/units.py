@@ -1,13 +1,13 @@
 """systemd unit files read as systemd reads them, into the settings the supervisor applies.
 
-Syntax (systemd.syntax(7), systemd.unit(5)): ``[Section]`` headers, ``Key=Value``
-lines, ``#`` and ``;`` comments, a trailing backslash continues a line, list
-settings accumulate and an empty assignment resets them, drop-ins
-``NAME.d/*.conf`` apply after the unit file in the order of their file names
-(of two drop-ins with one file name, the one in the earlier directory wins,
-as ``/etc`` wins over ``/usr/lib``). The checkout's units are written for
-``/opt/stairs`` (README, "As systemd services"); :func:`load_unit` puts the
-checkout's own path in its place, as the README's install step does with sed.
+Syntax (systemd.syntax(7), systemd.unit(5); the lines and value types in
+:mod:`runtime.supervisor.unit_syntax`): list settings accumulate and an
+empty assignment resets them, drop-ins ``NAME.d/*.conf`` apply after the
+unit file in the order of their file names (of two drop-ins with one file
+name, the one in the earlier directory wins, as ``/etc`` wins over
+``/usr/lib``). The checkout's units are written for ``/opt/stairs``
+(README, "As systemd services"); :func:`load_unit` puts the checkout's own
+path in its place, as the README's install step does with sed.
 
 The supervisor applies: ``Type=`` (simple, exec, notify), ``ExecStart=``,
 ``Environment=``, ``EnvironmentFile=``, ``WorkingDirectory=``, ``Restart=``,
@@ -35,11 +35,11 @@ import os
 import re
 import signal
 import socket
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar
 
-from protocol.errors import InputError
 from runtime.supervisor.command_line import (
     exec_prefixes,
     expand_specifiers,
@@ -47,6 +47,19 @@ from runtime.supervisor.command_line import (
     split_words,
 )
 from runtime.supervisor.scheduling import ProcessScheduling, SchedulingError, parse_scheduling
+from runtime.supervisor.unit_syntax import (
+    Assignment,
+    UnitError,
+    parse_boolean,
+    parse_signal,
+    parse_timespan,
+    parse_unit_text,
+)
+
+__all__ = ["Assignment", "ServiceUnit", "TargetUnit", "UnitError", "build_service",
+           "build_target", "load_target", "load_unit", "parse_boolean", "parse_signal",
+           "parse_timespan", "parse_unit_text", "resolve_executable", "start_order",
+           "unit_files", "unit_specifiers"]
 
 INSTALL_PREFIX = "/opt/stairs"  # where the shipped units expect the checkout
 DEFAULT_TIMEOUT_S = 90.0  # [s] systemd's DefaultTimeoutStartSec/DefaultTimeoutStopSec
@@ -63,6 +76,8 @@ NOTIFY_ACCESS = ("none", "main", "exec", "all")
 
 SCHEDULING_KEYS = ("Nice", "CPUWeight", "CPUSchedulingPolicy", "CPUSchedulingPriority",
                    "IOSchedulingClass", "IOSchedulingPriority")  # runtime.supervisor.scheduling
+T = TypeVar("T")
+
 _LIST_KEYS = {("Unit", "Wants"), ("Unit", "Requires"), ("Unit", "After"), ("Unit", "Before"),
               ("Service", "Environment"), ("Service", "EnvironmentFile"),
               ("Service", "ExecStart"), ("Service", "SuccessExitStatus")}
@@ -83,30 +98,6 @@ _HOST_ONLY = {
     "Service": set(),
     "Install": {"WantedBy", "RequiredBy", "Alias", "Also", "DefaultInstance"},
 }
-
-_TIME_UNITS = {
-    "us": 1e-6, "usec": 1e-6, "µs": 1e-6, "ms": 1e-3, "msec": 1e-3,
-    "": 1.0, "s": 1.0, "sec": 1.0, "second": 1.0, "seconds": 1.0,
-    "m": 60.0, "min": 60.0, "minute": 60.0, "minutes": 60.0,
-    "h": 3600.0, "hr": 3600.0, "hour": 3600.0, "hours": 3600.0,
-    "d": 86400.0, "day": 86400.0, "days": 86400.0,
-    "w": 604800.0, "week": 604800.0, "weeks": 604800.0,
-}
-_TIME_TERM = re.compile(r"\s*(\d+(?:\.\d*)?|\.\d+)\s*([a-zµ]*)")
-
-
-class UnitError(InputError):
-    """A unit file the supervisor cannot use; names the file (and line) and the key."""
-
-
-@dataclass(frozen=True)
-class Assignment:
-    """One ``Key=Value`` line of a unit file or drop-in."""
-
-    section: str
-    key: str
-    value: str
-    source: str  # "file:line"
 
 
 @dataclass(frozen=True)
@@ -157,82 +148,6 @@ class TargetUnit:
     sources: tuple[str, ...]
     wants: tuple[str, ...]
     warnings: tuple[str, ...] = field(default=())
-
-
-def parse_timespan(text: str) -> float:
-    """A systemd time span ("5s", "1min 30s", "500ms", "infinity") in seconds."""
-    value = text.strip()
-    if value == "infinity":
-        return math.inf
-    if not value:
-        raise ValueError("empty time span")
-    total, pos = 0.0, 0
-    while pos < len(value):
-        match = _TIME_TERM.match(value, pos)
-        if match is None or match.group(2) not in _TIME_UNITS:
-            raise ValueError(f"not a time span: {text!r} (e.g. 5s, 500ms, 1min 30s, infinity)")
-        total += float(match.group(1)) * _TIME_UNITS[match.group(2)]
-        pos = match.end()
-        while pos < len(value) and value[pos].isspace():
-            pos += 1
-    return total
-
-
-def parse_signal(text: str) -> int:
-    """``SIGTERM``, ``TERM`` or a number, as a signal number."""
-    value = text.strip()
-    if value.isdigit():
-        return int(signal.Signals(int(value)))
-    name = value if value.startswith("SIG") else "SIG" + value
-    try:
-        return int(signal.Signals[name])
-    except KeyError:
-        raise ValueError(f"not a signal: {text!r}") from None
-
-
-def parse_boolean(text: str) -> bool:
-    """A systemd boolean: 1/yes/true/on or 0/no/false/off."""
-    value = text.strip().lower()
-    if value in ("1", "yes", "y", "true", "t", "on"):
-        return True
-    if value in ("0", "no", "n", "false", "f", "off"):
-        return False
-    raise ValueError(f"not a boolean: {text!r}")
-
-
-def parse_unit_text(text: str, source: str) -> list[Assignment]:
-    """The assignments of one unit file or drop-in, in file order."""
-    assignments: list[Assignment] = []
-    section = ""
-    lines = text.splitlines()
-    i = 0
-    while i < len(lines):
-        number = i + 1
-        line = lines[i].strip()
-        i += 1
-        if not line or line[0] in "#;":
-            continue
-        if line.startswith("["):
-            if not line.endswith("]") or len(line) < 3:
-                raise UnitError(f"bad section header {line!r}", source=f"{source}:{number}")
-            section = line[1:-1]
-            continue
-        # A trailing backslash joins the next line (comment lines in between are skipped).
-        while line.endswith("\\"):
-            line = line[:-1] + " "
-            while i < len(lines) and lines[i].lstrip()[:1] in ("#", ";"):
-                i += 1
-            if i >= len(lines):
-                break
-            line += lines[i].strip()
-            i += 1
-        key, sep, value = line.partition("=")
-        if not sep or not key.strip():
-            raise UnitError(f"expected Key=Value, got {line!r}", source=f"{source}:{number}")
-        if not section:
-            raise UnitError("assignment outside of a section", source=f"{source}:{number}")
-        assignments.append(Assignment(section, key.strip(), value.strip(), f"{source}:{number}"))
-    return assignments
 
 
 def _collect(assignments: Iterable[Assignment]) -> tuple[dict[tuple[str, str], list[Assignment]],
@@ -299,32 +214,24 @@ class _Reader:
             raise self._error(a, f"{value!r} is not one of {', '.join(choices)}")
         return value
 
-    def timespan(self, section: str, key: str, default: float) -> float:
+    def _parsed(self, section: str, key: str, default: T, parse: Callable[[str], T]) -> T:
+        """The last assignment's value through ``parse``; its ValueError names file and key."""
         entries = self.settings.get((section, key))
         if not entries:
             return default
         try:
-            return parse_timespan(entries[-1].value)
+            return parse(entries[-1].value)
         except ValueError as exc:
             raise self._error(entries[-1], str(exc)) from None
+
+    def timespan(self, section: str, key: str, default: float) -> float:
+        return self._parsed(section, key, default, parse_timespan)
 
     def signal(self, section: str, key: str, default: int) -> int:
-        entries = self.settings.get((section, key))
-        if not entries:
-            return default
-        try:
-            return parse_signal(entries[-1].value)
-        except ValueError as exc:
-            raise self._error(entries[-1], str(exc)) from None
+        return self._parsed(section, key, default, parse_signal)
 
     def boolean(self, section: str, key: str, default: bool) -> bool:
-        entries = self.settings.get((section, key))
-        if not entries:
-            return default
-        try:
-            return parse_boolean(entries[-1].value)
-        except ValueError as exc:
-            raise self._error(entries[-1], str(exc)) from None
+        return self._parsed(section, key, default, parse_boolean)
 
     def integer(self, section: str, key: str, default: int) -> int:
         entries = self.settings.get((section, key))
