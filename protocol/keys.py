@@ -35,6 +35,7 @@ TOPICS: dict[str, str] = {
     "goal": "Goal",
     "cancel": "Cancel",
     "heartbeat": "Heartbeat",
+    "move_box": "MoveBox",
 }
 
 
@@ -63,6 +64,7 @@ TOPIC_QOS: dict[str, TopicQos] = {
     "robot_state": TopicQos("real_time", "drop", True),
     "plan": TopicQos("interactive_high", "block", False),
     "cancel": TopicQos("interactive_high", "block", False),
+    "move_box": TopicQos("interactive_high", "block", False),
     "plan_ack": TopicQos("interactive_low", "drop", False),
     "execution_status": TopicQos("interactive_low", "drop", False),
     "heartbeat": TopicQos("data_high", "drop", False),
@@ -169,6 +171,11 @@ class Keys:
     def cancel(self) -> str:
         """Cancel, client -> gait (and planner)."""
         return self._topic("cancel")
+
+    @property
+    def move_box(self) -> str:
+        """MoveBox, client -> simulator only (the world changes, not the robot), on demand."""
+        return self._topic("move_box")
 
     def heartbeat(self, sender: str) -> str:
         """Heartbeat of one daemon, 1 Hz."""

@@ -70,12 +70,13 @@ from protocol.robot_messages import (
     JointCommand,
     RobotState,
 )
+from protocol.scene_messages import MoveBox
 from protocol.sensing_messages import DepthFrame, ElevationMap
 
 # the order SPEC.md lists the messages in (their order of definition before the split)
 SPEC_ORDER = ("Goal", "GoalReply", "FootstepPlan", "PlanAck", "ExecutionStatus", "GaitState",
               "DepthFrame", "RobotState", "BasePose", "JointCommand", "ElevationMap", "PlannerTree",
-              "Cancel", "Heartbeat")
+              "Cancel", "Heartbeat", "MoveBox")
 _registered = dict(MESSAGE_TYPES)
 MESSAGE_TYPES.clear()
 MESSAGE_TYPES.update({name: _registered[name] for name in SPEC_ORDER})
@@ -87,5 +88,5 @@ __all__ = ["F32", "F64", "FSR4", "ID", "JOINT_NAMES", "JOINT_VECTOR", "MAP_LAYER
            "QUAT", "QUATERNION_NORM_TOLERANCE", "SPEC_ORDER", "STAMP_NS", "TEXT", "TICK", "VEC3",
            "BasePose", "Cancel", "DepthFrame", "ElevationMap", "ExecutionState", "ExecutionStatus",
            "FootPose", "Footstep", "FootstepPlan", "GaitState", "Goal", "GoalReply", "Heartbeat",
-           "JointCommand", "Message", "PlanAck", "PlannerTree", "Record", "RobotState", "Side",
-           "Stance", "Support"]
+           "JointCommand", "Message", "MoveBox", "PlanAck", "PlannerTree", "Record", "RobotState",
+           "Side", "Stance", "Support"]

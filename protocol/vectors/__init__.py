@@ -37,6 +37,7 @@ from protocol.messages import (
     Heartbeat,
     JointCommand,
     Message,
+    MoveBox,
     PlanAck,
     PlannerTree,
     RobotState,
@@ -143,6 +144,7 @@ def examples() -> dict[str, tuple[Message, dict[str, Any]]]:
                                linear_velocity=np.array([0.15, 0.0, 0.0]),
                                covariance=_pose_covariance(), left_contact=True,
                                right_contact=False), "gait"),
+        "move_box": (MoveBox(patch=1, x=1.1, y=0.3, yaw=0.25, speed_mps=0.2), "operator"),
     }
     return {name: (message, {"seq": i, "stamp_ns": BASE_STAMP_NS + i, "sender": sender})
             for i, (name, (message, sender)) in enumerate(messages.items())}

@@ -166,6 +166,9 @@ MESSAGES: dict[type[m.Message], st.SearchStrategy[m.Message]] = {
                            uptime_s=floats(0.0, 1e9),
                            counters=st.dictionaries(st.text(min_size=1, max_size=20),
                                                     st.integers(0, 2**64 - 1), max_size=8)),
+    p.MoveBox: st.builds(p.MoveBox, patch=st.integers(0, 10_000), x=floats(-1e3, 1e3),
+                         y=floats(-1e3, 1e3), yaw=st.none() | floats(-10.0, 10.0),
+                         speed_mps=floats(1e-3, 2.0)),
 }
 
 any_message = st.one_of(*MESSAGES.values())
