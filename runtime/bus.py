@@ -17,16 +17,47 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any, Generic, TypeVar
 
 from protocol import Envelope, Keys, Message, ProtocolError, decode_envelope, encode
 from protocol.keys import DEFAULT_QOS, TOPIC_QOS, TopicQos
+from runtime.daemons.counters import SharedCounters
 
 M = TypeVar("M", bound=Message)
 
 LOG_EVERY = 100  # log the 1st, then every 100th drop of the same kind
+
+
+class BusCounters(SharedCounters):
+    """The bus's counters (``sent.*``, ``received.*``, ``dropped.*``, ...), safe across threads.
+
+    Zenoh callback threads, publishing threads and the heartbeat thread all
+    touch them: :meth:`add` is one locked step (``counters[k] += 1`` on a
+    ``Counter`` is a read and a write that two threads can interleave), and
+    ``dict(counters)`` reads a snapshot (iterating a dict while a callback
+    inserts a new key raises "dictionary changed size during iteration").
+    """
+
+    def __setitem__(self, name: str, value: int) -> None:
+        with self._lock:
+            self._values[name] = int(value)
+
+    def keys(self) -> list[str]:
+        """The names counted so far (a copy: ``dict(counters)`` works on any thread)."""
+        with self._lock:
+            return list(self._values)
+
+    def items(self) -> list[tuple[str, int]]:
+        """(name, value) of every counter, taken at one moment."""
+        return list(self.snapshot().items())
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.keys())
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._values)
 
 
 class ShmPool:
@@ -87,9 +118,9 @@ class TypedPublisher(Generic[M]):
             payload = self._shm.wrap(data)
             if payload is None:  # pool exhausted: the same bytes, copied by zenoh
                 payload = data
-                self._bus.counters[f"shm_full.{self.message_type.TYPE}"] += 1
+                self._bus.counters.add(f"shm_full.{self.message_type.TYPE}")
         self._publisher.put(payload)
-        self._bus.counters[f"sent.{self.message_type.TYPE}"] += 1
+        self._bus.counters.add(f"sent.{self.message_type.TYPE}")
         return seq
 
     def has_subscribers(self) -> bool:
@@ -149,7 +180,7 @@ class Bus:
         self.keys = keys
         self.sender = sender
         self.log = log or logging.getLogger(sender)
-        self.counters: Counter[str] = Counter()
+        self.counters = BusCounters()
         self._declared: list[Any] = []
 
     def qos_of(self, key: str) -> TopicQos:
@@ -181,8 +212,7 @@ class Bus:
         return publisher
 
     def _drop(self, kind: str, key: str, detail: str) -> None:
-        self.counters[f"dropped.{kind}"] += 1
-        count = self.counters[f"dropped.{kind}"]
+        count = self.counters.add(f"dropped.{kind}")
         if count == 1 or count % LOG_EVERY == 0:
             self.log.warning("dropped message on %s (%s, %d so far): %s", key, kind, count,
                              detail)
@@ -201,7 +231,7 @@ class Bus:
         def on_sample(sample: Any) -> None:
             key_str = str(sample.key_expr)
             if wanted is not None and not wanted():
-                self.counters[f"skipped.{key_str.rsplit('/', 1)[-1]}"] += 1
+                self.counters.add(f"skipped.{key_str.rsplit('/', 1)[-1]}")
                 return
             try:
                 envelope, message = decode_envelope(sample.payload.to_bytes())
@@ -211,11 +241,11 @@ class Bus:
             if not isinstance(message, types):
                 self._drop("wrong_type", key_str, f"got {type(message).__name__}")
                 return
-            self.counters[f"received.{message.TYPE}"] += 1
+            self.counters.add(f"received.{message.TYPE}")
             try:
                 callback(envelope, message)  # type: ignore[arg-type]
             except Exception:
-                self.counters["callback_errors"] += 1
+                self.counters.add("callback_errors")
                 self.log.exception("error handling %s from %s", message.TYPE, envelope.sender)
 
         subscriber = self.session.declare_subscriber(key, on_sample)
