@@ -123,7 +123,7 @@ class GaitDaemon(PlanSwitching, StallRecovery, GaitReports, BusDaemon):
                                      "state_timeouts", "states_refused", "cancels_dropped",
                                      "planner_lost_stops", "estimates_refused",
                                      "plan_switches", "control_stalls",
-                                     "robot_restarts"))
+                                     "robot_restarts", "estimates_reseated"))
         self.estimator: BaseEstimator | None = None  # from the first robot state on
         self._estimated_tick = -1
         self._validation_thread: threading.Thread | None = None

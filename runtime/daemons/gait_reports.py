@@ -83,9 +83,9 @@ class GaitReports:
                 return  # an older state: the estimate is already past it
             dt = (state.tick - self._estimated_tick) * self.dt  # [s] skipped states included
             try:
-                estimator.update(state.joint_positions, state.imu_orientation,
-                                 state.imu_angular_velocity, state.imu_linear_acceleration,
-                                 state.left_fsr, state.right_fsr, dt)
+                updated = estimator.update(
+                    state.joint_positions, state.imu_orientation, state.imu_angular_velocity,
+                    state.imu_linear_acceleration, state.left_fsr, state.right_fsr, dt)
             except (EstimatorInputError, np.linalg.LinAlgError) as exc:
                 count = self.stats.add("estimates_refused")
                 if count == 1 or count % LOG_EVERY == 0:
@@ -93,6 +93,11 @@ class GaitReports:
                                      state.tick, count, exc)
                 return
             self._estimated_tick = state.tick
+            if updated.reseated:  # a gap (the loop stalled): the pose now stands on a foot
+                count = self.stats.add("estimates_reseated")
+                if count == 1 or count % LOG_EVERY == 0:
+                    self.log.warning("base pose estimate: state %d re-seated (%d so far): %s",
+                                     state.tick, count, updated.reseated)
         estimate = estimator.estimate()
         self.base_pose_pub.put(BasePose(
             tick=state.tick, position=estimate.position,
