@@ -4,9 +4,9 @@ Starts the real planner, gait and simulator daemons (subprocesses, lockstep
 simulator without camera, the planner on the scenario's ground-truth map) on the
 shipped ``config/zenoh/secure-local.json5`` with credentials made here
 (``runtime.credentials``: a CA, a certificate and a password per identity), its
-endpoints moved to free loopback ports. Then each intruder sends ``n`` goals,
-``n`` plans, ``n`` cancels and ``n`` joint commands, and ``n`` undecodable payloads
-on each state key:
+endpoints moved to free loopback ports (``bench/_secure_stack.py``). Then
+each intruder sends ``n`` goals, ``n`` plans, ``n`` cancels and ``n`` joint
+commands, and ``n`` undecodable payloads on each state key:
 
 - ``no-credentials``: a TLS session that trusts the CA but shows no certificate and
   no password;
@@ -32,10 +32,7 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import shutil
-import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -51,6 +48,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench._secure_stack import (  # noqa: E402
+    SECURE_LOCAL,
+    SHIPPED_PORTS,
+    SecureStack,
+    TrialError,
+    free_port,
+    wait_until,
+    write_credentials,
+)
 from protocol import (  # noqa: E402
     Cancel,
     ExecutionStatus,
@@ -69,16 +75,12 @@ from protocol import (  # noqa: E402
     decode,
     encode,
 )
-from protocol.mapfile import save_map  # noqa: E402
-from protocol.scenario import load_scenario  # noqa: E402
 from runtime.bus import Bus  # noqa: E402
-from runtime.credentials import make_credentials  # noqa: E402
-from runtime.service import BusConfig, open_session, zenoh_config  # noqa: E402
 
-SECURE_LOCAL = ROOT / "config" / "zenoh" / "secure-local.json5"
-SCENARIO = ROOT / "config" / "scenarios" / "simple-staircase-4cm.toml"
-IDENTITIES = ("planner", "gait", "sim", "viz", "operator", "guest")  # guest: no client
-SHIPPED_PORTS = {"planner": 7447, "gait": 7448, "sim": 7449, "viz": 7450}
+# run_access_trials and what tests/security use (the stack's helpers, from bench._secure_stack)
+__all__ = ["INTRUDERS", "STATE_DELIVERIES", "TrialError", "free_port", "intruder_plan",
+           "run_access_trials", "write_credentials"]
+
 INTRUDERS = ("no-credentials", "wrong-password", "no-permission", "foreign-certificate")
 START_TIMEOUT_S = 90.0  # [s] daemons up (imports, warm-up) on two busy cores
 SETTLE_S = 1.0  # [s] a refused or accepted session has settled its links by then
@@ -105,59 +107,6 @@ JUNK_STATE = b"\xc1 intruder"  # 0xc1 is never msgpack
 def junk_states_counted(observer: Observer) -> int:
     """Undecodable messages the gait and the planner counted so far (their heartbeats)."""
     return sum(observer.counter(name, "dropped.invalid") for name in ("gait", "planner"))
-
-
-class TrialError(RuntimeError):
-    """The trial could not be run (a daemon did not start, a port was taken, ...)."""
-
-
-def free_port() -> int:
-    """A free TCP port on 127.0.0.1."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def write_credentials(folder: Path, identities: tuple[str, ...] = IDENTITIES) -> dict[str, Path]:
-    """The installation's credentials, made as an operator makes them (runtime.credentials).
-
-    Returns ``{"users": path, "ca": path, identity: NAME.credentials, ...}`` (each
-    identity's ``NAME.pem`` and ``NAME.key`` beside its credentials); files are mode 0600.
-    """
-    return make_credentials(folder, identities)
-
-
-def shipped_opens() -> dict[str, list[str]]:
-    """``metadata.stairs.opens`` of the shipped secure-local.json5."""
-    import zenoh
-
-    config = zenoh.Config.from_file(str(SECURE_LOCAL))
-    return {k: list(v) for k, v in json.loads(config.get_json("metadata"))["stairs"]["opens"]
-            .items()}
-
-
-def remap(endpoint: str, ports: dict[int, int]) -> str:
-    """``endpoint`` with a shipped port replaced by this trial's."""
-    match = re.fullmatch(r"(\w+/127\.0\.0\.1):(\d+)", endpoint)
-    if match is None:
-        raise TrialError(f"unexpected endpoint in {SECURE_LOCAL.name}: {endpoint}")
-    return f"{match.group(1)}:{ports[int(match.group(2))]}"
-
-
-@dataclass
-class Daemon:
-    """One daemon subprocess of the trial."""
-
-    name: str
-    proc: subprocess.Popen[bytes]
-    log_path: Path
-
-    def tail(self, lines: int = 8) -> str:
-        """The last lines of its log."""
-        try:
-            return " | ".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
-        except OSError:
-            return ""
 
 
 @dataclass
@@ -207,17 +156,6 @@ class Observer:
             return self.beats.get(sender, 0)
 
 
-def wait_until(predicate: Callable[[], Any], timeout_s: float, what: str) -> Any:
-    """Poll ``predicate`` until true; TrialError after ``timeout_s``."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise TrialError(f"timed out after {timeout_s:.0f} s waiting for {what}")
-
-
 def intruder_plan(i: int) -> FootstepPlan:
     """A well-formed plan an intruder sends (a step in place: feasible if it got through)."""
     start = Stance(left=FootPose(x=0.0, y=0.05, z=0.0, yaw=0.0),
@@ -226,114 +164,7 @@ def intruder_plan(i: int) -> FootstepPlan:
     return FootstepPlan(plan_id=f"intruder-{i}", start=start, footsteps=[step])
 
 
-class Stack:
-    """Planner, gait and lockstep simulator on the secured config, stopped on exit."""
-
-    def __init__(self, work: Path) -> None:
-        self.work = work
-        self.files = write_credentials(work / "credentials")
-        self.ports = {name: free_port() for name in SHIPPED_PORTS}
-        by_shipped = {SHIPPED_PORTS[name]: port for name, port in self.ports.items()}
-        self.opens = {who: [remap(e, by_shipped) for e in endpoints]
-                      for who, endpoints in shipped_opens().items()}
-        self.daemons: list[Daemon] = []
-        grid = load_scenario(SCENARIO).rasterise()
-        self.map_path = work / "map.npz"
-        save_map(self.map_path, grid)
-
-    def endpoint(self, name: str) -> str:
-        """The listen endpoint of daemon ``name`` in this trial."""
-        return f"tcp/127.0.0.1:{self.ports[name]}"
-
-    def bus_args(self, name: str) -> list[str]:
-        """``--set`` arguments of daemon ``name``: the secured config and its identity."""
-        connect = ", ".join(f'"{e}"' for e in self.opens[name])
-        return ["--set", f'bus.zenoh_config="{SECURE_LOCAL}"',
-                "--set", f'bus.credentials="{self.files[name]}"',
-                "--set", f'bus.users="{self.files["users"]}"',
-                "--set", f'bus.listen=["{self.endpoint(name)}"]',
-                "--set", f"bus.connect=[{connect}]"]
-
-    def start(self) -> None:
-        """Start the three daemons (TrialError if one exits or is not up in time)."""
-        python = [sys.executable, "-m", "runtime.cli"]
-        commands = {
-            "sim": [*python, "sim", "serve", "--config", str(ROOT / "config/sim.toml"),
-                    "--scenario", str(SCENARIO), "--clock", "lockstep",
-                    "--set", "camera.enabled=false", *self.bus_args("sim")],
-            "gait": [*python, "daemon", "gait", "--config", str(ROOT / "config/gait.toml"),
-                     *self.bus_args("gait")],
-            "planner": [*python, "daemon", "planner", "--config",
-                        str(ROOT / "config/planner.toml"), "--set", "map_source=file",
-                        "--set", f'map_file="{self.map_path}"', *self.bus_args("planner")],
-        }
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        env.pop("NOTIFY_SOCKET", None)
-        env.pop("STAIRS_ZENOH_CREDENTIALS", None)
-        for name, argv in commands.items():
-            log_path = self.work / f"{name}.log"
-            with open(log_path, "wb") as log_file:
-                proc = subprocess.Popen(argv, stdout=log_file, stderr=subprocess.STDOUT,
-                                        env=env, cwd=str(ROOT), start_new_session=True)
-            self.daemons.append(Daemon(name, proc, log_path))
-
-    def check_running(self) -> None:
-        """TrialError naming a daemon that exited."""
-        for daemon in self.daemons:
-            code = daemon.proc.poll()
-            if code is not None:
-                raise TrialError(f"{daemon.name} exited with code {code}: {daemon.tail()}")
-
-    def stop(self) -> None:
-        """SIGTERM each daemon, SIGKILL what is left after 5 s."""
-        for daemon in self.daemons:
-            if daemon.proc.poll() is None:
-                os.killpg(daemon.proc.pid, signal.SIGTERM)
-        deadline = time.monotonic() + 5.0
-        for daemon in self.daemons:
-            try:
-                daemon.proc.wait(max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                os.killpg(daemon.proc.pid, signal.SIGKILL)
-                daemon.proc.wait(5.0)
-
-    def client_session(self, credentials: str | None) -> Any:
-        """A client session (as ``stairs goal`` opens one) to every daemon, with ``credentials``.
-
-        With credentials (a certificate beside them) its links are TLS.
-        """
-        connect = tuple(self.endpoint(name) for name in SHIPPED_PORTS)
-        return open_session(BusConfig(connect=connect, credentials=credentials or ""))
-
-    def intruder_session(self, kind: str) -> Any:
-        """The session of intruder ``kind`` (one of INTRUDERS), dialling every daemon."""
-        folder = self.work / "intruders" / kind
-        folder.mkdir(parents=True)
-        if kind == "no-credentials":  # TLS, the CA trusted, but no certificate, no password
-            config = zenoh_config(BusConfig(connect=tuple(
-                self.endpoint(name).replace("tcp/", "tls/") for name in SHIPPED_PORTS)))
-            config.insert_json5("transport/link/tls/root_ca_certificate",
-                                json.dumps(str(self.files["ca"])))
-            import zenoh
-
-            return zenoh.open(config)
-        real = self.work / "credentials"
-        if kind == "wrong-password":  # the operator's certificate, a wrong password
-            for name in ("operator.pem", "operator.key", "ca.pem"):
-                shutil.copy(real / name, folder / name)
-            (folder / "operator.credentials").write_text("operator:not-the-password\n")
-            return self.client_session(str(folder / "operator.credentials"))
-        if kind == "no-permission":  # the valid viz identity
-            return self.client_session(str(self.files["viz"]))
-        if kind == "foreign-certificate":  # "sim" certified by another CA, sim's real password
-            make_credentials(folder, ("sim",))
-            shutil.copy(self.files["sim"], folder / "sim.credentials")
-            shutil.copy(self.files["ca"], folder / "ca.pem")  # it trusts the daemons
-            return self.client_session(str(folder / "sim.credentials"))
-        raise TrialError(f"no intruder {kind!r}")
-
-
-def _attack(stack: Stack, observer: Observer, kind: str, n: int) -> dict[str, int]:
+def _attack(stack: SecureStack, observer: Observer, kind: str, n: int) -> dict[str, int]:
     """One intruder sends n goals, plans, cancels and joint commands; what got through."""
     before = {"plans": observer.counter("gait", "received.FootstepPlan"),
               "cancels": observer.counter("gait", "received.Cancel"),
@@ -399,7 +230,7 @@ def _attack(stack: Stack, observer: Observer, kind: str, n: int) -> dict[str, in
     }
 
 
-def _control(stack: Stack, observer: Observer, n: int) -> dict[str, int]:
+def _control(stack: SecureStack, observer: Observer, n: int) -> dict[str, int]:
     """The intruders' traffic from the identities allowed to send it: the counts see it.
 
     Goals and cancels from the ``operator`` client, plans from a ``planner`` session,
@@ -446,7 +277,7 @@ def _control(stack: Stack, observer: Observer, n: int) -> dict[str, int]:
             "states_received": junk_states_counted(observer) - before["states"]}
 
 
-def _authorized_goal(stack: Stack, observer: Observer) -> dict[str, Any]:
+def _authorized_goal(stack: SecureStack, observer: Observer) -> dict[str, Any]:
     """An authorized client's goal: planned, accepted by the gait, then cancelled."""
     session = stack.client_session(str(stack.files["operator"]))
     try:
@@ -473,7 +304,7 @@ def _authorized_goal(stack: Stack, observer: Observer) -> dict[str, Any]:
             "steps": 0 if reply is None else reply.steps}
 
 
-def _client_tool(stack: Stack, identity: str, *args: str) -> subprocess.CompletedProcess[str]:
+def _client_tool(stack: SecureStack, identity: str, *args: str) -> subprocess.CompletedProcess[str]:
     """``stairs ARGS --config FILE`` as ``identity``: its own config, the secured Zenoh one."""
     config = stack.work / f"client-{identity}.toml"
     connect = ", ".join(f'"{stack.endpoint(name)}"' for name in SHIPPED_PORTS)
@@ -485,7 +316,7 @@ def _client_tool(stack: Stack, identity: str, *args: str) -> subprocess.Complete
                           capture_output=True, text=True, timeout=120, env=env, cwd=str(ROOT))
 
 
-def _client_tools(stack: Stack, observer: Observer) -> dict[str, Any]:
+def _client_tools(stack: SecureStack, observer: Observer) -> dict[str, Any]:
     """``stairs goal``, ``cancel`` and ``status`` on their own secured config, per identity.
 
     ``operator`` is a client the config lists; ``guest`` has a valid certificate and
@@ -541,7 +372,7 @@ def run_access_trials(n: int = 100, work_dir: str | os.PathLike[str] | None = No
     say = progress or (lambda _line: None)
     own_dir = work_dir is None
     work = Path(tempfile.mkdtemp(prefix="stairs-access-") if own_dir else work_dir)
-    stack = Stack(work)
+    stack = SecureStack(work)
     observer_session = None
     try:
         stack.start()
