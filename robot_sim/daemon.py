@@ -55,10 +55,17 @@ from typing import Any
 
 import numpy as np
 
-from protocol import DepthFrame, Envelope, JointCommand, RobotState
-from protocol.errors import ConfigError
+from protocol import DepthFrame, Envelope, JointCommand, MoveBox, RobotState
+from protocol.errors import ConfigError, InputError
 from protocol.scenario import Scenario, load_scenario
 from robot_sim import model
+from robot_sim.box_motion import (
+    BoxMoveOrder,
+    SceneMotion,
+    ScriptedMove,
+    check_order,
+    parse_move_script,
+)
 from robot_sim.camera import RENDERERS, RESOLUTIONS, CameraPose, XtionCamera
 from robot_sim.command_loss import CommandLoss, CommandLossParams, DriverMode
 from robot_sim.estimator import LegOdometry, matrix_quaternion
@@ -127,6 +134,11 @@ class SimDaemonConfig:
         doc="live: what the robot's driver does when JointCommands stop (robot_sim.command_loss)")
     judge_out: str = param("", doc="write the referee's findings (ground truth: falls, tilt, "
                                    "landings) to this JSON file at exit; '' = no referee")
+    move_box: tuple[str, ...] = param(
+        default_factory=tuple,
+        doc="scripted box moves, each WHEN:PATCH:X,Y[,YAW][@SPEED]: WHEN 2.5s (robot time) or "
+            "0.8m (the robot this near the box), PATCH the scenario's [[patch]] index, SPEED "
+            "[m/s] (robot_sim.box_motion); MoveBox messages on the bus move boxes too")
     bus: BusConfig = field(default_factory=lambda: BusConfig(listen=("tcp/127.0.0.1:7449",)))
 
 
@@ -157,6 +169,16 @@ class SimDaemon(BusDaemon):
         if config.gui and not os.environ.get("DISPLAY"):
             raise ConfigError("needs a display (DISPLAY is not set)", field="gui")
         self.scenario = resolve_scenario(config.scenario, base_dir)
+        self.scene = SceneMotion(self.scenario)  # the boxes, where they stand now
+        self._scripts: list[ScriptedMove] = []
+        for text in config.move_box:
+            try:
+                script = parse_move_script(text)
+                check_order(script.order, len(self.scenario.patches))  # a box of this world?
+            except InputError as exc:
+                raise ConfigError(f"{text!r}: {exc.detail}", field="move_box") from None
+            self._scripts.append(script)
+        self._box_orders: collections.deque[BoxMoveOrder] = collections.deque(maxlen=64)
         self.sim: NaoSim | None = None
         self.tick = 0  # control periods stepped since spawn
         self._commands: collections.deque[JointCommand] = collections.deque()
@@ -200,6 +222,7 @@ class SimDaemon(BusDaemon):
             shm_bytes=DEPTH_SHM_FRAMES * (2 * self.camera.intrinsics.width
                                           * self.camera.intrinsics.height + 4096))
         b.subscribe(self.keys.joint_command, JointCommand, self._on_command)
+        b.subscribe(self.keys.move_box, MoveBox, self._on_move_box)
         self.state = self.sim.read_state()
         self.odometry.update(self.state.q, self.state.imu_quaternion, self.state.foot_force)
         self._publish_state()
@@ -268,6 +291,53 @@ class SimDaemon(BusDaemon):
                 self._latest_command = command
                 self._latest_arrival = time.monotonic()
             self._command_lock.notify()
+
+    def _on_move_box(self, _envelope: Envelope, message: MoveBox) -> None:
+        """A box to move (taken on by the main loop at its next period)."""
+        self._box_orders.append(BoxMoveOrder(patch=message.patch, x=message.x, y=message.y,
+                                             yaw=message.yaw, speed_mps=message.speed_mps))
+
+    def _move_boxes(self) -> None:
+        """Start the moves ordered or due, slide the boxes one period, tell the world."""
+        assert self.sim is not None
+        while self._box_orders:
+            order = self._box_orders.popleft()
+            try:
+                self.scene.order(order)
+            except InputError as exc:
+                self._count["move_box_refused"] += 1
+                self.log.warning("MoveBox refused: %s", exc)
+                continue
+            self._count["move_box"] += 1
+            self.log.info("box %d moves to (%.2f, %.2f) at %.2f m/s (MoveBox)", order.patch,
+                          order.x, order.y, order.speed_mps)
+        if self._scripts:
+            torso = self.sim.ground_truth().torso.position  # the world reacts to the robot
+            for script in list(self._scripts):
+                if script.due(self.sim.t, (float(torso[0]), float(torso[1])),
+                              self.scene.poses[script.order.patch]):
+                    self._scripts.remove(script)
+                    self.scene.order(script.order)
+                    self._count["move_box"] += 1
+                    self.log.info("box %d moves to (%.2f, %.2f) at t = %.2f s (script %s)",
+                                  script.order.patch, script.order.x, script.order.y,
+                                  self.sim.t, script.text)
+        if not self.scene.moving:
+            return
+        changed = self.scene.step(self.config.physics.control_period)
+        if not changed:
+            return
+        terrain = self.scene.scenario()
+        for index in changed:
+            pose = self.scene.poses[index]
+            self.sim.place_box(index, pose.x, pose.y, pose.yaw, terrain)
+        if self.judge is not None:
+            self.judge.scenario = terrain
+
+    def _moved_boxes(self) -> tuple[tuple[int, float, float, float], ...]:
+        """(index, x, y, yaw) of every box that has left its place (for the renderer)."""
+        return tuple((i, self.scene.poses[i].x, self.scene.poses[i].y, self.scene.poses[i].yaw)
+                     for i in sorted(self.scene.moved))
 
     def _apply(self, command: JointCommand) -> None:
         self._count["commands"] += 1
@@ -385,6 +455,7 @@ class SimDaemon(BusDaemon):
     def _advance(self) -> None:
         assert self.sim is not None
         clock = self.clock
+        self._move_boxes()
         self.state = self.sim.step_control(self._targets)
         self.tick += 1
         clock.lap("physics")
@@ -396,6 +467,9 @@ class SimDaemon(BusDaemon):
         clock.lap("publish_state")
         if self.judge is not None:
             self.judge.update(self.sim.ground_truth())
+            for index in self.scene.moved:
+                if self.sim.touches_box(index):
+                    self.judge.box_touched(index)
             clock.lap("judge")
         if self.sim.fall is not None:
             self._report_fall()
@@ -444,7 +518,8 @@ class SimDaemon(BusDaemon):
         self.worker.request(RenderRequest(
             frame_id=self._frame_id, base_position=truth.torso.position,
             base_quaternion=matrix_quaternion(truth.torso.rotation), q=self.state_q(),
-            camera_position=truth.camera.position, camera_rotation=truth.camera.rotation))
+            camera_position=truth.camera.position, camera_rotation=truth.camera.rotation,
+            boxes=self._moved_boxes()))
 
     def state_q(self) -> np.ndarray:
         """Joint angles of the present state."""

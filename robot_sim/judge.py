@@ -49,8 +49,14 @@ class RunJudge:
     fall_reason: str = ""
     t: float = 0.0
     last: GroundTruth | None = None
+    # moved box (patch index) -> [first contact with the robot [s], periods in contact]
+    box_contacts: dict[int, list[float]] = field(default_factory=dict)
     _feet: dict[str, _FootTrack] = field(default_factory=lambda: {"left": _FootTrack(),
                                                                    "right": _FootTrack()})
+
+    def __post_init__(self) -> None:
+        """Remember where the boxes stood (``scenario`` follows the world as boxes move)."""
+        self._start_patches = self.scenario.patches
 
     def update(self, truth: GroundTruth) -> None:
         """Look at one instant."""
@@ -83,6 +89,11 @@ class RunJudge:
                               **{k: float(v) for k, v in zip("xyz", pose[:3], strict=True)},
                               "yaw": float(pose[3])})
 
+    def box_touched(self, index: int) -> None:
+        """The robot touches box ``index``, one that has moved, at this instant."""
+        contact = self.box_contacts.setdefault(index, [self.t, 0])
+        contact[1] += 1
+
     def fall(self, reason: str) -> None:
         """The simulator declared a fall."""
         self.fell = True
@@ -99,7 +110,13 @@ class RunJudge:
             final = [*(0.5 * (left[:3] + right[:3])).tolist(), yaw]
         return {"scenario": self.scenario.name, "fell": self.fell,
                 "fall_reason": self.fall_reason, "max_torso_tilt_deg": self.max_tilt_deg,
-                "sim_time_s": self.t, "landings": self.landings, "final_midpoint": final}
+                "sim_time_s": self.t, "landings": self.landings, "final_midpoint": final,
+                "moved_boxes": [{"patch": i, "center": list(p.center), "yaw": p.yaw}
+                                for i, p in enumerate(self.scenario.patches)
+                                if p != self._start_patches[i]],
+                "moved_box_contacts": [{"patch": i, "first_t": round(c[0], 3),
+                                        "periods": int(c[1])}
+                                       for i, c in sorted(self.box_contacts.items())]}
 
     def write(self, path: str) -> None:
         """Write the summary atomically."""

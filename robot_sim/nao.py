@@ -327,6 +327,27 @@ class NaoSim:
         self._judge_fall()
         return self.read_state()
 
+    # -- the world (never the robot) ----------------------------------------------------
+
+    def place_box(self, index: int, x: float, y: float, yaw: float, terrain: Scenario) -> None:
+        """Put box ``index`` of the world at (x, y) [m], heading ``yaw`` [rad] (the world moves).
+
+        The box is static (kinematic): physics pushes the robot out of it if it
+        slides into a foot, but nothing pushes the box. ``terrain`` is the world
+        as it now stands (the fall check's ground height is read from it).
+        """
+        patch = terrain.patches[index]
+        pb.resetBasePositionAndOrientation(self.world.patches[index],
+                                           [x, y, patch.height / 2.0], yaw_quaternion(yaw),
+                                           physicsClientId=self.client)
+        self.scenario = terrain
+        self._truth = None  # the ground below the torso may have changed
+
+    def touches_box(self, index: int) -> bool:
+        """Whether any link of the robot is in contact with box ``index`` (ground truth)."""
+        return bool(pb.getContactPoints(self.body, self.world.patches[index],
+                                        physicsClientId=self.client))
+
     @property
     def joint_targets(self) -> np.ndarray:
         """The last applied targets [rad] (after clipping and the mimic)."""

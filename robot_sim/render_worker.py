@@ -3,10 +3,10 @@
 A frame takes milliseconds (ray cast) to tens of milliseconds (software GL),
 pybullet holds the GIL while it works (and its EGL context is bound to one
 thread), so frames are rendered in a separate process: it keeps a mirror of
-the world (the scenario's terrain and a kinematic copy of NAO, posed each
-frame as the simulated robot really stands) and returns noisy Xtion frames.
-The mirror never steps physics; the ray caster reads the mirror robot's
-collision shapes where its links are posed.
+the world (the scenario's terrain, its boxes where they stand now, and a
+kinematic copy of NAO, posed each frame as the simulated robot really stands)
+and returns noisy Xtion frames. The mirror never steps physics; the ray caster
+reads the mirror's collision shapes where its bodies and links are posed.
 
 Frames come back through shared memory (:class:`FrameSlots`), not the pipe:
 a VGA frame is 600 KB and a pipe holds 64 KB, so through the pipe each frame
@@ -31,7 +31,7 @@ import pybullet as pb
 from protocol.scenario import Scenario
 from robot_sim import model
 from robot_sim.camera import CameraPose, XtionCamera, forget_client, prepare_rendering, shapes_of
-from robot_sim.world import build_world
+from robot_sim.world import build_world, yaw_quaternion
 
 
 @dataclass(frozen=True)
@@ -44,6 +44,8 @@ class RenderRequest:
     q: np.ndarray  # [rad] joint angles, JOINT_NAMES order
     camera_position: np.ndarray  # [m] optical frame, world
     camera_rotation: np.ndarray  # world from optical frame
+    # (patch index, x [m], y [m], yaw [rad]) of every box that has moved (robot_sim.box_motion)
+    boxes: tuple[tuple[int, float, float, float], ...] = ()
 
 
 FRAME_SLOTS = 2  # the frame handed out stays intact while the next one renders
@@ -115,7 +117,8 @@ class MirrorWorld:
         self.client = pb.connect(pb.DIRECT)
         if camera.renderer != "raycast":
             prepare_rendering(self.client, camera.egl_wanted)
-        build_world(self.client, scenario)
+        self.scenario = scenario
+        self.world = build_world(self.client, scenario)
         self.body = pb.loadURDF(str(model.URDF_PATH), useFixedBase=True,
                                 physicsClientId=self.client)
         index = {pb.getJointInfo(self.body, i, physicsClientId=self.client)[1].decode(): i
@@ -134,9 +137,17 @@ class MirrorWorld:
         for jid, value in zip(self.joint_ids, request.q, strict=True):
             pb.resetJointState(self.body, jid, float(value), physicsClientId=self.client)
 
+    def pose_boxes(self, request: RenderRequest) -> None:
+        """Put the boxes that have moved where the request says they stand."""
+        for index, x, y, yaw in request.boxes:
+            height = self.scenario.patches[index].height
+            pb.resetBasePositionAndOrientation(self.world.patches[index], [x, y, height / 2.0],
+                                               yaw_quaternion(yaw), physicsClientId=self.client)
+
     def render(self, request: RenderRequest) -> np.ndarray:
-        """Pose the mirror robot and return the noisy depth image (uint16 mm)."""
+        """Pose the mirror robot and the moved boxes; return the noisy depth image (uint16 mm)."""
         self.pose_robot(request)
+        self.pose_boxes(request)
         pose = CameraPose(request.camera_position, request.camera_rotation)
         return self.camera.capture(self.client, pose).depth_mm
 

@@ -12,6 +12,11 @@ TOML (``config/sim.toml``), ``--set key=value`` overrides one setting (e.g.
 are shortcuts for the settings of the same name. Bad input is a one-line error
 (exit 2) before anything starts.
 
+``serve --move-box`` and ``run --move-box`` script a box's move
+(:mod:`robot_sim.box_motion`); ``move-box PATCH X Y``
+(:mod:`robot_sim.commands.move_box`) moves one in a running simulator, over
+the bus.
+
 ``replay DIR`` (:mod:`robot_sim.commands.replay`) walks a run directory's
 plan again in one process and splits each landing's error into support-foot
 slip and step placement.
@@ -23,6 +28,7 @@ import argparse
 import json
 import os
 
+from robot_sim.commands import move_box as move_box_command
 from robot_sim.commands import replay as replay_command
 from runtime.config import load_config
 from runtime.service import setup_logging
@@ -41,6 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
     serve.add_argument("--gui", action="store_true", help="open pybullet's GUI (needs a display)")
     serve.add_argument("--judge-out", metavar="FILE",
                        help="write the referee's ground-truth findings here at exit")
+    serve.add_argument("--move-box", action="append", default=[], metavar=MOVE_BOX_METAVAR,
+                       help=MOVE_BOX_HELP)
     run = sub.add_parser("run", help="the whole stack on one scenario, judged (DESIGN 4.3)")
     run.add_argument("--scenario", required=True, help="scenario TOML (DESIGN 4.2)")
     run.add_argument("--out", required=True, help="directory for summary.json and run.rrd")
@@ -51,12 +59,32 @@ def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
                       help="open pybullet's GUI (needs a display)")
     run.add_argument("--timeout", type=float, default=900.0,
                      help="wall-time limit for the whole run [s]")
+    run.add_argument("--move-box", action="append", default=[], metavar=MOVE_BOX_METAVAR,
+                     help=MOVE_BOX_HELP)
     run.add_argument("--set", action="append", default=[], metavar="DAEMON.KEY=VALUE",
                      help="a setting of one daemon (sim, gait, planner, viz), repeatable: "
                           "e.g. --set planner.planner.algorithm=anytime")
     replay_parser = sub.add_parser(
         "replay", help="walk a run directory's plan again in one process, per-step drift")
     replay_command.add_arguments(replay_parser)
+    move_parser = sub.add_parser(
+        "move-box", help="slide a box of the running simulator's world (MoveBox on the bus)")
+    move_box_command.add_arguments(move_parser)
+
+
+MOVE_BOX_METAVAR = "WHEN:PATCH:X,Y[,YAW][@SPEED]"
+MOVE_BOX_HELP = ("slide box PATCH (the scenario's [[patch]] index) to X,Y [m] (heading YAW "
+                 "[rad], SPEED [m/s], default 0.2) once WHEN comes: 2.5s (robot time) or "
+                 "0.8m (the robot this near the box); repeatable")
+
+
+def _move_box_setting(scripts: list[str]) -> str:
+    """The sim daemon's ``move_box`` setting of the scripts (each checked: exit 2 if bad)."""
+    from robot_sim.box_motion import parse_move_script
+
+    for text in scripts:
+        parse_move_script(text)
+    return f"move_box={json.dumps(list(scripts))}"
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -71,6 +99,8 @@ def _serve(args: argparse.Namespace) -> int:
         overrides.append("gui=true")
     if args.judge_out:
         overrides.append(f"judge_out={json.dumps(os.path.abspath(args.judge_out))}")
+    if args.move_box:
+        overrides.append(_move_box_setting(args.move_box))
     config = load_config(SimDaemonConfig, args.config, overrides)
     base_dir = os.path.dirname(os.path.abspath(args.config)) if args.config else ""
     daemon = SimDaemon(config, base_dir=base_dir)  # loads the scenario: errors before start
@@ -83,6 +113,8 @@ def _run(args: argparse.Namespace) -> int:
     from robot_sim.scenario_run import RunOptions, daemon_overrides, run_scenario
 
     load_scenario(args.scenario)  # a bad file is a one-line error before anything starts
+    if args.move_box:
+        args.set = [*args.set, f"sim.{_move_box_setting(args.move_box)}"]
     daemon_overrides(tuple(args.set))
     setup_logging("INFO")
     summary = run_scenario(RunOptions(scenario=args.scenario, out=args.out,
@@ -92,7 +124,8 @@ def _run(args: argparse.Namespace) -> int:
     return 0 if summary["reached_goal"] and not summary["fell"] else 1
 
 
-COMMANDS = {"serve": _serve, "run": _run, "replay": replay_command.replay}
+COMMANDS = {"serve": _serve, "run": _run, "replay": replay_command.replay,
+            "move-box": move_box_command.move_box}
 
 
 def run(args: argparse.Namespace) -> int:
