@@ -39,8 +39,9 @@ from tests.reliability.harness import (  # noqa: E402
     planner_args,
     sim_args,
     viz_args,
+    wait_until,
 )
-from tests.reliability.walking_stack import FLAT_WALK, wait  # noqa: E402
+from tests.reliability.walking_stack import FLAT_WALK  # noqa: E402
 
 AB_CONFIGS = ("inherited", "units", "units-slice", "fifo")
 AB_SLICE_US = 300  # [us] "units-slice": the gait and simulator ask for this slice
@@ -234,7 +235,7 @@ def load_phase(out: Path, walks: int, rt_priority: int = 0,
                     return
 
         awaited = {"gait", "planner", "sim"} if loaded else {"gait", "sim"}
-        wait(lambda: awaited <= set(beats) and gait_states, 20, "heartbeats")
+        wait_until(lambda: awaited <= set(beats) and gait_states, 20, "heartbeats")
         time.sleep(2.0)
         if loaded:
             loader = threading.Thread(target=second_planner_load, daemon=True)

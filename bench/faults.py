@@ -92,13 +92,13 @@ from tests.reliability.harness import (  # noqa: E402
     gait_args,
     planner_args,
     sim_args,
+    wait_until,
 )
 from tests.reliability.walking_stack import (  # noqa: E402
     FLAT_WALK,
     KillTrial,
     WalkingStack,
     planner_kill_trial,
-    wait,
 )
 
 # -- 1. fuzz ------------------------------------------------------------------------------
@@ -126,7 +126,7 @@ def fuzz_phase(out: Path, count: int, seed: int) -> dict[str, Any]:
         beats: dict[str, Heartbeat] = {}
         Bus(session, keys, "fuzz").subscribe(keys.heartbeats, Heartbeat,
                                              lambda _e, h: beats.__setitem__(h.sender, h))
-        wait(lambda: set(beats) >= set(ports), 10, "every daemon's heartbeat")
+        wait_until(lambda: set(beats) >= set(ports), 10, "every daemon's heartbeat")
         time.sleep(1.5)
         before = {name: beats[name].counters.get("rejected_messages", 0) for name in ports}
         publishers = {t.key: session.declare_publisher(
@@ -156,8 +156,8 @@ def fuzz_phase(out: Path, count: int, seed: int) -> dict[str, Any]:
             return {n: beats[n].counters.get("rejected_messages", 0) - before[n] for n in ports}
 
         try:
-            wait(lambda: all(counted()[n] >= must_refuse[n] for n in ports), 60,
-                 "the daemons' counts of refused messages")
+            wait_until(lambda: all(counted()[n] >= must_refuse[n] for n in ports), 60,
+                       "the daemons' counts of refused messages")
         except AssertionError as exc:
             log(str(exc))
         time.sleep(1.2)
@@ -218,7 +218,7 @@ def infeasible_phase(stack: WalkingStack, repeats: int) -> dict[str, Any]:
             stack.session.put(keys.plan, payload)
             sent += 1
             try:
-                wait(lambda i=plan_id: i in acks, 10, f"the ack of {plan_id}")
+                wait_until(lambda i=plan_id: i in acks, 10, f"the ack of {plan_id}")
             except AssertionError:
                 by_kind.setdefault(name, []).append("(no ack)")
                 continue

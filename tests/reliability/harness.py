@@ -19,7 +19,8 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any
 
@@ -48,6 +49,34 @@ def wait_until(predicate: Callable[[], Any], timeout: float, what: str,
             return value
         time.sleep(period)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+@contextmanager
+def gait_in_process(ready_timeout_s: float = 60.0) -> Iterator[tuple[Any, Any]]:
+    """The gait daemon (config/gait.toml) run in this process on a free loopback port, ready.
+
+    Yields ``(daemon, session)``: the daemon, and a client session connected to it.
+    On exit the daemon is asked to stop and the session closed; AssertionError if the
+    daemon's thread has not ended 10 s later.
+    """
+    from runtime.config import load_config
+    from runtime.daemons.gait import GaitDaemon, GaitDaemonConfig
+    from runtime.service import BusConfig, open_session
+
+    config = load_config(GaitDaemonConfig, "config/gait.toml", [
+        f'bus.listen=["tcp/127.0.0.1:{free_port()}"]', 'bus.zenoh_config=""'])
+    daemon = GaitDaemon(config)
+    thread = threading.Thread(target=daemon.run, daemon=True)
+    thread.start()
+    session = open_session(BusConfig(connect=tuple(config.bus.listen)))
+    try:
+        wait_until(lambda: daemon.state_word == "ready", ready_timeout_s, "gait ready")
+        yield daemon, session
+    finally:
+        daemon.request_stop("test over")
+        thread.join(10.0)
+        session.close()
+    assert not thread.is_alive(), "the gait daemon did not stop within 10 s"
 
 
 def bus_overrides(port: int, peers: Sequence[int]) -> list[str]:

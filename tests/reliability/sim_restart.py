@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 
 from protocol import ExecutionState
 
-from .harness import ROOT
-from .walking_stack import WalkingStack, wait
+from .harness import ROOT, wait_until
+from .walking_stack import WalkingStack
 
 CONTROL_PERIOD_S = 0.01  # [s] the robot's tick (GaitState.tick counts them)
 
@@ -65,8 +65,8 @@ def sim_restart_trial(stack: WalkingStack, goal: tuple[float, float], down_s: fl
     trial gives it, whatever the host's load.
     """
     trial = SimRestartTrial(down_s=down_s)
-    wait(lambda: stack.gait is not None and stack.gait.tick * CONTROL_PERIOD_S >= ran_s,
-         10 * ran_s, f"{ran_s:.0f} s of the robot's clock")
+    wait_until(lambda: stack.gait is not None and stack.gait.tick * CONTROL_PERIOD_S >= ran_s,
+               10 * ran_s, f"{ran_s:.0f} s of the robot's clock")
     sim = stack.children["sim"]
     sim.stop(signal.SIGTERM)
     stopped = time.monotonic()

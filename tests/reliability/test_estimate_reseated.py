@@ -11,34 +11,24 @@ loopback Zenoh; the test plays a robot standing still whose clock jumps 0.5 s.
 from __future__ import annotations
 
 import logging
-import threading
 import time
 
 import pytest
 
 from protocol import Keys, RobotState
 from runtime.bus import Bus
-from runtime.config import load_config
-from runtime.daemons.gait import GaitDaemon, GaitDaemonConfig
-from runtime.service import BusConfig, open_session
 
-from .harness import free_port, standing_robot_state, wait_until
+from .harness import gait_in_process, standing_robot_state, wait_until
 
 GAP_TICKS = 50  # 0.5 s of robot time at 10 ms a tick: over max_update_dt_s (0.2 s)
 
 
 def test_a_gap_in_robot_states_is_logged_and_counted_as_a_reseat(
         caplog: pytest.LogCaptureFixture) -> None:
-    config = load_config(GaitDaemonConfig, "config/gait.toml", [
-        f'bus.listen=["tcp/127.0.0.1:{free_port()}"]', 'bus.zenoh_config=""'])
-    daemon = GaitDaemon(config)
-    thread = threading.Thread(target=daemon.run, daemon=True)
-    thread.start()
-    session = open_session(BusConfig(connect=tuple(config.bus.listen)))
     caplog.set_level(logging.WARNING)
-    try:
-        wait_until(lambda: daemon.state_word == "ready", 60, "gait ready")
-        states = Bus(session, Keys("nao"), "test").publisher(Keys("nao").robot_state, RobotState)
+    with gait_in_process() as (daemon, session):
+        keys = Keys("nao")
+        states = Bus(session, keys, "test").publisher(keys.robot_state, RobotState)
 
         def send(ticks: range) -> None:
             for tick in ticks:
@@ -51,11 +41,6 @@ def test_a_gap_in_robot_states_is_logged_and_counted_as_a_reseat(
         send(range(40 + GAP_TICKS, 80 + GAP_TICKS))
         wait_until(lambda: daemon._estimated_tick >= 70 + GAP_TICKS, 20, "states after the gap")
         counters = daemon.counters()
-    finally:
-        daemon.request_stop("test over")
-        thread.join(10.0)
-        session.close()
-    assert not thread.is_alive()
     assert counters["estimates_reseated"] == 1
     assert counters.get("estimates_refused", 0) == 0
     lines = [r.getMessage() for r in caplog.records if "re-seated" in r.getMessage()]

@@ -27,12 +27,9 @@ from protocol import (
 )
 from robot_sim import model
 from runtime.bus import Bus
-from runtime.config import load_config
-from runtime.daemons.gait import GaitDaemon, GaitDaemonConfig
-from runtime.service import BusConfig, open_session
 
 from .bad_plans import plan_from
-from .harness import free_port, standing_robot_state, wait_until
+from .harness import gait_in_process, standing_robot_state, wait_until
 
 PAUSE_S = 1.0  # [s] no robot state (state_timeout_s is 0.5 s)
 
@@ -63,47 +60,38 @@ class EchoRobot:
 
 
 def test_a_pause_in_robot_states_mid_walk_stops_the_walk_after_the_step_in_progress():
-    config = load_config(GaitDaemonConfig, "config/gait.toml", [
-        f'bus.listen=["tcp/127.0.0.1:{free_port()}"]', 'bus.zenoh_config=""'])
-    daemon = GaitDaemon(config)
-    thread = threading.Thread(target=daemon.run, daemon=True)
-    thread.start()
-    session = open_session(BusConfig(connect=tuple(config.bus.listen)))
     statuses: list[ExecutionStatus] = []
     feet: list[GaitState] = []
     robot = None
-    try:
-        wait_until(lambda: daemon.state_word == "ready", 60, "gait ready")
-        keys = Keys("nao")
-        bus = Bus(session, keys, "test")
-        bus.subscribe(keys.execution_status, ExecutionStatus, lambda _e, s: statuses.append(s))
-        bus.subscribe(keys.gait_state, GaitState, lambda _e, g: feet.append(g))
-        robot = EchoRobot(bus, keys)
-        robot.thread.start()
-        wait_until(lambda: feet, 20, "the gait's state")
-        plans = bus.publisher(keys.plan, FootstepPlan)
-        time.sleep(0.3)  # the plan subscription reaches the daemon
-        plan = plan_from(np.asarray(feet[-1].left_foot), np.asarray(feet[-1].right_foot),
-                         target=(0.6, 0.0), plan_id="walk")
-        plans.put(plan)
-        # the pause comes in the second swing, with steps left after the next one
-        wait_until(lambda: daemon.exec_state == ExecutionState.EXECUTING
-                   and daemon.step_index() >= 1, 30, "the second lift-off")
-        robot.paused.set()
-        time.sleep(PAUSE_S)
-        assert daemon.exec_state == ExecutionState.EXECUTING  # not failed: paused
-        assert daemon.detail.startswith("robot state stopped arriving: stopping after step")
-        robot.paused.clear()
-        wait_until(lambda: daemon.exec_state != ExecutionState.EXECUTING, 20, "the stop")
-        time.sleep(0.3)  # the final status and gait state arrive
-    finally:
-        if robot is not None:
-            robot.stop.set()
-            robot.thread.join(2.0)
-        daemon.request_stop("test over")
-        thread.join(10.0)
-        session.close()
-    assert not thread.is_alive()
+    with gait_in_process() as (daemon, session):
+        try:
+            keys = Keys("nao")
+            bus = Bus(session, keys, "test")
+            bus.subscribe(keys.execution_status, ExecutionStatus,
+                          lambda _e, s: statuses.append(s))
+            bus.subscribe(keys.gait_state, GaitState, lambda _e, g: feet.append(g))
+            robot = EchoRobot(bus, keys)
+            robot.thread.start()
+            wait_until(lambda: feet, 20, "the gait's state")
+            plans = bus.publisher(keys.plan, FootstepPlan)
+            time.sleep(0.3)  # the plan subscription reaches the daemon
+            plan = plan_from(np.asarray(feet[-1].left_foot), np.asarray(feet[-1].right_foot),
+                             target=(0.6, 0.0), plan_id="walk")
+            plans.put(plan)
+            # the pause comes in the second swing, with steps left after the next one
+            wait_until(lambda: daemon.exec_state == ExecutionState.EXECUTING
+                       and daemon.step_index() >= 1, 30, "the second lift-off")
+            robot.paused.set()
+            time.sleep(PAUSE_S)
+            assert daemon.exec_state == ExecutionState.EXECUTING  # not failed: paused
+            assert daemon.detail.startswith("robot state stopped arriving: stopping after step")
+            robot.paused.clear()
+            wait_until(lambda: daemon.exec_state != ExecutionState.EXECUTING, 20, "the stop")
+            time.sleep(0.3)  # the final status and gait state arrive
+        finally:
+            if robot is not None:
+                robot.stop.set()
+                robot.thread.join(2.0)
     end = statuses[-1]
     assert end.state == ExecutionState.STOPPED, end
     kept = int(end.detail.rsplit(" ", 1)[-1])

@@ -39,7 +39,7 @@ from runtime.bus import Bus
 from runtime.client import TERMINAL_STATES, send_goal
 from runtime.service import BusConfig, open_session
 
-from .harness import DaemonProcess, free_port, gait_args, planner_args, sim_args
+from .harness import DaemonProcess, free_port, gait_args, planner_args, sim_args, wait_until
 
 FLAT_WALK = str(Path(__file__).with_name("flat-walk.toml"))
 
@@ -94,7 +94,7 @@ class WalkingStack:
         bus.subscribe(keys.gait_state, GaitState, self._on_gait)
         bus.subscribe(keys.robot_state, RobotState, self._on_robot)
         bus.subscribe(keys.heartbeats, Heartbeat, self._on_heartbeat)
-        wait(lambda: self.gait is not None, 30, "the gait's state")
+        wait_until(lambda: self.gait is not None, 30, "the gait's state")
 
     def _on_status(self, _e: Any, status: ExecutionStatus) -> None:
         with self._lock:
@@ -193,17 +193,6 @@ class WalkingStack:
             return {}
 
 
-def wait(predicate: Any, timeout: float, what: str) -> Any:
-    """Poll until ``predicate()`` is truthy; AssertionError naming ``what`` after ``timeout``."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.02)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
 @dataclass
 class KillTrial:
     """What one planner-kill trial saw."""
@@ -239,8 +228,8 @@ def planner_kill_trial(stack: WalkingStack, goal: tuple[float, float], next_goal
         return trial
     trial.steps_planned = reply.steps
     plan_id = reply.plan_id
-    wait(lambda: any(s.state == ExecutionState.EXECUTING and s.step_index >= 0
-                     for s in stack.statuses_of(plan_id)), 30, "the first lift-off")
+    wait_until(lambda: any(s.state == ExecutionState.EXECUTING and s.step_index >= 0
+                           for s in stack.statuses_of(plan_id)), 30, "the first lift-off")
     walk_started = time.monotonic()
     # any moment of the walk but its last step (then there is nothing left to stop)
     walk_s = max(0.2, (reply.steps - 1) * step_time_s)
