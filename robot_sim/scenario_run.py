@@ -268,6 +268,10 @@ def run_scenario(options: RunOptions) -> dict[str, Any]:
         "execution": str(final_state.state) if final_state is not None else "",
         "final_midpoint": final,
         "goal_distance_m": round(goal_distance, 4) if final is not None else None,
+        # a box moved during the run (--move-box, MoveBox): did the robot touch it?
+        "moved_boxes": judge.get("moved_boxes", []),
+        "touched_moved_box": bool(judge.get("moved_box_contacts")),
+        "moved_box_contacts": judge.get("moved_box_contacts", []),
     })
     if final_state is not None and final_state.state != ExecutionState.DONE:
         summary["reason"] = summary["reason"] or final_state.detail
