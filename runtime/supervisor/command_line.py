@@ -7,7 +7,7 @@ start mid-word), C escapes (``\n``, ``\t``, ``\\``, ``\"``, ``\xHH``, ...),
 variable's value split at whitespace, zero or more arguments), ``${NAME}``
 (anywhere: the exact value, one argument) and ``$$`` (a literal ``$``).
 Functions raise :class:`ValueError` with a one-line reason; the unit parser
-turns it into a :class:`~runtime.supervisor.units.UnitError` naming file and key.
+turns it into a :class:`~runtime.supervisor.unit_syntax.UnitError` naming file and key.
 """
 
 from __future__ import annotations
