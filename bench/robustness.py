@@ -25,7 +25,8 @@ shipped configs (config/*.toml) unless ``--set`` says otherwise:
 
 A run succeeds when the robot reached the goal, did not fall, executed every
 planned step, and every landing was within 1 cm of its plan (the judge's
-figures in summary.json). A failed run counts once, under the first kind that
+figures in summary.json; ``bench/_robustness_verdict.py``; the runs themselves:
+``bench/_robustness_runs.py``). A failed run counts once, under the first kind that
 applies: error (the stack did not start or died), timeout, planner_failed,
 fell, step_unexecuted, landing_off, missed_goal.
 
@@ -54,135 +55,39 @@ Usage: python bench/robustness.py [--quick] [--seeds A:B] [--jobs N] [--out DIR]
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import math
-import os
 import shutil
-import signal
 import statistics
-import subprocess
 import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from protocol import FootstepPlan, GaitState, Heartbeat, Keys
-from protocol.errors import InputError
-from protocol.scenario import load_scenario
-from robot_sim.commands.scenario import (
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # bench._robustness_*
+
+from bench._robustness_runs import CONFIG, run_live, run_lockstep  # noqa: E402
+from bench._robustness_verdict import KINDS, Run  # noqa: E402
+from protocol.errors import InputError  # noqa: E402
+from protocol.scenario import load_scenario  # noqa: E402
+from robot_sim.commands.scenario import (  # noqa: E402
     check_capability,
     check_config,
     generate_scenario,
     write_generated,
 )
-from robot_sim.landing_match import footstep_errors, match_landings
-from robot_sim.scenario_run import GOAL_TOLERANCE, daemon_overrides
-from robot_sim.walked_plans import judge_walk
-from runtime.bus import Bus
-from runtime.launch import DaemonSpec, LaunchError, Stack
-from runtime.service import BusConfig, open_session
+from robot_sim.scenario_run import daemon_overrides  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-CONFIG = ROOT / "config"
+# the names the representative runs (tests/integration/test_robustness_representative.py) use
+__all__ = ["DEFAULT_SCENARIO", "Run", "main", "run_live", "run_lockstep"]
+
 DEFAULT_SCENARIO = CONFIG / "scenarios" / "stair-climbing-unknown.toml"
 FAMILIES = ("stairs-up", "stairs-up-down", "platforms", "mixed")
 TILED = {"mixed": "mixed-tiled"}  # the same worlds without overlapping patches
 THESIS_SEEDS = (0, 1, 2)
-LANDING_TOLERANCE = 0.01  # [m] issue 9: every landing within 1 cm of its plan
-LEVEL_CHANGE = 0.005  # [m] a plan with a step changing height by more is a stairs run
-KINDS = ("error", "timeout", "planner_failed", "fell", "step_unexecuted", "landing_off",
-         "missed_goal")
-STOP_GRACE_S = 30.0  # [s] after SIGINT, before the process tree is killed
-SETTLE_S = 1.0  # [s] robot time standing before the live goal (as `stairs sim run`)
-
-
-def stairs_command() -> list[str]:
-    """The ``stairs`` console script of this interpreter (or the module behind it)."""
-    script = Path(sys.executable).with_name("stairs")
-    return [str(script)] if script.exists() else [sys.executable, "-m", "runtime.cli"]
-
-
-@dataclass
-class Run:
-    """One run: where it is, what it is, and what came of it."""
-
-    set: str  # generated, thesis, live
-    name: str
-    directory: Path
-    scenario: Path
-    family: str
-    seed: int | None = None
-    extra: tuple[str, ...] = ()
-    info: dict[str, Any] = field(default_factory=dict)
-    summary: dict[str, Any] = field(default_factory=dict)
-    timed_out: bool = False
-    ok: bool = False
-    kind: str = ""
-    kinds: list[str] = field(default_factory=list)
-    landing_errors_m: list[float] = field(default_factory=list)
-    step_times_s: list[float] = field(default_factory=list)
-    stairs: bool = False
-    replay: str = ""
-
-
-# --- judging -------------------------------------------------------------------------------
-
-def classify(summary: dict[str, Any], timed_out: bool) -> list[str]:
-    """Every failure kind a run shows, in priority order (empty: success)."""
-    kinds = []
-    reason = str(summary.get("reason", ""))
-    status = summary.get("plan_status")
-    if timed_out or "did not end in time" in reason:
-        kinds.append("timeout")
-    elif not summary or status not in ("ok", "failed"):
-        kinds.append("error")  # the stack did not start, a daemon died, nobody answered
-    if status == "failed":
-        kinds.append("planner_failed")
-    if summary.get("fell"):
-        kinds.append("fell")
-    planned = int(summary.get("steps_planned", 0))
-    if status == "ok" and int(summary.get("steps_executed", 0)) < planned:
-        kinds.append("step_unexecuted")
-    if float(summary.get("max_footstep_error_m", 0.0)) > LANDING_TOLERANCE:
-        kinds.append("landing_off")
-    if not summary.get("reached_goal"):
-        kinds.append("missed_goal")
-    return [k for k in KINDS if k in kinds]
-
-
-def landing_details(plan_doc: dict[str, Any] | None, landings: list[dict[str, Any]],
-                    ) -> tuple[list[float], list[float]]:
-    """Landing error [m] of each matched step, and the times [s] between those landings.
-
-    Matching as ``runtime.stack.footstep_errors`` (``runtime.stack.match_landings``).
-    """
-    if not plan_doc:
-        return [], []
-    steps = [(str(s["side"]), float(s["x"]), float(s["y"]), float(s["z"]), float(s["yaw"]))
-             for s in plan_doc.get("footsteps", [])]
-    start = {side: tuple(float(plan_doc["start"][side][k]) for k in ("x", "y", "z", "yaw"))
-             for side in ("left", "right")}
-    matched = match_landings(start, steps, landings).landings
-    errors = [math.dist(step[1:4], (got["x"], got["y"], got["z"]))
-              for step, got in zip(steps, matched, strict=False)]
-    times = [float(got["t"]) for got in matched]
-    return errors, [b - a for a, b in itertools.pairwise(times)]
-
-
-def plan_climbs(plan_doc: dict[str, Any] | None) -> bool:
-    """Whether any step of the plan changes its foot's height by more than LEVEL_CHANGE."""
-    if not plan_doc:
-        return False
-    last_z = {side: float(plan_doc["start"][side]["z"]) for side in ("left", "right")}
-    for step in plan_doc.get("footsteps", []):
-        if abs(float(step["z"]) - last_z[str(step["side"])]) > LEVEL_CHANGE:
-            return True
-        last_z[str(step["side"])] = float(step["z"])
-    return False
 
 
 def _progress(done: int, total: int, run: Run) -> None:
@@ -194,214 +99,10 @@ def _progress(done: int, total: int, run: Run) -> None:
           flush=True)
 
 
-def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return {}
-    return data if isinstance(data, dict) else {}
-
-
-def judge(run: Run, keep_recording: bool) -> None:
-    """Fill in the verdict of a finished run and write its result.json."""
-    run.summary = _read_json(run.directory / "summary.json")
-    run.kinds = classify(run.summary, run.timed_out)
-    run.ok = not run.kinds
-    run.kind = run.kinds[0] if run.kinds else ""
-    # a replanned walk: each landing against the plan executing when it landed (the stack
-    # writes those steps to executed_plan.json; plan.json is the last plan alone)
-    plan_doc = (_read_json(run.directory / "executed_plan.json")
-                or _read_json(run.directory / "plan.json") or None)
-    landings = _read_json(run.directory / "judge.json").get("landings", [])
-    run.landing_errors_m, run.step_times_s = landing_details(plan_doc, landings)
-    run.stairs = plan_climbs(plan_doc)
-    result = {"set": run.set, "name": run.name, "family": run.family, "seed": run.seed,
-              "ok": run.ok, "kind": run.kind, "kinds": run.kinds, "timed_out": run.timed_out,
-              "stairs": run.stairs, "info": run.info, "extra": list(run.extra),
-              "landing_errors_m": [round(e, 5) for e in run.landing_errors_m],
-              "step_times_s": [round(t, 3) for t in run.step_times_s],
-              "summary": run.summary, "replay": run.replay}
-    (run.directory / "result.json").write_text(json.dumps(result, indent=1) + "\n")
-    recording = run.directory / "run.rrd"
-    if run.ok and not keep_recording and recording.exists():
-        recording.unlink()
-
-
-# --- running -------------------------------------------------------------------------------
-
-def _descendants(pid: int) -> list[int]:
-    """Process ids below ``pid`` (from /proc), deepest last."""
-    children: dict[int, list[int]] = {}
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as handle:
-                ppid = int(handle.read().rsplit(")", 1)[1].split()[1])
-        except (OSError, IndexError, ValueError):
-            continue
-        children.setdefault(ppid, []).append(int(entry))
-    out, todo = [], [pid]
-    while todo:
-        for child in children.get(todo.pop(), []):
-            out.append(child)
-            todo.append(child)
-    return out
-
-
-def _stop_tree(proc: subprocess.Popen[bytes]) -> None:
-    """SIGINT (the run stops its daemons), then SIGKILL whatever is left, by process id."""
-    proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(timeout=STOP_GRACE_S)
-        return
-    except subprocess.TimeoutExpired:
-        pass
-    for pid in [*_descendants(proc.pid), proc.pid]:
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-    proc.wait()
-
-
 def _reset(directory: Path) -> None:
     if directory.exists():
         shutil.rmtree(directory)
     directory.mkdir(parents=True)
-
-
-def run_lockstep(run: Run, timeout_s: float, keep_recording: bool) -> Run:
-    """``stairs sim run`` on the run's scenario, bounded by ``timeout_s`` (+ a grace)."""
-    args = ["sim", "run", "--scenario", str(run.scenario), "--headless", "--out",
-            str(run.directory), "--timeout", f"{timeout_s:g}"]
-    for setting in run.extra:
-        args += ["--set", setting]
-    replay = [*args[:5], str(run.directory / "replay"), *args[6:]]
-    run.replay = "stairs " + " ".join(replay)
-    with open(run.directory / "run.log", "wb") as log:
-        proc = subprocess.Popen([*stairs_command(), *args], stdout=log,
-                                stderr=subprocess.STDOUT, cwd=ROOT)
-        try:
-            proc.wait(timeout=timeout_s + 90.0)  # the run's own limit, then stopping it
-        except subprocess.TimeoutExpired:
-            run.timed_out = True
-            _stop_tree(proc)
-    judge(run, keep_recording)
-    return run
-
-
-def run_live(run: Run, timeout_s: float, keep_recording: bool) -> Run:
-    """The default scenario with the daemons from their shipped configs, live clock."""
-    scenario = load_scenario(run.scenario)
-    overrides = daemon_overrides(run.extra)
-    judge_path = run.directory / "judge.json"
-    specs = [
-        DaemonSpec("sim", ["sim", "serve", "--config", str(CONFIG / "sim.toml"), "--judge-out",
-                           str(judge_path), *overrides["sim"]]),
-        DaemonSpec("gait", ["daemon", "gait", "--config", str(CONFIG / "gait.toml"),
-                            *overrides["gait"]]),
-        DaemonSpec("planner", ["daemon", "planner", "--config", str(CONFIG / "planner.toml"),
-                               *overrides["planner"]]),
-    ]
-    connect = [a for s in specs for a in ("--connect", s.endpoint)]
-    gx, gy = scenario.goal_position
-    goal_args = ["goal", f"{gx:g}", f"{gy:g}", "--radius", f"{scenario.goal_radius:g}",
-                 *connect, "--timeout", f"{timeout_s:g}", "--plan-timeout", "120"]
-    run.replay = ("stairs sim serve --config config/sim.toml & stairs daemon gait --config "
-                  "config/gait.toml & stairs daemon planner --config config/planner.toml & "
-                  f"stairs goal {gx:g} {gy:g}")
-    summary: dict[str, Any] = {"scenario": scenario.name, "clock": "live", "reached_goal": False,
-                               "fell": False, "steps_planned": 0, "steps_executed": 0,
-                               "plan_status": "", "reason": ""}
-    plans: list[FootstepPlan] = []
-    progress: list[tuple[str, int]] = []  # the gait's (plan_id, step_index) as it changed
-    heartbeats: dict[str, dict[str, int]] = {}
-    wall0 = time.monotonic()
-    stack = Stack(specs, run.directory / "logs")
-    goal_code: int | None = None
-    try:
-        stack.start(timeout_s=180.0)
-        session = open_session(BusConfig(connect=tuple(s.endpoint for s in specs)))
-        try:
-            keys = Keys(robot="nao")
-            bus = Bus(session, keys, "bench")
-            gait = bus.latest(keys.gait_state, GaitState)
-            bus.subscribe(keys.plan, FootstepPlan, lambda _e, p: plans.append(p))
-
-            def on_gait(_envelope: Any, state: GaitState) -> None:
-                here = (state.plan_id, state.step_index)
-                if state.plan_id and (not progress or progress[-1] != here):
-                    progress.append(here)
-
-            bus.subscribe(keys.gait_state, GaitState, on_gait)
-            bus.subscribe(keys.heartbeats, Heartbeat,
-                          lambda _e, hb: heartbeats.__setitem__(hb.sender, dict(hb.counters)))
-            deadline = time.monotonic() + 120.0
-            while gait.get() is None or gait.get().tick * 0.01 < SETTLE_S:  # type: ignore[union-attr]
-                stack.check_alive()
-                if time.monotonic() > deadline:
-                    raise LaunchError("gait", "no GaitState from the standing robot")
-                time.sleep(0.05)
-            with open(run.directory / "goal.log", "w") as log:
-                goal = subprocess.run([*stairs_command(), *goal_args], stdout=log,
-                                      stderr=subprocess.STDOUT, cwd=ROOT,
-                                      timeout=timeout_s + 150.0)
-            goal_code = goal.returncode
-            time.sleep(0.5)  # the last landing settles (the referee reads it 0.1 s after)
-            stack.check_alive()
-        finally:
-            session.close()
-    except LaunchError as exc:
-        summary["reason"] = str(exc)
-    except subprocess.TimeoutExpired:
-        run.timed_out = True
-        summary["reason"] = "stairs goal did not end in time"
-    finally:
-        stack.stop(grace_s=10.0)  # the sim writes judge.json as it stops
-    goal_log = (run.directory / "goal.log").read_text() if (
-        run.directory / "goal.log").exists() else ""
-    # as `stairs sim run` judges: each landing against the plan executing when it landed
-    walk = judge_walk(plans, progress, run.directory)
-    plan, plans_walked, steps_planned = walk.plan, walk.plans_walked, walk.steps_planned
-    judged = _read_json(judge_path)
-    executed, error, yaw_error = footstep_errors(walk.judged, judged.get("landings", []))
-    final = judged.get("final_midpoint")
-    distance = math.dist(final[:2], scenario.goal_position) if final is not None else math.inf
-    if goal_code == 3:
-        summary["plan_status"] = "failed"
-        summary["reason"] = summary["reason"] or goal_log.strip().splitlines()[-1]
-    elif plan is not None:
-        summary["plan_status"] = "ok"
-    elif goal_code is not None:
-        summary["reason"] = summary["reason"] or f"stairs goal exited {goal_code}: " + (
-            goal_log.strip().splitlines() or [""])[-1]
-    if "no end of execution" in goal_log:  # stairs goal gave up following (exit 5)
-        summary["reason"] = "execution did not end in time (stairs goal --timeout)"
-    summary.update({
-        "reached_goal": bool(distance <= scenario.goal_radius + GOAL_TOLERANCE
-                             and not judged.get("fell", False)),
-        "fell": bool(judged.get("fell", False)),
-        "fall_reason": judged.get("fall_reason", ""),
-        "steps_planned": steps_planned,
-        "steps_executed": executed,
-        "plans_walked": plans_walked,
-        "replans": max(0, plans_walked - 1),
-        "max_torso_tilt_deg": round(float(judged.get("max_torso_tilt_deg", 0.0)), 3),
-        "max_footstep_error_m": round(error, 5),
-        "max_footstep_yaw_error_deg": round(yaw_error, 3),
-        "sim_time_s": round(float(judged.get("sim_time_s", 0.0)), 3),
-        "wall_time_s": round(time.monotonic() - wall0, 3),
-        "goal_exit_code": goal_code,
-        "final_midpoint": final,
-        "goal_distance_m": round(distance, 4) if final is not None else None,
-        "counters": heartbeats,
-    })
-    if not judged:
-        summary["reason"] = summary["reason"] or "no referee findings (judge.json)"
-    (run.directory / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    judge(run, keep_recording)
-    return run
 
 
 # --- the sets ------------------------------------------------------------------------------
