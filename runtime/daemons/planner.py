@@ -75,6 +75,7 @@ from runtime.footsteps import FootPose, Stance
 from runtime.mapping.mapper import ElevationMapper
 from runtime.mapping.motion import MotionUncertainty
 from runtime.mapping.safe_zone import apply_safe_zone
+from runtime.planning.config import PlannerConfig
 from runtime.planning.exploration import DistanceField
 from runtime.planning.model import Goal as PlanGoal
 from runtime.planning.model import PlanResult
@@ -83,6 +84,22 @@ from runtime.planning.planner import Planner
 from runtime.planning.warmup import JitWatch, compiled_signatures, warm_up_planner
 
 STATUS_MAX_AGE_S = 1.0  # [s] an ExecutionStatus older than this is not the robot's present
+
+
+def replan_planner_config(planner: PlannerConfig, replan: ReplanConfig,
+                          budget: int) -> PlannerConfig:
+    """``planner`` with ``budget`` RRT iterations and A* expansions (0: its own).
+
+    With ``replan.lattice_horizon`` the heuristic's tables stop that far past the
+    start's cost to go (``astar.lattice_horizon``).
+    """
+    out = copy.deepcopy(planner)
+    if budget > 0:
+        out.rrt.i_max = budget
+        out.anytime.expansions = budget
+    if replan.lattice_horizon > 0.0:
+        out.astar.lattice_horizon = replan.lattice_horizon
+    return out
 
 
 class PlannerDaemon(WalkFollowing, DepthMapping):
@@ -129,9 +146,11 @@ class PlannerDaemon(WalkFollowing, DepthMapping):
         self._walk: Walk | None = None  # the walk the planning thread follows after a goal
         self._field: DistanceField | None = None  # the last staging decision's way to the goal
         # plans to staging points: short, with a small budget (they must fail fast)
-        self._staging_config = copy.deepcopy(config.planner)
-        self._staging_config.rrt.i_max = config.replan.staging_budget
-        self._staging_config.anytime.expansions = config.replan.staging_budget
+        self._staging_config = replan_planner_config(config.planner, config.replan,
+                                                     config.replan.staging_budget)
+        # replans while walking: a counted budget that fits in the lead steps
+        self._replan_config = replan_planner_config(config.planner, config.replan,
+                                                    config.replan.budget)
 
     # --- bus -------------------------------------------------------------
     def warm_up(self) -> None:
@@ -417,4 +436,4 @@ class PlannerDaemon(WalkFollowing, DepthMapping):
                 self._awaited_plan, self._ack = "", None
 
 __all__ = ["CLEANUP_STALL_S", "IDLE_BEAT_S", "WALK_LOST_S", "PlannerDaemon",
-           "PlannerDaemonConfig", "ReplanConfig", "Walk"]
+           "PlannerDaemonConfig", "ReplanConfig", "Walk", "replan_planner_config"]

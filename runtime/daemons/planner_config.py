@@ -46,6 +46,19 @@ class ReplanConfig:
                                     "the robot walks on meanwhile)")
     staging_candidates: int = param(3, ge=1, le=10,
                                     doc="staging points tried, nearest to the goal first")
+    budget: int = param(
+        6000, ge=0,
+        doc="rrt.i_max and anytime.expansions of a replan while walking (counted: the plan "
+            "still depends only on map, start, goal, seed and configuration). A replan has "
+            "the lead steps' time to reach the gait: the full [planner] budget took 8.5 s of "
+            "search at a load of 19 (bench/explore.py); a replan that finds nothing within "
+            "it is tried once more with the full budget. 0: the full budget always")
+    lattice_horizon: float = param(
+        1.5, ge=0.0,
+        doc="planner.astar.lattice_horizon of replans and staging plans: their lattice and "
+            "per-foot tables reach 1.5 times the start's cost to go, not the whole map (the "
+            "whole map's were 4.2-6.2 s of 5.6-16.5 s replans at a load of 10-19, "
+            "bench/explore.py); 0: the [planner]'s own")
 
 
 @dataclass

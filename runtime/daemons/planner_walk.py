@@ -117,6 +117,8 @@ class WalkFollowing(BusDaemon):
     body: BodyFrames
     _field: DistanceField | None  # the last staging decision's way to the goal
     _staging_config: PlannerConfig  # plans to staging points: a small budget
+    _replan_config: PlannerConfig  # replans while walking: a counted budget, no lattice
+    _decided_on: GridMap | None = None  # the planning map the last replan was decided on
     planning_map: Callable[[], GridMap | None]
     _send: Callable[[FootstepPlan], PlanAck | None]
     _message: Callable[[PlanResult, str], FootstepPlan]
@@ -279,6 +281,7 @@ class WalkFollowing(BusDaemon):
         grid = self.planning_map()
         if grid is None or keep >= len(steps):
             return "", None
+        self._decided_on = grid  # the replan plans on the map it was decided on
         planner = Planner(grid, self.config.planner, self.capability)
         broken = planner.check_footsteps(walk.result.stance_after(keep), steps[keep:])
         if broken >= 0:
@@ -291,7 +294,8 @@ class WalkFollowing(BusDaemon):
         timing = timing if timing is not None else ReplanTiming()
         t0 = time.monotonic()
         keep = min(landed + self.config.replan.lead_steps, len(walk.result.footsteps))
-        grid = self.planning_map()
+        # the map the trigger decided on (a snapshot less), else the planning map now
+        grid, self._decided_on = self._decided_on or self.planning_map(), None
         gait = self.gait_state.get()
         if grid is None or gait is None:
             return False
@@ -308,7 +312,7 @@ class WalkFollowing(BusDaemon):
         grid = apply_safe_zone(grid, start.left.as_array().tolist(),
                                start.right.as_array().tolist(), soles)
         t0 = timing.since("zone", t0)
-        planner = Planner(grid, self.config.planner, self.capability)
+        planner = Planner(grid, self._replan_config, self.capability)
         timing.since("checker", t0)
         previous: tuple[PlanResult, int] | None = (walk.result, keep)
         if shift is not None:  # where the feet will be by the estimate, not by the plan
@@ -322,13 +326,29 @@ class WalkFollowing(BusDaemon):
         with self.busy("planning", self.config.plan_stall_s):
             result, staged = self._plan_towards(planner, grid, start, walk.goal, previous,
                                                 timing)
+            if (not result.ok and self.config.replan.budget > 0
+                    and np.isfinite(grid.height_at(walk.goal.x, walk.goal.y))):
+                # nothing within the replan's budget: the full one (late, but a plan)
+                self.log.info("goal %s: replan after step %d: no plan within %d iterations "
+                              "and expansions; with the full budget", walk.goal_id, landed,
+                              self.config.replan.budget)
+                t0 = time.monotonic()
+                full = Planner(grid, self.config.planner, self.capability)
+                timing.since("checker", t0)
+                result, staged = self._plan_towards(full, grid, start, walk.goal, previous,
+                                                    timing)
         if not result.ok or not result.footsteps:
             self.stats.add("replans_failed")
             self.log.info("goal %s: replan after step %d (%s) found no plan: %s", walk.goal_id,
                           landed, reason, result.reason or "the stance ahead is already there")
             return False
         if walk.staged and staged and not self._progresses(walk, result, grid):
-            return False
+            # a stage no farther on is walked only when the one walked is blocked (a box
+            # moved into it: its remaining steps break R1-R3 on this map), never into it
+            if Planner(grid, self.config.planner, self.capability).check_footsteps(
+                    walk.result.stance_after(keep), walk.result.footsteps[keep:]) < 0:
+                return False
+            reason += "; the stage walked is blocked"
         t0 = time.monotonic()
         plan = self._message(result, walk.goal_id)
         self.tree_pub.put(tree_message(result, plan.plan_id, walk.goal_id))

@@ -203,6 +203,14 @@ class AstarParams:
                                         "tightest part) only up to this many (side, yaw, cell) "
                                         "states: a size, not a time, so plans stay "
                                         "reproducible")
+    lattice_horizon: float = param(
+        0.0, ge=0.0, doc="the lattice and per-foot tables only as far as this many times the "
+                         "start's cost to go (plus lattice_margin): the states beyond get that "
+                         "horizon, still a lower bound (dial_kernels). Replans use it (their "
+                         "tables were 4-6 s of a replan); 0: the whole map")
+    lattice_margin: float = param(4.0, ge=0.0,
+                                  doc="the horizon reaches at least this many step costs past "
+                                      "the start's cost to go")
 
 
 @dataclass

@@ -130,13 +130,20 @@ class CostToGo:
     """
 
     def __init__(self, checker: StepChecker, goal: Goal, yaw0: float,
-                 lattice: bool = True) -> None:
+                 lattice: bool = True, start: np.ndarray | None = None) -> None:
+        """Build the tables for ``goal``.
+
+        With ``astar.lattice_horizon`` and ``start`` (the feet's world (x, y) [m],
+        [k, 2]) the lattice's tables reach only as far as the search looks.
+        """
         self.goal = goal
         self.reach = checker.catalogue.max_reach
         self.unit = float(checker.weights[W_STEP])  # the cheapest step
         self.hops = FootholdBound(checker, goal)
+        params = checker.config.astar
         self.lattice = LatticeBound(checker, goal, yaw0,
-                                    checker.config.astar.lattice_max_states if lattice else 0)
+                                    params.lattice_max_states if lattice else 0, start,
+                                    params.lattice_horizon, params.lattice_margin)
         self.level, self.feet, self.lattice_geometry = self.lattice.arrays()
         self.hops_geometry = np.array([self.hops.ox, self.hops.oy, self.hops.size])
         # the tables as the compiled search reads them (astar_kernels: ``bounds``)

@@ -7,6 +7,14 @@ searches backwards from the goal over states (layer, iy, ix): a layer is a
 yaw bin (and a side), a cell a map block. They differ only in their moves,
 which they hand over as a table: :func:`costs_to_go` is the search itself.
 
+A horizon (``probe``, ``ratio``, ``margin``) stops the search early: once one
+of the ``probe`` states (the start's) is settled at cost c, the search settles
+every state up to max(ratio c, c + margin) and gives each state not settled by
+then that horizon plus one. Dial's order makes this a lower bound still (a state
+settles at its least cost, so one unsettled costs more than the horizon, or
+cannot reach the goal at all): a replan's tables cover the region around the
+start and goal that its search looks at, not the whole map.
+
 Edges cost whole units from 1 to ``span - 1``, so every cost still queued lies
 within ``span`` of the one being expanded: ``span`` buckets, one per cost
 modulo ``span``, hold the queue (Dial's bucket queue). An entry (state, cost)
@@ -15,6 +23,8 @@ stale entry behind, skipped when its cost no longer matches.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -28,7 +38,8 @@ _EPS = 1e-9  # [m] slack for float round-off in height comparisons
 @njit
 def costs_to_go(dist: np.ndarray, seeds: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                 layer_yaw: np.ndarray, first: np.ndarray, move_layer: np.ndarray,
-                move_shift: np.ndarray, move_cost: np.ndarray, move_rise: np.ndarray) -> None:
+                move_shift: np.ndarray, move_cost: np.ndarray, move_rise: np.ndarray,
+                probe: np.ndarray, ratio: float, margin: int) -> None:
     """Least cost to the goal of every state, in ``dist`` (in place), by Dial's algorithm.
 
     A move leads from a state A to a state B (the search runs backwards, from B
@@ -52,6 +63,10 @@ def costs_to_go(dist: np.ndarray, seeds: np.ndarray, lo: np.ndarray, hi: np.ndar
         move_shift: int64 [moves, 2] (dix, diy) from A's cell to B's.
         move_cost: int64 [moves] cost units, >= 1.
         move_rise: float64 [moves] largest height difference [m] across the move.
+        probe: int64 [p] states (as ``seeds``) whose settling sets the horizon; empty
+            (or ``ratio`` <= 0): no horizon, every state's least cost.
+        ratio: The horizon is ``ratio`` times the first probe state's cost ...
+        margin: ... and at least that cost plus ``margin`` units.
     """
     layers, ny, nx = dist.shape
     # The search runs on flat copies with a border as wide as the longest move, where no
@@ -130,8 +145,15 @@ def costs_to_go(dist: np.ndarray, seeds: np.ndarray, lo: np.ndarray, hi: np.ndar
         head[cost % span] = used
         used += 1
         live += 1
+    probes = np.empty(probe.shape[0], dtype=np.int64)
+    for q in range(probe.shape[0]):
+        layer = probe[q] // (ny * nx)
+        probes[q] = layer * plane + ((probe[q] // nx) % ny + pad) * width + probe[q] % nx + pad
+    horizon = -1  # [units] none yet
     current = 0
     while live > 0:
+        if 0 <= horizon < current:
+            break
         bucket = current % span
         e = head[bucket]
         head[bucket] = -1
@@ -180,7 +202,16 @@ def costs_to_go(dist: np.ndarray, seeds: np.ndarray, lo: np.ndarray, hi: np.ndar
                 head[cost % span] = used
                 used += 1
                 live += 1
+        if horizon < 0 and ratio > 0.0:
+            for q in range(probes.shape[0]):
+                if 0 <= flat[probes[q]] <= current:  # settled: every cheaper state is too
+                    horizon = max(int(math.ceil(ratio * current)), current + margin)
+                    break
         current += 1
+    if live > 0:  # stopped at the horizon: whatever is not settled costs more
+        for k in range(flat.shape[0]):
+            if flat[k] == UNSEEN or flat[k] > horizon:
+                flat[k] = horizon + 1
     for layer in range(layers):
         for iy in range(ny):
             row = layer * plane + (iy + pad) * width + pad
@@ -188,4 +219,14 @@ def costs_to_go(dist: np.ndarray, seeds: np.ndarray, lo: np.ndarray, hi: np.ndar
                 dist[layer, iy, ix] = flat[row + ix]
 
 
-__all__ = ["UNSEEN", "costs_to_go"]
+@njit
+def layer_states(cells: np.ndarray, layers: int, plane: int) -> np.ndarray:
+    """The states layer * plane + cell of every cell in ``cells``, over every layer."""
+    out = np.empty(cells.shape[0] * layers, dtype=np.int64)
+    for layer in range(layers):
+        for q in range(cells.shape[0]):
+            out[layer * cells.shape[0] + q] = layer * plane + cells[q]
+    return out
+
+
+__all__ = ["UNSEEN", "costs_to_go", "layer_states"]

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from runtime.jit import njit
-from runtime.planning.dial_kernels import UNSEEN, costs_to_go
+from runtime.planning.dial_kernels import UNSEEN, costs_to_go, layer_states
 
 FOOT_NO_FOOTHOLD = -2  # foot_cost_to_go: no foothold in that cell at that yaw (no bound)
 
@@ -22,7 +22,8 @@ FOOT_NO_FOOTHOLD = -2  # foot_cost_to_go: no foothold in that cell at that yaw (
 def foot_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float, oy: float,
                     cell: float, turns: np.ndarray, moves: np.ndarray, move_overlap: np.ndarray,
                     move_cost: np.ndarray, move_count: np.ndarray, goal: np.ndarray,
-                    dz_max: float, band: float) -> np.ndarray:
+                    dz_max: float, band: float, probe: np.ndarray, ratio: float,
+                    margin: int) -> np.ndarray:
     """Least cost of one foot's own swings to the goal, from each (yaw bin, cell) it may stand on.
 
     A swing is two catalogue steps (the other foot's, then this foot's) seen from
@@ -52,6 +53,10 @@ def foot_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float
         goal: (x, y, radius): the circle the foot must reach (cost 0 there).
         dz_max: R1 limit [m] of one step.
         band: Largest height difference [m] of two footsteps over one cell.
+        probe: int64 [p] cells iy * nx + ix (the start's feet), every yaw bin of which
+            sets the horizon (``dial_kernels.costs_to_go``); empty: none.
+        ratio: Horizon ratio (<= 0: none).
+        margin: Horizon margin [units].
 
     Returns:
         int32 [bins, ny, nx]: cost units to the goal circle, -1 where none gets there,
@@ -102,7 +107,7 @@ def foot_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float
                 move_rise[i] = band if move_overlap[yb_a, t, m] else 2.0 * dz_max
                 i += 1
     costs_to_go(dist, seeds[:n_seeds], lo, hi, np.arange(bins), first, move_layer, move_shift,
-                move_cost_of, move_rise)
+                move_cost_of, move_rise, layer_states(probe, bins, ny * nx), ratio, margin)
     return dist
 
 

@@ -60,7 +60,14 @@ class LatticeBound:
         return int(2 * cls.YAW_BINS * blocks)
 
     def __init__(self, checker: StepChecker, goal: Goal, yaw0: float,
-                 max_states: int | None = None) -> None:
+                 max_states: int | None = None, probe: np.ndarray | None = None,
+                 horizon: float = 0.0, margin: float = 0.0) -> None:
+        """Build both tables.
+
+        ``probe`` [k, 2] world (x, y) [m] (the start's feet) and ``horizon`` > 0 stop
+        them at ``horizon`` times the start's cost to go (at least ``margin`` step
+        costs past it; ``dial_kernels.costs_to_go``).
+        """
         self.level: np.ndarray | None = None
         if max_states is not None and self.states(checker) > max_states:
             return  # too large to build within a plan: the heuristic does without it
@@ -108,9 +115,17 @@ class LatticeBound:
         self.edge_cost = np.maximum(1, np.floor(self.UNITS * edge + 1e-9)).astype(np.int32)
         self.offset = mu * dyaw_max
         feas = checker.config.feasibility
+        cells = np.zeros(0, dtype=np.int64)
+        if probe is not None and horizon > 0.0:
+            px = np.floor((np.asarray(probe)[:, 0] - self.ox) / self.cell).astype(np.int64)
+            py = np.floor((np.asarray(probe)[:, 1] - self.oy) / self.cell).astype(np.int64)
+            inside = (px >= 0) & (px < nx) & (py >= 0) & (py < ny)
+            cells = (py * nx + px)[inside].astype(np.int64)
+        units = int(round(margin * self.UNITS * float(weights[W_STEP])))
         self.level = lattice_kernels.lattice_cost_to_go(
             cvalid, lo, hi, self.ox, self.oy, self.cell, prims, shifts, self.YAW_BINS,
-            yaw0, np.array([goal.x, goal.y, goal.radius]), feas.dz_max, self.edge_cost)
+            yaw0, np.array([goal.x, goal.y, goal.radius]), feas.dz_max, self.edge_cost,
+            cells, float(horizon), units)
         foot_goal = np.array([goal.x, goal.y, goal.radius + 0.5 * checker.catalogue.max_reach])
         per_foot = []
         for left in (False, True):
@@ -118,7 +133,8 @@ class LatticeBound:
                 *self.swings(checker, left), yaws)
             per_foot.append(foot_bound_kernels.foot_cost_to_go(
                 cvalid, lo, hi, self.ox, self.oy, self.cell, turns, moves, move_overlap,
-                move_cost, count, foot_goal, feas.dz_max, 2.0 * feas.flatness_tolerance))
+                move_cost, count, foot_goal, feas.dz_max, 2.0 * feas.flatness_tolerance,
+                cells, float(horizon), units))
         self.feet = np.stack(per_foot)  # [right, left] foot
 
     def _moves(self, swings: np.ndarray, overlap: np.ndarray, cost: np.ndarray,

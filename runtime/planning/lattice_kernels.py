@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from runtime.jit import njit
-from runtime.planning.dial_kernels import UNSEEN, costs_to_go
+from runtime.planning.dial_kernels import UNSEEN, costs_to_go, layer_states
 from runtime.planning.terrain_kernels import footprint_range, region_summary
 
 LATTICE_UNREACHABLE = -1.0  # lattice_cost: no foothold chain reaches the goal from here
@@ -157,7 +157,8 @@ def oriented_footholds(elevation: np.ndarray, ox: float, oy: float, res: float, 
 def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: float, oy: float,
                        cell: float, prims: np.ndarray, shifts: np.ndarray, yaw_bins: int,
                        yaw0: float, goal: np.ndarray, dz_max: float,
-                       edge_cost: np.ndarray) -> np.ndarray:
+                       edge_cost: np.ndarray, probe: np.ndarray, ratio: float,
+                       margin: int) -> np.ndarray:
     """Least cost to the goal from each foothold cell, ignoring R3 and the other foot.
 
     A foothold state is (side, yaw bin, cell) of the foot placed last. Each step
@@ -186,6 +187,10 @@ def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: fl
         dz_max: R1 limit [m].
         edge_cost: int32 [2, n] cost units of primitive n for a right (0) and a
             left (1) support, each >= 1.
+        probe: int64 [p] cells iy * nx + ix (the start's feet), every layer of which
+            sets the horizon (``dial_kernels.costs_to_go``); empty: none.
+        ratio: Horizon ratio (<= 0: none).
+        margin: Horizon margin [units].
 
     Returns:
         int32 [2, yaw_bins, ny, nx]: cost units (>= 1) to put the midpoint in the
@@ -264,7 +269,8 @@ def lattice_cost_to_go(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, ox: fl
                     move_cost[i] = edge_cost[side_a, j]
                     i += 1
     costs_to_go(dist, seeds[:n_seeds], lo, hi, np.arange(layers) % yaw_bins, first, move_layer,
-                move_shift, move_cost, move_rise)
+                move_shift, move_cost, move_rise, layer_states(probe, layers, ny * nx), ratio,
+                margin)
     out = dist.reshape((2, yaw_bins, ny, nx))
     for side in range(2):  # no foothold: no chain either
         for yb in range(yaw_bins):

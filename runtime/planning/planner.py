@@ -65,12 +65,20 @@ class Planner:
         self._cost_to_go: dict[tuple[float, ...], CostToGo] = {}
         self.tables_ms = 0.0  # [ms] spent building heuristic tables (for latency reports)
 
-    def cost_to_go(self, goal: Goal, yaw0: float, lattice: bool = True) -> CostToGo:
-        """The A* heuristic for ``goal`` on this map (built once, then cached)."""
-        key = (*_bound_key(goal, yaw0), lattice)
+    def cost_to_go(self, goal: Goal, yaw0: float, lattice: bool = True,
+                   start: Stance | None = None) -> CostToGo:
+        """The A* heuristic for ``goal`` on this map (built once, then cached).
+
+        With ``astar.lattice_horizon`` its tables depend on ``start`` too.
+        """
+        feet = None
+        if start is not None and self.config.astar.lattice_horizon > 0.0:
+            feet = np.array([[start.left.x, start.left.y], [start.right.x, start.right.y]])
+        key = (*_bound_key(goal, yaw0), lattice,
+               *(() if feet is None else tuple(feet.ravel().round(9))))
         if key not in self._cost_to_go:
             t0 = time.perf_counter()
-            self._cost_to_go[key] = CostToGo(self.checker, goal, yaw0, lattice)
+            self._cost_to_go[key] = CostToGo(self.checker, goal, yaw0, lattice, feet)
             self.tables_ms += 1e3 * (time.perf_counter() - t0)
         return self._cost_to_go[key]
 
@@ -198,7 +206,7 @@ class Planner:
         for lattice, share in ((False, any_params.lattice_after), (True, remaining)):
             if proven or capped or remaining <= 0 or share <= 0:
                 continue
-            heuristic = self.cost_to_go(goal, yaw0, lattice)
+            heuristic = self.cost_to_go(goal, yaw0, lattice, start)
             limit = min(share, remaining)
             for weight in any_params.weights:
                 if limit <= 0:

@@ -96,9 +96,33 @@ def test_dial_gives_the_least_costs_of_a_plain_dijkstra(seed):
     problem = _random_problem(np.random.default_rng(seed))
     expected = _dijkstra(*problem)
     dist = problem[0].copy()
-    costs_to_go(dist, *problem[1:])
+    costs_to_go(dist, *problem[1:], NO_PROBE, 0.0, 0)
     assert np.array_equal(dist, expected)
     assert (dist >= 0).sum() > len(problem[1])  # the search went beyond its seeds
+
+
+NO_PROBE = np.zeros(0, dtype=np.int64)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_horizon_keeps_the_costs_within_it_and_bounds_the_rest_from_below(seed):
+    rng = np.random.default_rng(100 + seed)
+    problem = _random_problem(rng, ny=15, nx=17)
+    full = problem[0].copy()
+    costs_to_go(full, *problem[1:], NO_PROBE, 0.0, 0)
+    reached = np.flatnonzero(full.ravel() > 0)
+    probe = np.array([reached[np.argsort(full.ravel()[reached])[len(reached) // 4]]])
+    c = int(full.ravel()[probe[0]])  # the probe's (the start's) cost to go
+    ratio, margin = 1.5, 3
+    horizon = max(math.ceil(ratio * c), c + margin)
+    assert horizon < full.max()  # some states lie beyond it: the search stops early
+    cut = problem[0].copy()
+    costs_to_go(cut, *problem[1:], probe, ratio, margin)
+    within = (full >= 0) & (full <= horizon)
+    assert np.array_equal(cut[within], full[within])  # exact up to the horizon
+    beyond = (full > horizon) | (full == UNSEEN)
+    assert (cut[beyond] == horizon + 1).all()  # beyond it: the horizon, a lower bound
+    assert np.array_equal(cut[full < UNSEEN], full[full < UNSEEN])  # no state: none still
 
 
 def _moves_cell_by_cell(cell: float, swings: np.ndarray, overlap: np.ndarray, cost: np.ndarray,
