@@ -24,9 +24,12 @@ Last line JSON: ``success_rate``, ``replans_per_run``, ``time_to_goal_median_s``
 before the frame was counted), ``replan_sent_p99_ms`` (frame -> plan sent, the
 gait's join left out), ``plan_switches`` (total), ``max_landing_error_m``, ``runs``.
 
-``--quick``: the first two scenarios only.
+``--quick``: the first two scenarios only. ``--compare``: each scenario also with
+replans as before the replan budget and the tables' horizon (``BEFORE``), the
+two in turns; their figures join the JSON as ``before_*``. Each table notes the
+load averages (the machine is shared).
 
-Usage: python bench/explore.py [--quick] [--out DIR] [--timeout S] [--scenarios A,B]
+Usage: python bench/explore.py [--quick] [--compare] [--out DIR] [--timeout S] [--scenarios A,B]
 """
 
 from __future__ import annotations
@@ -59,13 +62,20 @@ def stairs_command() -> list[str]:
     return [str(script)] if script.exists() else [sys.executable, "-m", "runtime.cli"]
 
 
-def run_one(name: str, out: Path, timeout_s: float) -> dict:
+# --compare: replans as before the replan budget and the tables' horizon (the full
+# [planner] budget, the whole map's tables)
+BEFORE = ("planner.replan.budget=0", "planner.replan.lattice_horizon=0")
+
+
+def run_one(name: str, out: Path, timeout_s: float, settings: tuple[str, ...] = ()) -> dict:
     """One scenario through ``stairs sim run``; its summary plus the replan latencies."""
     directory = out / name
     directory.mkdir(parents=True, exist_ok=True)
     args = [*stairs_command(), "sim", "run", "--scenario",
             str(ROOT / "config" / "scenarios" / f"{name}.toml"), "--headless", "--out",
             str(directory), "--timeout", f"{timeout_s:g}"]
+    for setting in settings:
+        args += ["--set", setting]
     started = time.monotonic()
     with open(directory / "run.log", "wb") as log:
         proc = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
@@ -95,18 +105,9 @@ def run_one(name: str, out: Path, timeout_s: float) -> dict:
     return summary
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="the first two scenarios")
-    parser.add_argument("--out", default=str(ROOT / "out" / "explore"))
-    parser.add_argument("--timeout", type=float, default=600.0, help="per run [s] wall time")
-    parser.add_argument("--scenarios", default="", help="comma-separated names")
-    args = parser.parse_args()
-    names = [n for n in args.scenarios.split(",") if n] or list(
-        SCENARIOS[:2] if args.quick else SCENARIOS)
-    out = Path(args.out)
-    results = {name: run_one(name, out, args.timeout) for name in names}
-
+def report(results: dict[str, dict], label: str) -> dict:
+    """Print the table and the latency breakdown of ``results``; their figures."""
+    print(f"\n{label}: uptime {uptime()}")
     print(f"{'scenario':30s} {'reached':>7s} {'plans':>5s} {'sim s':>6s} {'err mm':>7s} "
           f"{'replan ms (max)':>15s}  reason")
     latencies: list[int] = []
@@ -119,7 +120,7 @@ def main() -> None:
               f"{(max(lat) if lat else 0):>15d}  {str(r.get('reason', ''))[:60]}")
     breakdowns = [b for r in results.values() for b in r["replan_breakdowns"]]
     if breakdowns:
-        print(f"\nwhere an accepted replan's latency goes ({len(breakdowns)} replans; ms, "
+        print(f"where an accepted replan's latency goes ({len(breakdowns)} replans; ms, "
               "wall time): the depth frame newest in the map it was decided on -> PlanAck")
         print(f"{'phase':10s} {'median':>8s} {'p99':>8s} {'max':>8s}")
         for name in (*PHASES, "replan"):
@@ -129,7 +130,7 @@ def main() -> None:
     replan_ms = [b["replan"] for b in breakdowns]
     sent_ms = [sum(v for k, v in b.items() if k not in ("replan", "ack")) for b in breakdowns]
     reached = [r for r in results.values() if r.get("reached_goal")]
-    figures = {
+    return {
         "success_rate": round(len(reached) / max(1, len(results)), 3),
         "replans_per_run": round(float(np.mean([r.get("replans", 0)
                                                 for r in results.values()])), 2),
@@ -145,7 +146,43 @@ def main() -> None:
         "max_landing_error_m": round(max((r.get("max_footstep_error_m", 0.0)
                                           for r in results.values()), default=0.0), 5),
         "runs": len(results),
+        "load_average_1min": float(uptime().split()[0]),
     }
+
+
+def uptime() -> str:
+    """The load averages (1, 5, 15 min): the runs share the machine."""
+    with open("/proc/loadavg") as f:
+        return " ".join(f.read().split()[:3])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="the first two scenarios")
+    parser.add_argument("--out", default=str(ROOT / "out" / "explore"))
+    parser.add_argument("--timeout", type=float, default=600.0, help="per run [s] wall time")
+    parser.add_argument("--scenarios", default="", help="comma-separated names")
+    parser.add_argument("--compare", action="store_true",
+                        help="each scenario also with replans as before (the full planner "
+                             "budget, the whole map's tables), the two in turns")
+    args = parser.parse_args()
+    names = [n for n in args.scenarios.split(",") if n] or list(
+        SCENARIOS[:2] if args.quick else SCENARIOS)
+    out = Path(args.out)
+    results: dict[str, dict] = {}
+    before: dict[str, dict] = {}
+    for name in names:
+        if args.compare:
+            before[name] = run_one(name, out / "before", args.timeout, BEFORE)
+        results[name] = run_one(name, out, args.timeout)
+    figures = report(results, "replans as shipped")
+    if args.compare:
+        old = report(before, "replans as before (" + ", ".join(BEFORE) + ")")
+        figures.update({f"before_{key}": value for key, value in old.items()
+                        if key in ("success_rate", "replan_latency_p99_ms",
+                                   "replan_compute_p99_ms", "replan_sent_p99_ms",
+                                   "plan_switches", "load_average_1min")})
+    out.mkdir(parents=True, exist_ok=True)
     (out / "figures.json").write_text(json.dumps(figures) + "\n")
     print(json.dumps(figures))
 
