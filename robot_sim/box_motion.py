@@ -9,7 +9,10 @@ camera sees it on its way and the robot is pushed (not passed through) if it
 stands in the way.
 
 The scenario file itself is a fixed contract (DESIGN 4.2) whose readers refuse
-unknown tables, so a scripted move is not written in it. A script fires once,
+unknown tables, so a scripted move is not written in it: it is given on the
+command line, or written beside the scenario in ``NAME.moves`` (one script a
+line, ``#`` comments; not a ``.toml``, so nothing takes it for a scenario),
+which the simulator reads when its command line gives none. A script fires once,
 at a time on the robot's clock (``2.5s``) or when the robot first comes within
 a distance of the box's centre (``0.8m``, the world reacting to the robot: a
 person pushing a box into its way).
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import re
 from dataclasses import dataclass
 
@@ -104,6 +108,41 @@ def parse_move_script(text: str) -> ScriptedMove:
     return ScriptedMove(order, within_m=value, text=text.strip())
 
 
+MOVES_SUFFIX = ".moves"  # NAME.moves beside NAME.toml: the scenario's scripted moves
+MAX_MOVES_BYTES = 64 * 1024  # [bytes] a few lines
+
+
+def moves_beside(scenario_path: str) -> tuple[str, ...]:
+    """The scripts of ``NAME.moves`` beside the scenario file ``NAME.toml`` (none: empty).
+
+    Raises:
+        InputError: The file cannot be read, or a line is not a script (names the line).
+    """
+    stem, _ = os.path.splitext(scenario_path)
+    path = stem + MOVES_SUFFIX
+    if not scenario_path or not os.path.isfile(path):
+        return ()
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read(MAX_MOVES_BYTES + 1)
+        text = data.decode("utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read ({exc})", source=path) from None
+    if len(data) > MAX_MOVES_BYTES:
+        raise InputError(f"larger than {MAX_MOVES_BYTES} bytes", source=path)
+    scripts = []
+    for number, raw in enumerate(text.splitlines(), start=1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        try:
+            parse_move_script(line)
+        except InputError as exc:
+            raise InputError(exc.detail, field=f"line {number}", source=path) from None
+        scripts.append(line)
+    return tuple(scripts)
+
+
 def check_order(order: BoxMoveOrder, patch_count: int | None = None) -> None:
     """Refuse an order that names no box, or moves one too fast or to a non-finite place.
 
@@ -182,5 +221,5 @@ class SceneMotion:
         return dataclasses.replace(self.start, patches=patches)
 
 
-__all__ = ["DEFAULT_SPEED_MPS", "BoxMoveOrder", "BoxPose", "SceneMotion", "ScriptedMove",
-           "check_order", "parse_move_script"]
+__all__ = ["DEFAULT_SPEED_MPS", "MOVES_SUFFIX", "BoxMoveOrder", "BoxPose", "SceneMotion",
+           "ScriptedMove", "check_order", "moves_beside", "parse_move_script"]

@@ -64,6 +64,7 @@ from robot_sim.box_motion import (
     SceneMotion,
     ScriptedMove,
     check_order,
+    moves_beside,
     parse_move_script,
 )
 from robot_sim.camera import RENDERERS, RESOLUTIONS, CameraPose, XtionCamera
@@ -138,7 +139,8 @@ class SimDaemonConfig:
         default_factory=tuple,
         doc="scripted box moves, each WHEN:PATCH:X,Y[,YAW][@SPEED]: WHEN 2.5s (robot time) or "
             "0.8m (the robot this near the box), PATCH the scenario's [[patch]] index, SPEED "
-            "[m/s] (robot_sim.box_motion); MoveBox messages on the bus move boxes too")
+            "[m/s] (robot_sim.box_motion); empty: the scenario's NAME.moves, if any; "
+            "MoveBox messages on the bus move boxes too")
     bus: BusConfig = field(default_factory=lambda: BusConfig(listen=("tcp/127.0.0.1:7449",)))
 
 
@@ -171,7 +173,11 @@ class SimDaemon(BusDaemon):
         self.scenario = resolve_scenario(config.scenario, base_dir)
         self.scene = SceneMotion(self.scenario)  # the boxes, where they stand now
         self._scripts: list[ScriptedMove] = []
-        for text in config.move_box:
+        try:  # the command line's scripts, else those written beside the scenario
+            scripts = config.move_box or moves_beside(self.scenario.path)
+        except InputError as exc:
+            raise ConfigError(exc.detail, field=exc.field, source=exc.source) from None
+        for text in scripts:
             try:
                 script = parse_move_script(text)
                 check_order(script.order, len(self.scenario.patches))  # a box of this world?

@@ -19,7 +19,7 @@ from protocol import DepthFrame, Heartbeat, JointCommand, Keys, MoveBox, RobotSt
 from protocol.errors import InputError
 from protocol.scenario import load_scenario
 from robot_sim import model
-from robot_sim.box_motion import BoxMoveOrder, SceneMotion, parse_move_script
+from robot_sim.box_motion import BoxMoveOrder, SceneMotion, moves_beside, parse_move_script
 from robot_sim.daemon import SimDaemon, SimDaemonConfig
 from runtime.bus import Bus
 from runtime.config import load_config
@@ -76,6 +76,16 @@ def test_a_move_of_a_box_the_scenario_lacks_is_refused():
     assert not scene.moving
 
 
+def test_the_scenarios_moves_are_read_from_beside_it(tmp_path):
+    assert moves_beside(str(SCENARIO)) == ("1.0m:0:1.0,0.0@0.5",)
+    scenario = tmp_path / "world.toml"
+    assert moves_beside(str(scenario)) == ()  # none written: no moves
+    (tmp_path / "world.moves").write_text("# a comment\n\n2s:0:1,0  # in 2 s\n3s:0:1,0,x\n")
+    with pytest.raises(InputError) as err:
+        moves_beside(str(scenario))
+    assert err.value.field == "line 4" and err.value.source.endswith("world.moves")
+
+
 def test_serve_refuses_a_bad_script_in_one_line_before_starting():
     result = subprocess.run([str(STAIRS), "sim", "serve", "--scenario", str(SCENARIO),
                              "--move-box", "1s:4:1.0,0.0"],
@@ -103,6 +113,7 @@ class Harness:
 
     def __init__(self, *overrides: str) -> None:
         port = free_tcp_port()
+        # (the scenario's own scripted move, 1 m from the box, never fires: the robot stands)
         sets = [f"scenario={json.dumps(str(SCENARIO))}", 'clock="lockstep"',
                 'camera.resolution="qvga"', "camera.noise=false",
                 f'bus.listen=["tcp/127.0.0.1:{port}"]', 'bus.zenoh_config=""', *overrides]
