@@ -22,7 +22,9 @@ Last line JSON: ``success_rate``, ``replans_per_run``, ``time_to_goal_median_s``
 (sim time, reached runs), ``replan_latency_p99_ms`` (frame -> PlanAck),
 ``replan_compute_p99_ms`` (the replan alone: decided -> PlanAck, the figure
 before the frame was counted), ``replan_sent_p99_ms`` (frame -> plan sent, the
-gait's join left out), ``plan_switches`` (total), ``max_landing_error_m``, ``runs``.
+gait's join left out), ``replan_cpu_p99_ms`` (the planning thread's CPU time
+from the check to the PlanAck: the figure load does not inflate),
+``plan_switches`` (total), ``max_landing_error_m``, ``runs``.
 
 ``--quick``: the first two scenarios only. ``--compare``: each scenario also with
 replans as before the replan budget and the tables' horizon (``BEFORE``), the
@@ -50,10 +52,10 @@ SCENARIOS = ("explore-stairs-beyond-view", "explore-behind-platform", "explore-s
              "explore-stairs-up-down")
 LATENCY = re.compile(r"replan \w+ after step \d+ .*latency (\d+) ms")
 # the planner's breakdown of each accepted replan: "(replan N ms; phase ms, phase ms, ...)"
-BREAKDOWN = re.compile(r"replan \w+ after step \d+ .*latency \d+ ms \(replan (\d+) ms; "
-                       r"([^)]*)\)")
+BREAKDOWN = re.compile(r"replan \w+ after step \d+ .*latency \d+ ms \(replan (\d+) ms"
+                       r"(?:, cpu (\d+) ms)?; ([^)]*)\)")
 PHASES = ("fuse", "wait", "check", "map", "zone", "checker", "field", "stager", "tables",
-          "search", "message", "ack")
+          "search", "progress", "message", "ack")
 
 
 def stairs_command() -> list[str]:
@@ -98,9 +100,10 @@ def run_one(name: str, out: Path, timeout_s: float, settings: tuple[str, ...] = 
         log_text = ""
     summary["replan_latencies_ms"] = [int(m) for m in LATENCY.findall(log_text)]
     summary["replan_breakdowns"] = [
-        {"replan": float(total), **{name: float(ms) for name, ms in
-                                    (part.rsplit(" ", 1) for part in phases.split(", ") if part)}}
-        for total, phases in BREAKDOWN.findall(log_text)]
+        {"replan": float(total), **({"cpu": float(cpu)} if cpu else {}),
+         **{name: float(ms) for name, ms in
+            (part.rsplit(" ", 1) for part in phases.split(", ") if part)}}
+        for total, cpu, phases in BREAKDOWN.findall(log_text)]
     summary["bench_wall_s"] = round(time.monotonic() - started, 1)
     return summary
 
@@ -123,12 +126,14 @@ def report(results: dict[str, dict], label: str) -> dict:
         print(f"where an accepted replan's latency goes ({len(breakdowns)} replans; ms, "
               "wall time): the depth frame newest in the map it was decided on -> PlanAck")
         print(f"{'phase':10s} {'median':>8s} {'p99':>8s} {'max':>8s}")
-        for name in (*PHASES, "replan"):
+        for name in (*PHASES, "replan", "cpu"):
             values = [b.get(name, 0.0) for b in breakdowns]
             print(f"{name:10s} {np.median(values):8.0f} {np.percentile(values, 99):8.0f} "
                   f"{max(values):8.0f}")
     replan_ms = [b["replan"] for b in breakdowns]
-    sent_ms = [sum(v for k, v in b.items() if k not in ("replan", "ack")) for b in breakdowns]
+    sent_ms = [sum(v for k, v in b.items() if k not in ("replan", "cpu", "ack"))
+               for b in breakdowns]
+    cpu_ms = [b["cpu"] for b in breakdowns if "cpu" in b]
     reached = [r for r in results.values() if r.get("reached_goal")]
     return {
         "success_rate": round(len(reached) / max(1, len(results)), 3),
@@ -142,6 +147,8 @@ def report(results: dict[str, dict], label: str) -> dict:
         "replan_compute_p99_ms": round(float(np.percentile(replan_ms, 99)), 1)
         if replan_ms else None,
         "replan_sent_p99_ms": round(float(np.percentile(sent_ms, 99)), 1) if sent_ms else None,
+        # the planning thread's CPU from the check to the PlanAck (what load does not inflate)
+        "replan_cpu_p99_ms": round(float(np.percentile(cpu_ms, 99)), 1) if cpu_ms else None,
         "plan_switches": int(sum(r.get("replans", 0) for r in results.values())),
         "max_landing_error_m": round(max((r.get("max_footstep_error_m", 0.0)
                                           for r in results.values()), default=0.0), 5),
@@ -181,6 +188,7 @@ def main() -> None:
         figures.update({f"before_{key}": value for key, value in old.items()
                         if key in ("success_rate", "replan_latency_p99_ms",
                                    "replan_compute_p99_ms", "replan_sent_p99_ms",
+                                   "replan_cpu_p99_ms",
                                    "plan_switches", "load_average_1min")})
     out.mkdir(parents=True, exist_ok=True)
     (out / "figures.json").write_text(json.dumps(figures) + "\n")

@@ -69,11 +69,20 @@ class ReplanTiming:
     replan: ``map`` (the planning map), ``zone`` (safe zones), ``checker``
     (the step checker's tables), ``field`` (the staging distance field),
     ``tables`` (the A* heuristic tables), ``search`` (the search itself),
-    ``message`` (plan and tree messages), ``ack`` (the plan sent to the gait's
-    PlanAck: its validation and join).
+    ``progress`` (whether a new stage gets farther), ``message`` (plan and tree
+    messages), ``ack`` (the plan sent to the gait's PlanAck: its validation and
+    join). ``cpu_ms``: the planning thread's CPU time from the check on (the
+    figure the machine's load does not inflate).
     """
 
     phases: dict[str, float] = dataclasses.field(default_factory=dict)
+    # [s] the planning thread's CPU time when the check began (load-independent figure)
+    cpu_started: float = dataclasses.field(default_factory=time.thread_time)
+
+    @property
+    def cpu_ms(self) -> float:
+        """[ms] CPU time of the planning thread since the check began."""
+        return 1e3 * (time.thread_time() - self.cpu_started)
 
     def add(self, phase: str, ms: float) -> None:
         """Add ``ms`` [ms] to ``phase``."""
@@ -252,8 +261,8 @@ class WalkFollowing(BusDaemon):
             if replans >= config.max_replans:
                 continue
             arrived, fused = self.newest_fused  # the newest frame in the map checked now
-            timing = ReplanTiming()
             checked = time.monotonic()
+            timing = ReplanTiming()
             if fused > 0.0:  # a map from depth (a map file has no frames)
                 timing.add("fuse", 1e3 * (fused - arrived))
                 checked = timing.since("wait", fused)
@@ -342,6 +351,7 @@ class WalkFollowing(BusDaemon):
             self.log.info("goal %s: replan after step %d (%s) found no plan: %s", walk.goal_id,
                           landed, reason, result.reason or "the stance ahead is already there")
             return False
+        t0 = time.monotonic()
         if walk.staged and staged and not self._progresses(walk, result, grid):
             # a stage no farther on is walked only when the one walked is blocked (a box
             # moved into it: its remaining steps break R1-R3 on this map), never into it
@@ -349,13 +359,14 @@ class WalkFollowing(BusDaemon):
                     walk.result.stance_after(keep), walk.result.footsteps[keep:]) < 0:
                 return False
             reason += "; the stage walked is blocked"
-        t0 = time.monotonic()
+        t0 = timing.since("progress", t0)
         plan = self._message(result, walk.goal_id)
         self.tree_pub.put(tree_message(result, plan.plan_id, walk.goal_id))
         t0 = timing.since("message", t0)
         ack = self._send(plan)
         timing.since("ack", t0)
         latency_ms = timing.total_ms
+        cpu_ms = timing.cpu_ms
         if ack is None or not ack.accepted:
             self.stats.add("replans_refused")
             self.log.info("goal %s: replan after step %d (%s) refused: %s", walk.goal_id,
@@ -364,9 +375,9 @@ class WalkFollowing(BusDaemon):
         self.stats.add("replans")
         self.stats.raise_to("replan_latency_ms_max", round(latency_ms))
         self.log.info("goal %s: replan %s after step %d (%s): %d steps from step %d, "
-                      "latency %.0f ms (replan %.0f ms; %s)%s", walk.goal_id, plan.plan_id,
-                      landed, reason, len(plan.footsteps), keep, latency_ms, timing.replan_ms,
-                      timing.text(), " (staged)" if staged else "")
+                      "latency %.0f ms (replan %.0f ms, cpu %.0f ms; %s)%s", walk.goal_id,
+                      plan.plan_id, landed, reason, len(plan.footsteps), keep, latency_ms,
+                      timing.replan_ms, cpu_ms, timing.text(), " (staged)" if staged else "")
         walk.result, walk.plan_id, walk.staged = result, plan.plan_id, staged
         return True
 
