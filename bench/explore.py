@@ -2,7 +2,8 @@
 
 Each explore scenario (``config/scenarios/explore-*.toml``: stairs beyond the
 first view, a goal behind a platform too tall to step on, a goal 90 deg to the
-side on a raised patch, stairs up and down farther out) runs through
+side on a raised patch, stairs up and down farther out, a box that moves into
+the way as the robot walks, by the script beside its scenario) runs through
 ``stairs sim run --scenario F --headless --out DIR`` (lockstep, the shipped
 configs, the map from the simulated depth camera placed by the robot's own pose
 estimate), one process tree at a time, bounded by ``--timeout``.
@@ -49,7 +50,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ("explore-stairs-beyond-view", "explore-behind-platform", "explore-side-patch",
-             "explore-stairs-up-down")
+             "explore-stairs-up-down",
+             "explore-moving-box")  # its box moves by the script beside it (.moves)
 LATENCY = re.compile(r"replan \w+ after step \d+ .*latency (\d+) ms")
 # the planner's breakdown of each accepted replan: "(replan N ms; phase ms, phase ms, ...)"
 BREAKDOWN = re.compile(r"replan \w+ after step \d+ .*latency \d+ ms \(replan (\d+) ms"
