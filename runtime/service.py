@@ -27,15 +27,13 @@ from __future__ import annotations
 
 import gc
 import logging
-import math
 import os
 import signal
 import socket
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from types import FrameType
 from typing import Any
@@ -43,6 +41,7 @@ from typing import Any
 from protocol.errors import ConfigError
 from runtime.config import param
 from runtime.supervisor.scheduling import SchedulingError, slice_request_us, use_fair_slice
+from runtime.worker_progress import WorkerProgress
 
 STOP_TIMEOUT_S = 2.0  # [s] SIGTERM to exit, systemd's TimeoutStopSec is larger
 # [s] what teardown and the session's close may take of it: the main loop's last step
@@ -120,65 +119,6 @@ class SdNotifier:
             if self._socket is not None:
                 self._socket.close()
                 self._socket = None
-
-
-class WorkerProgress:
-    """When each loop of a daemon last made progress, to tell a hung one from a busy one.
-
-    Every watched loop calls :meth:`beat` once per iteration. A loop that is
-    about to run one long operation with a known bound (a plan) declares it
-    with :meth:`busy`: until that budget runs out it is not stalled, past it
-    it is. Thread-safe: loops beat from their own threads, the watchdog reads.
-    """
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._last: dict[str, float] = {}  # [s] monotonic time of the last beat
-        self._busy_until: dict[str, float] = {}  # [s] monotonic end of a declared operation
-
-    def watch(self, name: str, now: float | None = None) -> None:
-        """Start watching loop ``name`` (counts as having just made progress)."""
-        self.beat(name, now)
-
-    def unwatch(self, name: str) -> None:
-        """Stop watching loop ``name`` (it ended on purpose)."""
-        with self._lock:
-            self._last.pop(name, None)
-            self._busy_until.pop(name, None)
-
-    def beat(self, name: str, now: float | None = None) -> None:
-        """Loop ``name`` made progress."""
-        with self._lock:
-            self._last[name] = time.monotonic() if now is None else now
-
-    @contextmanager
-    def busy(self, name: str, budget_s: float) -> Iterator[None]:
-        """Loop ``name`` runs one operation that may take up to ``budget_s`` [s] without beats."""
-        with self._lock:
-            self._busy_until[name] = time.monotonic() + budget_s
-        try:
-            yield
-        finally:
-            with self._lock:
-                self._busy_until.pop(name, None)
-                if name in self._last:
-                    self._last[name] = time.monotonic()
-
-    def stalled(self, limit_s: float, now: float | None = None) -> dict[str, float]:
-        """Loops silent for more than ``limit_s`` [s] outside a declared operation: name -> [s]."""
-        now = time.monotonic() if now is None else now
-        with self._lock:
-            out = {}
-            for name, last in self._last.items():
-                if now - last > limit_s and now > self._busy_until.get(name, -math.inf):
-                    out[name] = now - last
-            return out
-
-    @property
-    def names(self) -> list[str]:
-        """The loops watched."""
-        with self._lock:
-            return sorted(self._last)
 
 
 class _LineFormatter(logging.Formatter):
@@ -364,9 +304,12 @@ class Service:
         """``worker`` ended on purpose: no longer a condition of the watchdog."""
         self.progress.unwatch(worker)
 
-    def busy(self, worker: str, budget_s: float) -> Any:
-        """Context: ``worker`` runs one operation bounded by ``budget_s`` [s] (no beats needed)."""
-        return self.progress.busy(worker, budget_s)
+    def busy(self, worker: str, budget_s: float, cpu: bool = False) -> Any:
+        """Context: ``worker`` runs one operation bounded by ``budget_s`` [s] (no beats needed).
+
+        ``cpu``: of the calling thread's CPU time (:meth:`WorkerProgress.busy`).
+        """
+        return self.progress.busy(worker, budget_s, cpu)
 
     def abandon(self, what: str) -> None:
         """``what`` (a thread) is still running past the stop budget: the exit will not wait."""
