@@ -201,3 +201,47 @@ def test_a_scripted_move_fires_at_its_robot_time():
         assert harness.daemon.counters()["move_box"] == 1
     finally:
         harness.close()
+
+
+@pytest.mark.parametrize("name", ["secure-local", "secure-pc", "secure-robot"])
+def test_on_a_secured_bus_only_the_client_identities_may_move_a_box(name):
+    config = zenoh.Config.from_file(str(SCENARIO.parents[1] / "zenoh" / f"{name}.json5"))
+    rules = json.loads(config.get_json("access_control"))
+    allowed = {r["id"] for r in rules["rules"] if r["flows"] == ["ingress"]
+               and "put" in r["messages"] and "stairs/*/v1/move_box" in r["key_exprs"]}
+    assert allowed == {"client-scene"}
+    subjects = {s for p in rules["policies"] if "client-scene" in p["rules"]
+                for s in p["subjects"]}
+    assert subjects == {"clients"}  # not the daemons, not anyone let in
+
+
+def test_stairs_sim_move_box_moves_the_running_simulators_box():
+    harness = Harness()
+    try:
+        harness.stand(5)
+        endpoint = harness.daemon.config.bus.listen[0]
+        bad = subprocess.run([str(STAIRS), "sim", "move-box", "0", "1.0", "0.0", "--speed",
+                              "9", "--connect", endpoint], capture_output=True, text=True,
+                             timeout=60)
+        assert bad.returncode == 2 and "speed_mps" in bad.stderr  # nothing sent
+        sent = subprocess.run([str(STAIRS), "sim", "move-box", "0", "1.0", "0.1", "--speed",
+                               "1.0", "--connect", endpoint], capture_output=True, text=True,
+                              timeout=60)
+        assert sent.returncode == 0, sent.stderr
+        deadline = time.monotonic() + TIMEOUT
+        while harness.daemon.counters().get("move_box", 0) == 0:
+            assert time.monotonic() < deadline, "the simulator never took the MoveBox"
+            harness.stand(1)
+        harness.stand(50)  # 0.35 m at 1 m/s
+        assert (harness.daemon.scene.poses[0].x, harness.daemon.scene.poses[0].y) == \
+            pytest.approx((1.0, 0.1))
+    finally:
+        harness.close()
+
+
+def test_stairs_sim_move_box_says_when_no_simulator_listens():
+    port = free_tcp_port()
+    result = subprocess.run([str(STAIRS), "sim", "move-box", "0", "1.0", "0.0", "--wait", "1",
+                             "--connect", f"tcp/127.0.0.1:{port}"], capture_output=True,
+                            text=True, timeout=60)
+    assert result.returncode == 1 and "no simulator" in result.stdout
