@@ -78,12 +78,22 @@ MOVE_BOX_HELP = ("slide box PATCH (the scenario's [[patch]] index) to X,Y [m] (h
                  "0.8m (the robot this near the box); repeatable")
 
 
-def _move_box_setting(scripts: list[str]) -> str:
-    """The sim daemon's ``move_box`` setting of the scripts (each checked: exit 2 if bad)."""
-    from robot_sim.box_motion import parse_move_script
+def _move_box_setting(scripts: list[str], scenario_path: str) -> str:
+    """The sim daemon's ``move_box`` setting of the scripts (each checked: exit 2 if bad).
 
-    for text in scripts:
-        parse_move_script(text)
+    A script must name a box of the scenario; the scenario's own scripts (``NAME.moves``)
+    are checked too, before anything starts.
+    """
+    from protocol.errors import InputError
+    from protocol.scenario import load_scenario
+    from robot_sim.box_motion import check_order, moves_beside, parse_move_script
+
+    boxes = len(load_scenario(scenario_path).patches) if scenario_path else None
+    for text in [*scripts, *(moves_beside(scenario_path) if scenario_path else ())]:
+        try:
+            check_order(parse_move_script(text).order, boxes)
+        except InputError as exc:
+            raise InputError(f"{text!r}: {exc.detail}", field="--move-box") from None
     return f"move_box={json.dumps(list(scripts))}"
 
 
@@ -99,8 +109,8 @@ def _serve(args: argparse.Namespace) -> int:
         overrides.append("gui=true")
     if args.judge_out:
         overrides.append(f"judge_out={json.dumps(os.path.abspath(args.judge_out))}")
-    if args.move_box:
-        overrides.append(_move_box_setting(args.move_box))
+    if args.move_box:  # (the daemon checks them against its scenario before it starts)
+        overrides.append(_move_box_setting(args.move_box, ""))
     config = load_config(SimDaemonConfig, args.config, overrides)
     base_dir = os.path.dirname(os.path.abspath(args.config)) if args.config else ""
     daemon = SimDaemon(config, base_dir=base_dir)  # loads the scenario: errors before start
@@ -113,8 +123,9 @@ def _run(args: argparse.Namespace) -> int:
     from robot_sim.scenario_run import RunOptions, daemon_overrides, run_scenario
 
     load_scenario(args.scenario)  # a bad file is a one-line error before anything starts
+    setting = _move_box_setting(args.move_box, args.scenario)
     if args.move_box:
-        args.set = [*args.set, f"sim.{_move_box_setting(args.move_box)}"]
+        args.set = [*args.set, f"sim.{setting}"]
     daemon_overrides(tuple(args.set))
     setup_logging("INFO")
     summary = run_scenario(RunOptions(scenario=args.scenario, out=args.out,

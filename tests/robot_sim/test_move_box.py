@@ -86,6 +86,15 @@ def test_the_scenarios_moves_are_read_from_beside_it(tmp_path):
     assert err.value.field == "line 4" and err.value.source.endswith("world.moves")
 
 
+def test_run_refuses_a_move_of_a_box_the_scenario_lacks_before_starting(tmp_path):
+    result = subprocess.run([str(STAIRS), "sim", "run", "--scenario", str(SCENARIO), "--out",
+                             str(tmp_path / "run"), "--move-box", "1m:3:0,0"],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert len(result.stderr.strip().splitlines()) == 1 and "1 boxes" in result.stderr
+    assert not (tmp_path / "run").exists()  # nothing started, nothing written
+
+
 def test_serve_refuses_a_bad_script_in_one_line_before_starting():
     result = subprocess.run([str(STAIRS), "sim", "serve", "--scenario", str(SCENARIO),
                              "--move-box", "1s:4:1.0,0.0"],
