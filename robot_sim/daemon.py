@@ -474,8 +474,9 @@ class SimDaemon(BusDaemon):
         if self.judge is not None:
             self.judge.update(self.sim.ground_truth())
             for index in self.scene.moved:
-                if self.sim.touches_box(index):
-                    self.judge.box_touched(index)
+                links = self.sim.box_contacts(index)
+                if links:
+                    self.judge.box_touched(index, links)
             clock.lap("judge")
         if self.sim.fall is not None:
             self._report_fall()

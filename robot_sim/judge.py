@@ -51,6 +51,7 @@ class RunJudge:
     last: GroundTruth | None = None
     # moved box (patch index) -> [first contact with the robot [s], periods in contact]
     box_contacts: dict[int, list[float]] = field(default_factory=dict)
+    box_contact_links: dict[int, set[str]] = field(default_factory=dict)  # which links touched
     _feet: dict[str, _FootTrack] = field(default_factory=lambda: {"left": _FootTrack(),
                                                                    "right": _FootTrack()})
 
@@ -89,10 +90,11 @@ class RunJudge:
                               **{k: float(v) for k, v in zip("xyz", pose[:3], strict=True)},
                               "yaw": float(pose[3])})
 
-    def box_touched(self, index: int) -> None:
-        """The robot touches box ``index``, one that has moved, at this instant."""
+    def box_touched(self, index: int, links: list[str]) -> None:
+        """The robot's ``links`` touch box ``index``, one that has moved, at this instant."""
         contact = self.box_contacts.setdefault(index, [self.t, 0])
         contact[1] += 1
+        self.box_contact_links.setdefault(index, set()).update(links)
 
     def fall(self, reason: str) -> None:
         """The simulator declared a fall."""
@@ -115,7 +117,8 @@ class RunJudge:
                                 for i, p in enumerate(self.scenario.patches)
                                 if p != self._start_patches[i]],
                 "moved_box_contacts": [{"patch": i, "first_t": round(c[0], 3),
-                                        "periods": int(c[1])}
+                                        "periods": int(c[1]),
+                                        "links": sorted(self.box_contact_links.get(i, ()))}
                                        for i, c in sorted(self.box_contacts.items())]}
 
     def write(self, path: str) -> None:

@@ -343,10 +343,12 @@ class NaoSim:
         self.scenario = terrain
         self._truth = None  # the ground below the torso may have changed
 
-    def touches_box(self, index: int) -> bool:
-        """Whether any link of the robot is in contact with box ``index`` (ground truth)."""
-        return bool(pb.getContactPoints(self.body, self.world.patches[index],
-                                        physicsClientId=self.client))
+    def box_contacts(self, index: int) -> list[str]:
+        """The robot's links in contact with box ``index`` (ground truth), by name."""
+        names = {link: name for name, link in self.link_index.items()}
+        points = pb.getContactPoints(self.body, self.world.patches[index],
+                                     physicsClientId=self.client)
+        return sorted({names.get(point[3], str(point[3])) for point in points})
 
     @property
     def joint_targets(self) -> np.ndarray:

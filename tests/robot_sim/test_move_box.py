@@ -117,13 +117,18 @@ def high_points_near(frame: DepthFrame, x: float, y: float, half: float = 0.2) -
     return int(np.count_nonzero(near & (xyz[:, 2] > 0.05)))
 
 
+# a script that never fires within a test: in place of the scenario's own (explore-moving-
+# box.moves: within 1.0 m of the box, which a box moved towards the robot comes)
+NEVER = "9999s:0:1.0,0.45"
+
+
 class Harness:
     """The sim daemon (lockstep, QVGA camera) in a thread and a client session."""
 
-    def __init__(self, *overrides: str) -> None:
+    def __init__(self, *overrides: str, scripts: tuple[str, ...] = (NEVER,)) -> None:
         port = free_tcp_port()
-        # (the scenario's own scripted move, 1 m from the box, never fires: the robot stands)
         sets = [f"scenario={json.dumps(str(SCENARIO))}", 'clock="lockstep"',
+                f"move_box={json.dumps(list(scripts))}",
                 'camera.resolution="qvga"', "camera.noise=false",
                 f'bus.listen=["tcp/127.0.0.1:{port}"]', 'bus.zenoh_config=""', *overrides]
         self.daemon = SimDaemon(load_config(SimDaemonConfig, None, sets))
@@ -201,7 +206,7 @@ def test_the_simulator_slides_a_box_on_a_bus_command_and_the_camera_sees_it_ther
 
 
 def test_a_scripted_move_fires_at_its_robot_time():
-    harness = Harness('move_box=["0.3s:0:1.0,0.2@1.0"]')
+    harness = Harness(scripts=("0.3s:0:1.0,0.2@1.0",))
     try:
         harness.stand(25)
         assert harness.daemon.scene.poses[0].y == pytest.approx(0.45)  # not yet: 0.25 s
@@ -254,3 +259,20 @@ def test_stairs_sim_move_box_says_when_no_simulator_listens():
                              "--connect", f"tcp/127.0.0.1:{port}"], capture_output=True,
                             text=True, timeout=60)
     assert result.returncode == 1 and "no simulator" in result.stdout
+
+
+def test_the_referee_counts_the_robots_contacts_with_a_box_slid_into_it(tmp_path):
+    findings = tmp_path / "judge.json"
+    harness = Harness(f"judge_out={json.dumps(str(findings))}")
+    try:
+        harness.stand(5)
+        assert harness.daemon.judge is not None and harness.daemon.judge.box_contacts == {}
+        # into the standing robot's shins (a box does not stop for anyone)
+        harness.moves.put(MoveBox(patch=0, x=0.12, y=0.0, speed_mps=1.0))
+        harness.stand(150)
+        contacts = harness.daemon.judge.summary()["moved_box_contacts"]
+        assert contacts and contacts[0]["patch"] == 0 and contacts[0]["periods"] > 0
+        assert contacts[0]["links"]  # which of its links
+    finally:
+        harness.close()
+    assert json.loads(findings.read_text())["moved_box_contacts"][0]["patch"] == 0
