@@ -375,12 +375,12 @@ class PlannerDaemon(WalkFollowing, DepthMapping):
         start = Stance(left=FootPose(*map(float, left)), right=FootPose(*map(float, right)),
                        support=self.config.planner.rrt.first_support)
         target = PlanGoal(goal.x, goal.y, goal.radius)
-        with self.busy("planning", self.config.plan_stall_s):
+        with self.busy("planning", self.config.plan_stall_s, cpu=True):
             result, staged = self._plan_towards(planner, grid, start, target, None)
         self.check_jit(f"goal {goal_id}")
         if result.stats.capped:
             self.stats.add("plans_capped")
-            self.log.warning("goal %s: the %.1f s wall-clock cap cut the search after %d "
+            self.log.warning("goal %s: the %.1f s CPU-time cap cut the search after %d "
                              "iterations (the plan depends on this machine's speed)", goal_id,
                              self.config.planner.anytime.time_cap, result.stats.iterations)
         plan_id = uuid.uuid4().hex[:12] if result.ok else ""

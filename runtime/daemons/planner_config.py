@@ -88,7 +88,9 @@ class PlannerDaemonConfig:
     plan_stall_s: float = param(15.0, unit="s", gt=0.0,
                                 doc="a plan running longer than this counts as hung: the "
                                     "watchdog is no longer fed (anytime plans stop at "
-                                    "planner.anytime.time_cap)")
+                                    "planner.anytime.time_cap of CPU time); past it in "
+                                    "wall time a plan whose thread still computes is not "
+                                    "(a loaded host), one past it in CPU time is")
     goal_queue: int = param(8, ge=1, le=1024, doc="goals waiting to be planned; a newer one "
                                                   "pushes the oldest out (refused, counted)")
     fill_shadows: int = param(

@@ -332,7 +332,7 @@ class WalkFollowing(BusDaemon):
                                           start.right.z, start.right.yaw),
                            support=start.support)
             previous = None
-        with self.busy("planning", self.config.plan_stall_s):
+        with self.busy("planning", self.config.plan_stall_s, cpu=True):
             result, staged = self._plan_towards(planner, grid, start, walk.goal, previous,
                                                 timing)
             if (not result.ok and self.config.replan.budget > 0
@@ -401,7 +401,7 @@ class WalkFollowing(BusDaemon):
         planner = Planner(grid, self.config.planner, self.capability)
         start = Stance(left=FootPose(*map(float, left)), right=FootPose(*map(float, right)),
                        support=self.config.planner.rrt.first_support)
-        with self.busy("planning", self.config.plan_stall_s):
+        with self.busy("planning", self.config.plan_stall_s, cpu=True):
             result, staged = self._plan_towards(planner, grid, start, walk.goal, None)
         if not result.ok or not result.footsteps:
             self.log.info("goal %s: no plan on from the staging point: %s", walk.goal_id,

@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(str(exc), field="--start") from None
     result = planner.plan(stance, Goal(goal_xy[0], goal_xy[1], radius), seed=seed)
     if result.stats.capped:
-        print(f"stairs plan: warning: the {config.anytime.time_cap} s wall-clock cap cut the "
+        print(f"stairs plan: warning: the {config.anytime.time_cap} s CPU-time cap cut the "
               "search (the plan depends on this machine's speed)", file=sys.stderr)
     if args.json:
         json.dump(result_document(result, config.foot), sys.stdout)

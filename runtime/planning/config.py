@@ -187,7 +187,8 @@ class AnytimeParams:
                            "open and improved states (ARA*), \"restart\" reopens every state "
                            "seen (restarting weighted A*)")
     time_cap: float = param(5.0, unit="s", gt=0.0,
-                            doc="safety cap on the wall time; a plan it cuts is logged")
+                            doc="safety cap on the planning thread's CPU time (a loaded host "
+                                "stretches the wall time, not this); a plan it cuts is logged")
 
 
 @dataclass

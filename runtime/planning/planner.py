@@ -34,6 +34,9 @@ from runtime.planning.feasibility_kernels import CODE_NAMES, CODE_OK, REJECTION_
 from runtime.planning.model import Footstep, Goal, PlanResult, PlanStats, Stance, Tree
 
 Clock = Callable[[], float]
+CAP_CLOCK: Clock = time.thread_time  # [s] the safety cap's clock: the planning thread's CPU
+#   time (the kernels run in it, nogil). On wall time, the stack's planner at load 10-19
+#   (Nice=10 beside two simulations) was cut on 14 of 31 plans, the plans then load-dependent
 
 
 def _rejection_counts(counts: np.ndarray) -> dict[str, int]:
@@ -112,13 +115,19 @@ class Planner:
 
     # -- planning ----------------------------------------------------------------------
     def plan(self, start: Stance, goal: Goal, seed: int = 0, *,
-             algorithm: str | None = None, clock: Clock = time.perf_counter) -> PlanResult:
-        """Plan from the double-support ``start`` to ``goal`` (deterministic per seed)."""
+             algorithm: str | None = None, clock: Clock = time.perf_counter,
+             cap_clock: Clock = CAP_CLOCK) -> PlanResult:
+        """Plan from the double-support ``start`` to ``goal`` (deterministic per seed).
+
+        ``clock`` times the plan (``stats.time_ms``); ``cap_clock`` is what the
+        anytime safety cap counts (default the thread's CPU time).
+        """
         return self._plan_from(rrt.root_tree(start, self.grid.extent), start, goal, seed,
-                               algorithm or self.config.algorithm, clock, reused=0)
+                               algorithm or self.config.algorithm, clock, reused=0,
+                               cap_clock=cap_clock)
 
     def _plan_from(self, tree: Tree, start: Stance, goal: Goal, seed: int, algorithm: str,
-                   clock: Clock, reused: int) -> PlanResult:
+                   clock: Clock, reused: int, cap_clock: Clock = CAP_CLOCK) -> PlanResult:
         t0 = clock()
         params = self.config.rrt
         if algorithm == "astar":
@@ -131,7 +140,7 @@ class Planner:
                       f"expansions, limit {self.config.astar.max_expansions}; rejected: "
                       f"{_rejection_text(stats.rejections)})")
         elif algorithm == "anytime":
-            return self._anytime(tree, start, goal, seed, clock, reused)
+            return self._anytime(tree, start, goal, seed, clock, reused, cap_clock)
         else:
             rng = np.random.default_rng(seed)
             out = rrt.grow(self.checker, tree, goal, rng, i_max=params.i_max,
@@ -151,7 +160,7 @@ class Planner:
         return self._result(start, goal, tree, out.goal_vertex, stats, reason)
 
     def _anytime(self, first_tree: Tree, start: Stance, goal: Goal, seed: int, clock: Clock,
-                 reused: int) -> PlanResult:
+                 reused: int, cap_clock: Clock = CAP_CLOCK) -> PlanResult:
         """Algorithm 1 to a first plan, then weighted A* passes that look for cheaper ones.
 
         1. Algorithm 1 (``rrt.i_max`` iterations) until the first plan.
@@ -172,19 +181,21 @@ class Planner:
 
         Both budgets are counts, so the plan depends on nothing but the map,
         start, goal, seed and configuration; ``anytime.time_cap`` only stops a
-        search that would run far longer than any budget should (``stats.capped``).
+        search that would run far longer than any budget should (``stats.capped``),
+        and it counts this thread's CPU time (:data:`CAP_CLOCK`), so a loaded host,
+        which stretches the wall time, does not change the plan.
         """
         params = self.config.rrt
         any_params = self.config.anytime
         t0 = clock()
-        deadline = t0 + any_params.time_cap
+        deadline = cap_clock() + any_params.time_cap  # [s] of this thread's CPU time
         history: list[tuple[float, int, int, float]] = []
         rejections = np.zeros(REJECTION_SLOTS, dtype=np.int64)
         rng = np.random.default_rng(seed)
         out = rrt.grow(self.checker, first_tree, goal, rng, i_max=params.i_max,
                        alpha=params.alpha,
                        exploitation_probability=params.exploitation_probability,
-                       deadline=deadline, clock=clock, jit=params.jit)
+                       deadline=deadline, clock=cap_clock, jit=params.jit)
         iterations = out.iterations
         rejections += out.rejections
         capped = out.timed_out
@@ -214,7 +225,8 @@ class Planner:
                 bound = None if best_vertex < 0 else float(best_tree.cost[best_vertex])
                 found = astar.search(self.checker, search_tree, goal, self.config.astar,
                                      heuristic=heuristic, weight=weight, bound=bound,
-                                     max_expansions=limit, deadline=deadline, clock=clock,
+                                     max_expansions=limit, deadline=deadline,
+                                     clock=cap_clock,
                                      state=state, keep_closed=any_params.reuse == "ara")
                 iterations += found.iterations
                 remaining -= found.iterations
@@ -252,7 +264,7 @@ class Planner:
     # -- replanning --------------------------------------------------------------------
     def replan(self, previous: PlanResult, steps_done: int, goal: Goal | None = None,
                seed: int = 0, *, algorithm: str | None = None,
-               clock: Clock = time.perf_counter) -> PlanResult:
+               clock: Clock = time.perf_counter, cap_clock: Clock = CAP_CLOCK) -> PlanResult:
         """Plan again from the stance after ``steps_done`` steps of ``previous``, on this map.
 
         The part of the previous tree below that stance whose steps still satisfy
@@ -277,7 +289,7 @@ class Planner:
             stats.history.append(_milestone(stats.time_ms, 0, tree, best))
             return self._result(start, goal, tree, best, stats, "")
         return self._plan_from(tree, start, goal, seed, algorithm or self.config.algorithm,
-                               clock, reused)
+                               clock, reused, cap_clock)
 
     def _carry_over(self, old: Tree, old_root: int, tree: Tree) -> None:
         """Copy into ``tree`` (holding only the root) the still-valid subtree of ``old_root``."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import math
+import time
 
 import numpy as np
 import pytest
@@ -216,7 +217,7 @@ def test_anytime_improves_and_stays_valid():
     goal = Goal(*sc.goal_position, sc.goal_radius)
     first = planner.plan(start, goal, seed=0)
     # a clock that never reaches the cap: this test is about the search, not the machine
-    result = planner.plan(start, goal, seed=0, algorithm="anytime", clock=FakeClock(1e-9))
+    result = planner.plan(start, goal, seed=0, algorithm="anytime", cap_clock=FakeClock(1e-9))
     assert result.ok and not result.stats.capped
     costs = [c for *_, c in result.stats.history]
     assert costs == sorted(costs, reverse=True) and len(set(costs)) == len(costs)
@@ -231,23 +232,33 @@ def test_anytime_budget_is_counted_not_timed():
     planner = Planner(sc.rasterise(), PlannerConfig())
     start = planner.start_stance(*sc.start)
     goal = Goal(*sc.goal_position, sc.goal_radius)
-    fast = planner.plan(start, goal, seed=3, algorithm="anytime", clock=FakeClock(1e-6))
-    slow = planner.plan(start, goal, seed=3, algorithm="anytime", clock=FakeClock(1e-3))
+    fast = planner.plan(start, goal, seed=3, algorithm="anytime", cap_clock=FakeClock(1e-6))
+    slow = planner.plan(start, goal, seed=3, algorithm="anytime", cap_clock=FakeClock(1e-3))
     assert fast.ok and not fast.stats.capped and not slow.stats.capped
     assert _steps(fast) == _steps(slow)
     assert fast.stats.iterations == slow.stats.iterations
 
 
-def test_the_wall_clock_cap_only_cuts_and_says_so():
+def test_the_cap_counts_the_planning_thread_s_cpu_time():
+    """A loaded host stretches the wall time, not the thread's CPU time: the cap's default."""
+    from runtime.planning.planner import CAP_CLOCK
+
+    assert CAP_CLOCK is time.thread_time
+    before = time.thread_time()
+    time.sleep(0.2)  # wall time passes, this thread computes nothing
+    assert time.thread_time() - before < 0.05
+
+
+def test_the_cap_only_cuts_and_says_so():
     sc = load("obstacle-avoidance")
     config = load_config(PlannerConfig, None, ["anytime.time_cap=0.05"])
     planner = Planner(sc.rasterise(), config)
     start = planner.start_stance(*sc.start)
     goal = Goal(*sc.goal_position, sc.goal_radius)
-    cut = planner.plan(start, goal, seed=0, algorithm="anytime", clock=FakeClock(0.02))
+    cut = planner.plan(start, goal, seed=0, algorithm="anytime", cap_clock=FakeClock(0.02))
     assert cut.stats.capped
     full = planner.plan(start, goal, seed=0, algorithm="anytime",
-                        clock=FakeClock(1e-9))
+                        cap_clock=FakeClock(1e-9))
     assert not full.stats.capped and full.stats.iterations > cut.stats.iterations
 
 
@@ -258,7 +269,7 @@ def test_anytime_reaches_the_optimum_on_ordinary_stairs():
     start = planner.start_stance(*sc.start)
     goal = Goal(*sc.goal_position, sc.goal_radius)
     optimum = planner.plan(start, goal, algorithm="astar")
-    result = planner.plan(start, goal, seed=1, algorithm="anytime", clock=FakeClock(1e-9))
+    result = planner.plan(start, goal, seed=1, algorithm="anytime", cap_clock=FakeClock(1e-9))
     assert optimum.ok and result.ok and result.stats.optimal
     assert len(result.footsteps) == len(optimum.footsteps)
     assert _valid(result, grid, PlannerConfig(), goal) == []
