@@ -64,6 +64,7 @@ from runtime.daemons.counters import SharedCounters
 from runtime.daemons.gait_config import GaitDaemonConfig
 from runtime.daemons.gait_intake import check_robot_state, plan_id_of
 from runtime.daemons.gait_reports import LOG_EVERY, GaitReports
+from runtime.daemons.gait_restart import ROBOT_RESTART_TICKS, RobotRestart
 from runtime.daemons.gait_stall import StallRecovery
 from runtime.daemons.gait_switching import PlanSwitching
 from runtime.daemons.queues import DropOldestQueue
@@ -79,10 +80,7 @@ from runtime.kinematics.ik import preload as ik_preload
 IDLE_BEAT_S = 0.1  # [s] longest the validation thread goes without reporting progress
 VALIDATION_STALL_S = 2.0  # [s] validating one plan (<= 0.1 s at 1024 steps) past this: hung
 
-ROBOT_RESTART_TICKS = 10  # a robot state this many ticks older than the last: a new robot
-
-
-class GaitDaemon(PlanSwitching, StallRecovery, GaitReports, BusDaemon):
+class GaitDaemon(PlanSwitching, StallRecovery, RobotRestart, GaitReports, BusDaemon):
     """RobotState in, JointCommand out, one tick per sensor cycle."""
 
     def __init__(self, config: GaitDaemonConfig, **kwargs: Any) -> None:
@@ -452,37 +450,6 @@ class GaitDaemon(PlanSwitching, StallRecovery, GaitReports, BusDaemon):
         self.log.warning("%s", self.detail)
         self._last_status = 0.0
         self._publish_status()
-
-    def _on_robot_restart(self, state: RobotState) -> None:
-        """The robot's clock went back: its drivers restarted, a new robot stands there.
-
-        Whatever the daemon knew of the old one (where its feet were, the walk, the
-        base estimate, the ticks it answered) is dropped; the next tick starts from
-        this state as at start-up. Without this the gait waited, silent, until the
-        new clock passed the old one (the planner then refused every goal: "no
-        recent GaitState"), and a walk under way would have gone on commanding the
-        old robot's joint targets.
-        """
-        count = self.stats.add("robot_restarts")
-        self.log.warning("the robot's clock went back from tick %s to %d: its drivers "
-                         "restarted (%d so far); starting again from its state",
-                         self._last_state_tick, state.tick, count)
-        if self.exec_state == ExecutionState.EXECUTING:
-            self._finish(ExecutionState.FAILED, "the robot restarted (its clock went back)")
-        with self._feet_lock:
-            if self.exec_state == ExecutionState.FALLEN:
-                self.exec_state = ExecutionState.IDLE  # the new robot stands
-            self.left = self.right = None
-        self.controller = None
-        self._segments = []
-        self.hold = None  # the next tick initialises from this state
-        self.estimator = None
-        self._estimated_tick = -1
-        self._last_gait_state = -1e9
-        self._commanded_tick = None
-        self._settling, self._still_since, self._stall_feet = False, None, None
-        self.heading_drift.clear()
-        self._last_status = 0.0
 
     def _finish(self, new_state: ExecutionState, detail: str) -> None:
         with self._feet_lock:
