@@ -50,14 +50,12 @@ import math
 import os
 import threading
 import time
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from protocol import DepthFrame, Envelope, JointCommand, MoveBox, RobotState
 from protocol.errors import ConfigError, InputError
-from protocol.scenario import Scenario, load_scenario
 from robot_sim import model
 from robot_sim.box_motion import (
     BoxMoveOrder,
@@ -67,18 +65,17 @@ from robot_sim.box_motion import (
     moves_beside,
     parse_move_script,
 )
-from robot_sim.camera import RENDERERS, RESOLUTIONS, CameraPose, XtionCamera
-from robot_sim.command_loss import CommandLoss, CommandLossParams, DriverMode
+from robot_sim.camera import CameraPose, XtionCamera
+from robot_sim.command_loss import CommandLoss, DriverMode
 from robot_sim.estimator import LegOdometry, matrix_quaternion
 from robot_sim.judge import RunJudge
-from robot_sim.nao import NaoSim, SimParams
+from robot_sim.nao import NaoSim
 from robot_sim.pacing import PacedLockstep, PeriodKind
 from robot_sim.render_worker import RenderRequest, RenderWorker
 from robot_sim.section_clock import SectionClock
 from robot_sim.sensor_reading import SensorReading
-from runtime.config import param
+from robot_sim.sim_config import SimDaemonConfig, resolve_scenario
 from runtime.daemons.base import BusDaemon
-from runtime.service import BusConfig
 
 CONTACT_FORCE = 5.0  # [N] a foot whose FSRs carry this much is on the ground
 MAX_QUEUED_COMMANDS = 10_000  # lockstep backlog bound (a runaway sender is dropped, counted)
@@ -86,74 +83,6 @@ RENDER_TIMEOUT_S = 60.0  # [s] lockstep: longest wait for one frame
 DEPTH_SHM_FRAMES = 8  # depth frames in shared memory at once (subscribers hold 1-2 each)
 # where the main loop's time goes: the heartbeat's time_us.<section> (wall), cpu_us.<section>
 LOOP_SECTIONS = ("wait", "apply", "physics", "estimate", "publish_state", "judge", "camera")
-
-
-@dataclass
-class CameraConfig:
-    """The simulated Xtion."""
-
-    enabled: bool = param(True, doc="publish depth frames")
-    resolution: str = param("vga", choices=tuple(RESOLUTIONS))
-    rate_hz: float = param(30.0, unit="Hz", gt=0.0, le=60.0, doc="frame rate (sim clock)")
-    seed: int = param(0, ge=0, doc="noise seed (frames are reproducible in lockstep)")
-    noise: bool = param(True, doc="structured-light noise model on")
-    renderer: str = param("raycast", choices=RENDERERS,
-                          doc="raycast: numba ray caster of the collision shapes; gl (the "
-                              "reference): pybullet EGL at VGA, tiny at QVGA; egl; tiny")
-    render_threads: int = param(1, ge=0, doc="numba threads of the ray caster and noise "
-                                             "(0 = all cores; 1: the daemons share the "
-                                             "cores, and idle threads would spin)")
-    only_when_subscribed: bool = param(True, doc="skip rendering while nobody listens")
-
-
-@dataclass
-class SimDaemonConfig:
-    """Configuration of ``stairs sim serve`` (``config/sim.toml``)."""
-
-    log_level: str = param("INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
-    scenario: str = param("", doc="scenario TOML (DESIGN 4.2); required")
-    clock: str = param("live", choices=("live", "lockstep"))
-    gui: bool = param(False, doc="pybullet GUI window (needs a display)")
-    lockstep_resend_s: float = param(0.2, unit="s", gt=0.0,
-                                     doc="lockstep: re-send the state this often before "
-                                         "the first command")
-    lockstep_idle_resend_s: float = param(2.0, unit="s", gt=0.0,
-                                          doc="lockstep: re-send after this much silence "
-                                              "once commands flow")
-    live_command_wait_s: float = param(
-        0.01, unit="s", ge=0.0, le=1.0,
-        doc="live: longest wait past a period's due time for its command (then the period "
-            "runs on the held targets and counts as missing)")
-    live_jitter_s: float = param(
-        0.002, unit="s", ge=0.0, le=0.01,
-        doc="live: a period starting this little past its due time keeps the schedule "
-            "(wake-up jitter); later, the schedule restarts from the start")
-    physics: SimParams = field(default_factory=SimParams)
-    camera: CameraConfig = field(default_factory=CameraConfig)
-    command_loss: CommandLossParams = param(
-        default_factory=CommandLossParams,
-        doc="live: what the robot's driver does when JointCommands stop (robot_sim.command_loss)")
-    judge_out: str = param("", doc="write the referee's findings (ground truth: falls, tilt, "
-                                   "landings) to this JSON file at exit; '' = no referee")
-    move_box: tuple[str, ...] = param(
-        default_factory=tuple,
-        doc="scripted box moves, each WHEN:PATCH:X,Y[,YAW][@SPEED]: WHEN 2.5s (robot time) or "
-            "0.8m (the robot this near the box), PATCH the scenario's [[patch]] index, SPEED "
-            "[m/s] (robot_sim.box_motion); empty: the scenario's NAME.moves, if any; "
-            "MoveBox messages on the bus move boxes too")
-    bus: BusConfig = field(default_factory=lambda: BusConfig(listen=("tcp/127.0.0.1:7449",)))
-
-
-def resolve_scenario(path: str, base_dir: str = "") -> Scenario:
-    """Load the scenario (relative paths: the working directory, then the config's folder)."""
-    if not path:
-        raise ConfigError("missing: give --scenario FILE or scenario = ... in the config",
-                          field="scenario")
-    if not os.path.isabs(path) and not os.path.exists(path) and base_dir:
-        candidate = os.path.join(base_dir, path)
-        if os.path.exists(candidate):
-            path = candidate
-    return load_scenario(path)
 
 
 def _unit(quat: np.ndarray) -> np.ndarray:
