@@ -31,13 +31,11 @@ import math
 import numpy as np
 
 from runtime.angles import wrap_angle
-from runtime.capability import OK, step_violation
 from runtime.jit import njit
-from runtime.planning.feasibility_kernels import CODE_CAPABILITY, CODE_OK, check_packed
 from runtime.planning.foot_bound_kernels import foot_cost
 from runtime.planning.lattice_kernels import lattice_cost
 from runtime.planning.step_cost import step_cost
-from runtime.planning.tree_kernels import add_vertex
+from runtime.planning.tree_kernels import FEASIBLE, add_vertex, check_step
 
 # counters layout
 C_COUNT, C_HEAP, C_USED, C_EXPANSIONS, C_INCONSISTENT = range(5)
@@ -345,16 +343,10 @@ def expand(terrain: tuple, feas: np.ndarray, primitives: tuple, bounds: tuple, w
             if h < 0.0 or g_low + h >= bound - _EPS:
                 rejections[rejections.shape[0] - 1] += 1
                 continue
-            if step_violation(support[near], swing[near], sup_left, x, y, math.nan, yaw,
-                              rules) != OK:
-                rejections[CODE_CAPABILITY - 1] += 1
-                continue
-            code, z, apex = check_packed(terrain, feas, support[near, 2], swing[near], x, y, yaw)
-            if code != CODE_OK:
-                rejections[code - 1] += 1
-                continue
-            if step_violation(support[near], swing[near], sup_left, x, y, z, yaw, rules) != OK:
-                rejections[CODE_CAPABILITY - 1] += 1
+            slot, z, apex = check_step(terrain, feas, rules, support[near], swing[near],
+                                       sup_left, x, y, yaw)
+            if slot != FEASIBLE:
+                rejections[slot] += 1
                 continue
             g_child = g + step_cost(support[near], swing[near], sup_left, x, y, z, yaw, weights)
             if g_child + h >= bound - _EPS:

@@ -22,18 +22,14 @@ import math
 import numpy as np
 
 from runtime.angles import wrap_angle
-from runtime.capability import OK, step_violation
 from runtime.jit import njit
 from runtime.planning.feasibility_kernels import (
-    CODE_CAPABILITY,
-    CODE_OK,
     F_OX,
     F_OY,
     F_RES,
-    check_packed,
 )
 from runtime.planning.step_cost import step_cost
-from runtime.planning.tree_kernels import add_vertex
+from runtime.planning.tree_kernels import FEASIBLE, add_vertex, check_step
 
 GROW_GOAL = 0  # a new vertex's midpoint is in the goal region
 GROW_LIMIT = 1  # the iteration limit (or the chunk end) was reached
@@ -199,16 +195,10 @@ def grow_tree(rng: np.random.Generator, terrain: tuple, feas: np.ndarray, tree: 
         x = sx + c * offset[0] - s * offset[1]
         y = sy + s * offset[0] + c * offset[1]
         yaw = syaw + offset[2]
-        if step_violation(support[near], swing[near], sup_left, x, y, math.nan, yaw,
-                          rules) != OK:
-            rejections[CODE_CAPABILITY - 1] += 1
-            continue
-        code, z, h = check_packed(terrain, feas, support[near, 2], swing[near], x, y, yaw)
-        if code != CODE_OK:
-            rejections[code - 1] += 1
-            continue
-        if step_violation(support[near], swing[near], sup_left, x, y, z, yaw, rules) != OK:
-            rejections[CODE_CAPABILITY - 1] += 1
+        slot, z, h = check_step(terrain, feas, rules, support[near], swing[near], sup_left,
+                                x, y, yaw)
+        if slot != FEASIBLE:
+            rejections[slot] += 1
             continue
         mx = 0.5 * (x + sx)
         my = 0.5 * (y + sy)

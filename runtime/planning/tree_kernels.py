@@ -1,4 +1,4 @@
-"""Adding a stance to the search tree, compiled: one helper for both searches.
+"""The search trees' shared kernels: checking a candidate footstep, adding a stance.
 
 The RRT (``rrt_kernels.grow_tree``) and A* (``astar_kernels.expand``) grow the
 same ``model.Tree`` arrays (``Tree.arrays()``) in place; a new vertex's
@@ -10,7 +10,49 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
+from runtime.capability import OK, step_violation
 from runtime.jit import njit
+from runtime.planning.feasibility_kernels import CODE_CAPABILITY, CODE_OK, check_packed
+
+FEASIBLE = -1  # check_step's slot for a footstep that passed every check
+
+
+@njit
+def check_step(terrain: tuple, feas: np.ndarray, rules: np.ndarray, support: np.ndarray,
+               swing: np.ndarray, sup_left: bool, x: float, y: float, yaw: float
+               ) -> tuple[int, float, float]:
+    """The capability, then R1-R3, then the capability with the height, for one footstep.
+
+    The cheap capability test (no height yet) comes first; the terrain's checks
+    (``check_packed``) give the height and the swing apex; the capability is
+    checked again with that height (step-up limits).
+
+    Args:
+        terrain: The packed terrain arrays (``check_packed``).
+        feas: The packed feasibility parameters (``feasibility_kernels.F_*``).
+        rules: The capability's packed step rules (``runtime.capability``).
+        support: (x, y, z, yaw) of the support foot.
+        swing: (x, y, z, yaw) of the swing foot before the step.
+        sup_left: Whether the support foot is the left one.
+        x: Touch-down x [m].
+        y: Touch-down y [m].
+        yaw: Touch-down yaw [rad].
+
+    Returns:
+        (slot, z, apex): ``slot`` is the rejection counter's index of the first
+        check that failed, or :data:`FEASIBLE`; z [m] and apex [m] as
+        ``check_packed`` found them.
+    """
+    if step_violation(support, swing, sup_left, x, y, math.nan, yaw, rules) != OK:
+        return CODE_CAPABILITY - 1, 0.0, 0.0
+    code, z, apex = check_packed(terrain, feas, support[2], swing, x, y, yaw)
+    if code != CODE_OK:
+        return code - 1, z, apex
+    if step_violation(support, swing, sup_left, x, y, z, yaw, rules) != OK:
+        return CODE_CAPABILITY - 1, z, apex
+    return FEASIBLE, z, apex
 
 
 @njit
