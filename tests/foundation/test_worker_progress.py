@@ -31,7 +31,7 @@ def _starved(cpu_s: float, wall_s: float, slices: int = 20) -> None:
 
 
 def _run_in_thread(progress: WorkerProgress, work, budget_s: float, cpu: bool,
-                   checks: list[dict[str, float]]) -> None:
+                   checks: list[dict[str, float]], limit_s: float = LIMIT_S) -> None:
     started = threading.Event()
 
     def worker() -> None:
@@ -44,7 +44,7 @@ def _run_in_thread(progress: WorkerProgress, work, budget_s: float, cpu: bool,
     thread.start()
     started.wait(5.0)
     while thread.is_alive():
-        checks.append(progress.stalled(LIMIT_S))
+        checks.append(progress.stalled(limit_s))
         time.sleep(0.05)
     thread.join(10.0)
 
@@ -69,7 +69,10 @@ def test_a_blocked_worker_is_stalled_once_its_wall_budget_is_over():
 def test_a_worker_past_its_cpu_budget_is_stalled():
     progress = WorkerProgress()
     checks: list[dict[str, float]] = []
-    _run_in_thread(progress, lambda: _spin(1.2), budget_s=0.3, cpu=True, checks=checks)
+    # 1.2 s of CPU against a 0.3 s budget, watched with a 0.5 s limit: once the budget is
+    # used and 0.5 s passed, it counts as stalled although it still computes
+    _run_in_thread(progress, lambda: _spin(1.2), budget_s=0.3, cpu=True, checks=checks,
+                   limit_s=0.5)
     assert any("planning" in c for c in checks[-5:])
 
 
