@@ -33,8 +33,8 @@ unit: $(STAMP)
 test: lint unit
 
 bench: $(STAMP)
-	# bench/_*.py are helpers the benchmarks import (no figures of their own)
-	for b in bench/[!_]*.py; do $(BIN)/python $$b --quick || exit 1; done
+	# bench/support/ holds the helpers the benchmarks import (no figures of their own)
+	for b in bench/*.py; do $(BIN)/python $$b --quick || exit 1; done
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache

@@ -19,17 +19,17 @@ would run it; the simulator's referee (ground truth) judges falls. Phases:
    robot must finish the step in progress and stop in double support
    without falling; a restarted planner must then bring a new goal to its
    end;
-4. load (``bench/_load_phase.py``): the robot walking back and forth (plans
+4. load (``bench/support/load_phase.py``): the robot walking back and forth (plans
    sent to its gait daemon), depth at 30 fps (VGA, live clock) fused by the
    planner, the Rerun bridge recording everything, a second planner daemon
    planning back to back: the gait daemon's missed deadlines (ticks over its
    10 ms period) and tick times;
-5. access control (``bench/_access_trials.py``, the secured configs): four
+5. access control (``bench/support/access_trials.py``, the secured configs): four
    intruders (no credentials, a wrong password, a valid identity without
    permission, a certificate of another CA) send goals, plans, cancels, joint
    commands and messages on the state keys; what got through.
 
-6. stalls (offline, pybullet; ``bench/_stall_phase.py``): the walking
+6. stalls (offline, pybullet; ``bench/support/stall_phase.py``): the walking
    controller goes quiet at moments spread over a flat walk and the 4 cm
    staircase; each later period runs on what the robot's driver makes of the
    silence (``robot_sim.command_loss``, the simulator daemon's): falls, and
@@ -67,11 +67,11 @@ sys.path.insert(0, str(ROOT))  # the fault harness lives beside the tests that u
 import msgpack  # noqa: E402
 import numpy as np  # noqa: E402
 import zenoh  # noqa: E402
+from support.fault_log import crashed, log  # noqa: E402
+from support.fault_table import last_line, print_table  # noqa: E402
+from support.load_phase import AB_CONFIGS, LOAD_CONFIGS, load_phase, load_runs  # noqa: E402
+from support.stall_phase import stalls_phase  # noqa: E402
 
-from bench._fault_log import crashed, log  # noqa: E402
-from bench._fault_table import last_line, print_table  # noqa: E402
-from bench._load_phase import AB_CONFIGS, LOAD_CONFIGS, load_phase, load_runs  # noqa: E402
-from bench._stall_phase import stalls_phase  # noqa: E402
 from protocol import (  # noqa: E402
     ExecutionState,
     GoalReply,
@@ -442,7 +442,7 @@ def main() -> int:
         figures.update(stalls_phase(args.quick))
     if "access" in phases:
         log("access control: intruders against the secured stack")
-        from bench._access_trials import run_access_trials
+        from support.access_trials import run_access_trials
 
         access = run_access_trials(n=20 if args.quick else 100, work_dir=str(out / "access"),
                                    progress=log)

@@ -52,7 +52,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _planning_hogs import _footsteps_of, _support_yaw, baseline_builds, plans_under_cpu_hog
+from support.planning_hogs import _footsteps_of, _support_yaw, baseline_builds, plans_under_cpu_hog
 
 from protocol.mapfile import GridMap, load_map
 from protocol.scenario import Scenario, load_scenario

@@ -25,8 +25,8 @@ shipped configs (config/*.toml) unless ``--set`` says otherwise:
 
 A run succeeds when the robot reached the goal, did not fall, executed every
 planned step, and every landing was within 1 cm of its plan (the judge's
-figures in summary.json; ``bench/_robustness_verdict.py``; the runs themselves:
-``bench/_robustness_runs.py``). A failed run counts once, under the first kind that
+figures in summary.json; ``bench/support/robustness_verdict.py``; the runs themselves:
+``bench/support/robustness_runs.py``). A failed run counts once, under the first kind that
 applies: error (the stack did not start or died), timeout, planner_failed,
 fell, step_unexecuted, landing_off, missed_goal.
 
@@ -67,10 +67,11 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))  # bench._robustness_*
+sys.path.insert(0, str(ROOT))  # the project packages (protocol shadowed: bench/protocol.py)
 
-from bench._robustness_runs import CONFIG, run_live, run_lockstep  # noqa: E402
-from bench._robustness_verdict import KINDS, Run  # noqa: E402
+from support.robustness_runs import CONFIG, run_live, run_lockstep  # noqa: E402
+from support.robustness_verdict import KINDS, Run  # noqa: E402
+
 from protocol.errors import InputError  # noqa: E402
 from protocol.scenario import load_scenario  # noqa: E402
 from robot_sim.commands.scenario import (  # noqa: E402

@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _process_cpu import cpu_snapshot, per_period_ms  # bench/ is first on sys.path
+from support.process_cpu import cpu_snapshot, per_period_ms  # bench/ is first on sys.path
 
 from protocol import DepthFrame, Envelope, Heartbeat, JointCommand, Keys, RobotState
 from protocol.codec import decode_envelope

@@ -49,7 +49,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _process_cpu import cpu_snapshot, per_period_ms  # bench/ is first on sys.path
+from support.process_cpu import cpu_snapshot, per_period_ms  # bench/ is first on sys.path
 
 from protocol import (
     DepthFrame,

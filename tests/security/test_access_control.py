@@ -1,6 +1,6 @@
 """The secured stack refuses intruders: no credentials, a wrong password, no permission, a forged certificate.
 
-One run of ``bench/_access_trials.py`` (the real planner, gait and simulator
+One run of ``bench/support/access_trials.py`` (the real planner, gait and simulator
 daemons on the shipped ``config/zenoh/secure-local.json5``, loopback ports of
 their own): each intruder sends 100 goals, 100 plans, 100 cancels, 100 joint
 commands and 100 undecodable messages on each state key (robot state, gait
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import pytest
 
-from bench._access_trials import INTRUDERS, STATE_DELIVERIES, run_access_trials
+from bench.support.access_trials import INTRUDERS, STATE_DELIVERIES, run_access_trials
 
 N = 100
 

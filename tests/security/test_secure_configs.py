@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from bench._access_trials import free_port, intruder_plan, write_credentials
+from bench.support.access_trials import free_port, intruder_plan, write_credentials
 from protocol import FootstepPlan, Keys, encode
 from protocol.errors import ConfigError
 from runtime.access import CredentialsError, opens_of, read_credentials, read_users

@@ -13,12 +13,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]  # bench/support/ -> the checkout
 sys.path.insert(0, str(ROOT))  # the stall trials live beside the tests that use them
 
 import numpy as np  # noqa: E402
 
-from bench._fault_log import log  # noqa: E402
+from .fault_log import log  # noqa: E402
 
 
 def stalls_phase(quick: bool) -> dict[str, Any]:

@@ -19,7 +19,7 @@ from runtime.capability import Capability
 from runtime.planning import Goal, Planner, PlannerConfig
 from runtime.planning.model import PlanResult, Stance
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]  # bench/support/ -> the checkout
 
 
 def _support_yaw(start: Stance) -> float:

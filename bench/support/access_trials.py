@@ -4,7 +4,7 @@ Starts the real planner, gait and simulator daemons (subprocesses, lockstep
 simulator without camera, the planner on the scenario's ground-truth map) on the
 shipped ``config/zenoh/secure-local.json5`` with credentials made here
 (``runtime.credentials``: a CA, a certificate and a password per identity), its
-endpoints moved to free loopback ports (``bench/_secure_stack.py``). Then
+endpoints moved to free loopback ports (``bench/support/secure_stack.py``). Then
 each intruder sends ``n`` goals, ``n`` plans, ``n`` cancels and ``n`` joint
 commands, and ``n`` undecodable payloads on each state key:
 
@@ -45,18 +45,9 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]  # bench/support/ -> the checkout
 sys.path.insert(0, str(ROOT))
 
-from bench._secure_stack import (  # noqa: E402
-    SECURE_LOCAL,
-    SHIPPED_PORTS,
-    SecureStack,
-    TrialError,
-    free_port,
-    wait_until,
-    write_credentials,
-)
 from protocol import (  # noqa: E402
     Cancel,
     ExecutionStatus,
@@ -77,7 +68,17 @@ from protocol import (  # noqa: E402
 )
 from runtime.bus import Bus  # noqa: E402
 
-# run_access_trials and what tests/security use (the stack's helpers, from bench._secure_stack)
+from .secure_stack import (  # noqa: E402
+    SECURE_LOCAL,
+    SHIPPED_PORTS,
+    SecureStack,
+    TrialError,
+    free_port,
+    wait_until,
+    write_credentials,
+)
+
+# run_access_trials and what tests/security use (the stack helpers: support/secure_stack.py)
 __all__ = ["INTRUDERS", "STATE_DELIVERIES", "TrialError", "free_port", "intruder_plan",
            "run_access_trials", "write_credentials"]
 

@@ -20,12 +20,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]  # bench/support/ -> the checkout
 sys.path.insert(0, str(ROOT))  # the fault harness lives beside the tests that use it
 
 import numpy as np  # noqa: E402
 
-from bench._fault_log import crashed, log  # noqa: E402
 from protocol import ExecutionState, FootstepPlan, Heartbeat, Keys  # noqa: E402
 from protocol import Goal as GoalMessage  # noqa: E402
 from runtime.bus import Bus  # noqa: E402
@@ -42,6 +41,8 @@ from tests.reliability.harness import (  # noqa: E402
     wait_until,
 )
 from tests.reliability.walking_stack import FLAT_WALK  # noqa: E402
+
+from .fault_log import crashed, log  # noqa: E402
 
 AB_CONFIGS = ("inherited", "units", "units-slice", "fifo")
 AB_SLICE_US = 300  # [us] "units-slice": the gait and simulator ask for this slice

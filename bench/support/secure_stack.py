@@ -5,7 +5,7 @@ The shipped ``config/zenoh/secure-local.json5`` with credentials made here
 endpoints moved to free loopback ports; the daemons are subprocesses (lockstep
 simulator without camera, the planner on the scenario's ground-truth map).
 :meth:`SecureStack.intruder_session` opens the sessions of the four intruders
-``bench/_access_trials.py`` sends from. Loopback only; every wait is bounded.
+``bench/support/access_trials.py`` sends from. Loopback only; every wait is bounded.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]  # bench/support/ -> the checkout
 sys.path.insert(0, str(ROOT))
 
 from protocol.mapfile import save_map  # noqa: E402

@@ -19,10 +19,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))  # bench._robustness_verdict
+ROOT = Path(__file__).resolve().parents[2]  # bench/support/ -> the checkout
+sys.path.insert(0, str(ROOT))  # the project packages
 
-from bench._robustness_verdict import Run, judge, read_json  # noqa: E402
 from protocol import FootstepPlan, GaitState, Heartbeat, Keys  # noqa: E402
 from protocol.scenario import load_scenario  # noqa: E402
 from robot_sim.landing_match import footstep_errors  # noqa: E402
@@ -31,6 +30,8 @@ from robot_sim.walked_plans import judge_walk  # noqa: E402
 from runtime.bus import Bus  # noqa: E402
 from runtime.launch import DaemonSpec, LaunchError, Stack  # noqa: E402
 from runtime.service import BusConfig, open_session  # noqa: E402
+
+from .robustness_verdict import Run, judge, read_json  # noqa: E402
 
 CONFIG = ROOT / "config"
 STOP_GRACE_S = 30.0  # [s] after SIGINT, before the process tree is killed
