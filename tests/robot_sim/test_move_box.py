@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import json
 import math
-import queue
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -15,21 +13,20 @@ import numpy as np
 import pytest
 import zenoh
 
-from protocol import DepthFrame, Heartbeat, JointCommand, Keys, MoveBox, RobotState
+from protocol import DepthFrame, JointCommand, MoveBox
 from protocol.errors import InputError
 from protocol.scenario import load_scenario
 from robot_sim import model
 from robot_sim.box_motion import BoxMoveOrder, SceneMotion, moves_beside, parse_move_script
-from robot_sim.daemon import SimDaemon, SimDaemonConfig
-from runtime.bus import Bus
-from runtime.config import load_config
 from runtime.launch import free_tcp_port
 from runtime.mapping.config import SensorConfig
 from runtime.mapping.projection import CameraIntrinsics, CameraPose, depth_to_points_numpy
 
+from .sim_harness import TIMEOUT
+from .sim_harness import Harness as SimHarness
+
 SCENARIO = Path(__file__).resolve().parents[2] / "config" / "scenarios" / \
     "explore-moving-box.toml"
-TIMEOUT = 30.0  # [s] generous: the machine is shared
 STAIRS = Path(sys.executable).parent / "stairs"
 
 
@@ -122,35 +119,13 @@ def high_points_near(frame: DepthFrame, x: float, y: float, half: float = 0.2) -
 NEVER = "9999s:0:1.0,0.45"
 
 
-class Harness:
-    """The sim daemon (lockstep, QVGA camera) in a thread and a client session."""
+class Harness(SimHarness):
+    """The sim daemon (lockstep, QVGA camera, box scripts) in a thread and a client session."""
 
     def __init__(self, *overrides: str, scripts: tuple[str, ...] = (NEVER,)) -> None:
-        port = free_tcp_port()
-        sets = [f"scenario={json.dumps(str(SCENARIO))}", 'clock="lockstep"',
-                f"move_box={json.dumps(list(scripts))}",
-                'camera.resolution="qvga"', "camera.noise=false",
-                f'bus.listen=["tcp/127.0.0.1:{port}"]', 'bus.zenoh_config=""', *overrides]
-        self.daemon = SimDaemon(load_config(SimDaemonConfig, None, sets))
-        self.thread = threading.Thread(target=self.daemon.run, daemon=True)
-        self.thread.start()
-        conf = zenoh.Config()
-        conf.insert_json5("mode", '"peer"')
-        conf.insert_json5("scouting/multicast/enabled", "false")
-        conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
-        self.session = zenoh.open(conf)
-        self.keys = Keys("nao")
-        self.bus = Bus(self.session, self.keys, "test")
-        self.states: queue.Queue[RobotState] = queue.Queue()
-        self.frames: queue.Queue[DepthFrame] = queue.Queue()
-        self.heartbeats: queue.Queue[Heartbeat] = queue.Queue()
-        self.bus.subscribe(self.keys.robot_state, RobotState, lambda _e, m: self.states.put(m))
-        self.bus.subscribe(self.keys.depth, DepthFrame, lambda _e, m: self.frames.put(m))
-        self.bus.subscribe(self.keys.heartbeat("sim"), Heartbeat,
-                           lambda _e, m: self.heartbeats.put(m))
-        self.commands = self.bus.publisher(self.keys.joint_command, JointCommand, express=True)
+        super().__init__(SCENARIO, 'clock="lockstep"', f"move_box={json.dumps(list(scripts))}",
+                         'camera.resolution="qvga"', "camera.noise=false", *overrides)
         self.moves = self.bus.publisher(self.keys.move_box, MoveBox)
-        self.sent = 0
 
     def stand(self, periods: int) -> None:
         """Drive the lockstep clock ``periods`` control periods on the standing posture."""
@@ -167,18 +142,6 @@ class Harness:
                 wait = time.monotonic() + 0.5
                 while self.daemon.tick < target and time.monotonic() < wait:
                     time.sleep(0.001)
-
-    def newest_frame(self) -> DepthFrame:
-        frame = self.frames.get(timeout=TIMEOUT)
-        while not self.frames.empty():
-            frame = self.frames.get_nowait()
-        return frame
-
-    def close(self) -> None:
-        self.bus.close()
-        self.session.close()
-        self.daemon.request_stop("test done")
-        self.thread.join(10.0)
 
 
 def test_the_simulator_slides_a_box_on_a_bus_command_and_the_camera_sees_it_there():

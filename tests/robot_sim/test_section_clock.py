@@ -10,7 +10,7 @@ import pytest
 from robot_sim import model
 from robot_sim.daemon import LOOP_SECTIONS
 from robot_sim.section_clock import SectionClock
-from tests.robot_sim.test_daemon import Harness
+from tests.robot_sim.sim_harness import Harness
 
 
 def _burn(seconds: float) -> None:
