@@ -67,11 +67,11 @@ sys.path.insert(0, str(ROOT))  # the fault harness lives beside the tests that u
 import msgpack  # noqa: E402
 import numpy as np  # noqa: E402
 import zenoh  # noqa: E402
-from support.fault_log import crashed, log  # noqa: E402
-from support.fault_table import last_line, print_table  # noqa: E402
-from support.load_phase import AB_CONFIGS, LOAD_CONFIGS, load_phase, load_runs  # noqa: E402
-from support.stall_phase import stalls_phase  # noqa: E402
 
+from bench.support.fault_log import crashed, log  # noqa: E402
+from bench.support.fault_table import last_line, print_table  # noqa: E402
+from bench.support.load_phase import AB_CONFIGS, LOAD_CONFIGS, load_phase, load_runs  # noqa: E402
+from bench.support.stall_phase import stalls_phase  # noqa: E402
 from protocol import (  # noqa: E402
     ExecutionState,
     GoalReply,

@@ -69,9 +69,8 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # the project packages (protocol shadowed: bench/protocol.py)
 
-from support.robustness_runs import CONFIG, run_live, run_lockstep  # noqa: E402
-from support.robustness_verdict import KINDS, Run  # noqa: E402
-
+from bench.support.robustness_runs import CONFIG, run_live, run_lockstep  # noqa: E402
+from bench.support.robustness_verdict import KINDS, Run  # noqa: E402
 from protocol.errors import InputError  # noqa: E402
 from protocol.scenario import load_scenario  # noqa: E402
 from robot_sim.commands.scenario import (  # noqa: E402
