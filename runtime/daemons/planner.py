@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from protocol import (
+    Cancel,
     DepthFrame,
     ElevationMap,
     Envelope,
@@ -133,7 +134,7 @@ class PlannerDaemon(WalkFollowing, DepthMapping):
                                      "goals_superseded", "plans_capped", "jit_after_ready",
                                      "acks_unexpected", "frames_unposed", "poses_refused",
                                      "replans", "replans_failed", "replans_refused",
-                                     "replan_latency_ms_max", "stages"))
+                                     "replan_latency_ms_max", "stages", "cuts", "stops"))
         self._threads: list[threading.Thread] = []
         self._frames_seen = 0
         self.newest_fused = (0.0, 0.0)  # [s, monotonic] the newest fused frame arrived, fused
@@ -179,6 +180,8 @@ class PlannerDaemon(WalkFollowing, DepthMapping):
         self.map_pub = b.publisher(self.keys.map, ElevationMap)
         self.plan_pub = b.publisher(self.keys.plan, FootstepPlan)
         self.tree_pub = b.publisher(self.keys.planner_tree, PlannerTree)
+        # a walk into a step the map shows blocked whose cut came too late is cancelled
+        self.cancel_pub = b.publisher(self.keys.cancel, Cancel)
         self.depth = b.latest(self.keys.depth, DepthFrame)
         self.gait_state = b.latest(self.keys.gait_state, GaitState)
         self.status = b.latest(self.keys.execution_status, ExecutionStatus)

@@ -6,6 +6,14 @@ steps break R1-R3 on the map as it is now, or when the plan is a stage towards a
 goal not yet on the known map (:mod:`runtime.planning.exploration`), or
 (``replan.on_landing``) when the landed foot is off its plan by the robot's
 estimate; the gait joins the new plan at a step boundary.
+
+A remaining step that the map now shows blocked (an obstacle under its sole or
+in its swing, beyond what map noise explains: :func:`blocking_config`) is never
+walked: the plan is cut before it at once (a replan that ends at the stance
+before it, joined like any other at a step boundary, so the gait stops there
+as at any plan's end), and the walk goes on in stages from there: replanned
+while the robot walks the cut plan, or from where it stands when none came in
+time. Only when the cut itself comes too late is the gait sent a Cancel.
 """
 
 from __future__ import annotations
@@ -19,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from protocol import FootstepPlan, GaitState, PlanAck
+from protocol import Cancel, FootstepPlan, GaitState, PlanAck
 from protocol.mapfile import GridMap
 from runtime.capability import Capability
 from runtime.daemons.base import BusDaemon
@@ -37,6 +45,26 @@ from runtime.planning.plan_message import tree_message
 from runtime.planning.planner import Planner
 
 WALK_LOST_S = 10.0  # [s] no ExecutionStatus this long (the gait sends >= 5 Hz): walk lost
+BLOCK_SLACK_M = 0.03  # [m] a remaining step is blocked when the terrain breaks its R1-R3 by
+#   more than this: the map's noise and a stair edge a cell off break them by millimetres
+#   (the strict check then only replans), a box moved into the way by its height
+CUT_AHEAD_STEPS = 2  # a cut joins the plan this many steps after the one just landed (the
+#   next one may lift before the cut is validated), or at the blocked step if that is nearer
+
+
+def blocking_config(config: PlannerConfig, slack: float = BLOCK_SLACK_M) -> PlannerConfig:
+    """``config`` with R1-R3 loosened by ``slack`` [m]: what only a real obstacle breaks.
+
+    The sole may straddle ``2 slack`` more of height, land ``slack`` higher or lower
+    than R1 allows, and the terrain may reach ``slack`` into the swing (which keeps
+    no horizontal margin); unknown cells block nothing (check them with
+    ``unknown_breaks=False``: only what the camera saw stops the robot).
+    """
+    feas = config.feasibility
+    return dataclasses.replace(config, feasibility=dataclasses.replace(
+        feas, flatness_tolerance=feas.flatness_tolerance + slack, dz_max=feas.dz_max + slack,
+        swing_tolerance=feas.swing_margin + slack, swing_clearance=0.0,
+        unknown_blocks_swing=False))
 
 
 @dataclass
@@ -49,6 +77,9 @@ class Walk:
         result: The plan executed now (its steps and tree, for replanning).
         plan_id: That plan's id.
         staged: The plan ends at a staging point, not in the goal region.
+        plan_ids: Every plan of the walk the gait took, the first one first (the gait
+            reports the one whose step is under way: a cut or a replan shows once its
+            first step lifts, a cut with no steps never does).
     """
 
     goal_id: str
@@ -56,6 +87,19 @@ class Walk:
     result: PlanResult
     plan_id: str
     staged: bool
+    plan_ids: list[str] = dataclasses.field(default_factory=list)
+    # [s, monotonic] the gait took the plan walked now (a status older than that is stale)
+    switched_at: float = dataclasses.field(default_factory=time.monotonic)
+
+    def __post_init__(self) -> None:
+        if self.plan_id not in self.plan_ids:
+            self.plan_ids.append(self.plan_id)
+
+    def switch(self, result: PlanResult, plan_id: str, staged: bool) -> None:
+        """The gait took plan ``plan_id``: it is the one walked from now on."""
+        self.result, self.plan_id, self.staged = result, plan_id, staged
+        self.plan_ids.append(plan_id)
+        self.switched_at = time.monotonic()
 
 
 @dataclass
@@ -121,6 +165,7 @@ class WalkFollowing(BusDaemon):
     status: Any  # Latest[ExecutionStatus]
     gait_state: Any  # Latest[GaitState]
     tree_pub: Any  # TypedPublisher[PlannerTree]
+    cancel_pub: Any  # TypedPublisher[Cancel]
     poses: PoseBuffer
     pose_lock: threading.Condition
     body: BodyFrames
@@ -245,7 +290,8 @@ class WalkFollowing(BusDaemon):
                 self.log.warning("goal %s: no ExecutionStatus for %.0f s: no longer following "
                                  "the walk", walk.goal_id, WALK_LOST_S)
                 return
-            if status.plan_id == walk.plan_id and str(status.state) != "executing":
+            if status.plan_id in walk.plan_ids and str(status.state) != "executing" and \
+                    self.status.received_at > walk.switched_at:
                 if str(status.state) == "done" and walk.staged and replans < config.max_replans:
                     replans += 1
                     if not self._next_stage(walk):
@@ -266,36 +312,90 @@ class WalkFollowing(BusDaemon):
             if fused > 0.0:  # a map from depth (a map file has no frames)
                 timing.add("fuse", 1e3 * (fused - arrived))
                 checked = timing.since("wait", fused)
-            reason, shift = self._replan_reason(walk, gait.step_index)
+            landed = gait.step_index
+            reason, shift, blocked = self._replan_reason(walk, landed)
             timing.since("check", checked)
+            if blocked >= 0:
+                # never walked: the plan ends before it; replans go on from the cut plan
+                if self._cut(walk, landed, blocked):
+                    seen = -1
+                continue
             if reason:
                 replans += 1
-                if self._replan(walk, gait.step_index, reason, shift, timing):
+                if self._replan(walk, landed, reason, shift, timing):
                     seen = -1
 
-    def _replan_reason(self, walk: Walk, landed: int) -> tuple[str, np.ndarray | None]:
-        """Why the walk needs a new plan after step ``landed`` ('' when it does not)."""
+    def _replan_reason(self, walk: Walk, landed: int) -> tuple[str, np.ndarray | None, int]:
+        """Why the walk needs a new plan after step ``landed`` ('' when it does not).
+
+        Also the first remaining step the map now shows blocked (:func:`blocking_config`),
+        -1 when none is: that one must not be walked, replanned or not.
+        """
         steps = walk.result.footsteps
         step = steps[landed]
+        self._decided_on = None  # only a map this check decides on is planned on
+        grid = self.planning_map()
+        blocked = -1
+        if grid is not None and landed + 1 < len(steps):
+            blocked = Planner(grid, blocking_config(self.config.planner)).check_footsteps(
+                walk.result.stance_after(landed + 1), steps[landed + 1:],
+                z_tolerance=BLOCK_SLACK_M, unknown_breaks=False)
+            blocked = landed + 1 + blocked if blocked >= 0 else -1
         feet = self.estimated_feet() if self.config.replan.on_landing else None
         if feet is not None:
             got = feet[0] if step.side == "left" else feet[1]
             offset = got[:2] - np.array([step.x, step.y])
             if float(np.linalg.norm(offset)) > self.config.replan.landing_tolerance:
                 return (f"step {landed} landed {1e3 * float(np.linalg.norm(offset)):.0f} mm "
-                        "from its plan"), offset
-        if walk.staged:
-            return "staging plan: the map has grown", None
+                        "from its plan"), offset, blocked
         keep = min(landed + self.config.replan.lead_steps, len(steps))
-        grid = self.planning_map()
-        if grid is None or keep >= len(steps):
-            return "", None
+        if grid is None:
+            return "", None, blocked
         self._decided_on = grid  # the replan plans on the map it was decided on
+        if blocked >= 0:
+            return f"step {blocked} is blocked on the new map", None, blocked
+        if walk.staged:
+            return "staging plan: the map has grown", None, blocked
+        if keep >= len(steps):
+            self._decided_on = None
+            return "", None, blocked
         planner = Planner(grid, self.config.planner, self.capability)
         broken = planner.check_footsteps(walk.result.stance_after(keep), steps[keep:])
         if broken >= 0:
-            return f"step {keep + broken} breaks R1-R3 on the new map", None
-        return "", None
+            return f"step {keep + broken} breaks R1-R3 on the new map", None, blocked
+        self._decided_on = None
+        return "", None, blocked
+
+    def _cut(self, walk: Walk, landed: int, blocked: int) -> bool:
+        """End the walk's plan before its step ``blocked``; True if the gait took the cut.
+
+        The cut joins :data:`CUT_AHEAD_STEPS` after step ``landed`` (or at ``blocked``
+        if nearer) and keeps the steps up to ``blocked``: the gait stops there as at
+        any plan's end, and the walk goes on in stages. A cut refused (too late) leaves
+        a Cancel (the gait stops after the step under way, or the fewest after it it
+        can stop on).
+        """
+        result = walk.result
+        join = min(blocked, landed + CUT_AHEAD_STEPS)
+        cut = dataclasses.replace(result, start=result.stance_after(join),
+                                  footsteps=result.footsteps[join:blocked],
+                                  vertices=result.vertices[join:blocked + 1])
+        plan = self._message(cut, walk.goal_id)
+        ack = self._send(plan)
+        if ack is not None and ack.accepted:
+            self.stats.add("cuts")
+            self.log.info("goal %s: step %d of plan %s is blocked on the new map: cut to %s, "
+                          "%d steps from step %d (the walk goes on in stages)", walk.goal_id,
+                          blocked, walk.plan_id, plan.plan_id, len(plan.footsteps), join)
+            walk.switch(cut, plan.plan_id, True)
+            return True
+        self.stats.add("stops")
+        self.log.warning("goal %s: step %d of plan %s is blocked on the new map and the cut "
+                         "was refused (%s): cancelling", walk.goal_id, blocked, walk.plan_id,
+                         ack.reason if ack is not None else "no answer")
+        self.cancel_pub.put(Cancel(plan_id=walk.plan_id,
+                                   reason=f"step {blocked} is blocked on the map"))
+        return False
 
     def _replan(self, walk: Walk, landed: int, reason: str, shift: np.ndarray | None,
                 timing: ReplanTiming | None = None) -> bool:
@@ -378,7 +478,7 @@ class WalkFollowing(BusDaemon):
                       "latency %.0f ms (replan %.0f ms, cpu %.0f ms; %s)%s", walk.goal_id,
                       plan.plan_id, landed, reason, len(plan.footsteps), keep, latency_ms,
                       timing.replan_ms, cpu_ms, timing.text(), " (staged)" if staged else "")
-        walk.result, walk.plan_id, walk.staged = result, plan.plan_id, staged
+        walk.switch(result, plan.plan_id, staged)
         return True
 
     def _progresses(self, walk: Walk, result: PlanResult, grid: GridMap) -> bool:
@@ -416,7 +516,7 @@ class WalkFollowing(BusDaemon):
             return False
         self.log.info("goal %s: next stage %s: %d steps%s", walk.goal_id, plan.plan_id,
                       len(plan.footsteps), " (staged)" if staged else "")
-        walk.result, walk.plan_id, walk.staged = result, plan.plan_id, staged
+        walk.switch(result, plan.plan_id, staged)
         return True
 
 

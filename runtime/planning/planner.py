@@ -30,7 +30,12 @@ from runtime.planning import astar, rrt
 from runtime.planning.config import PlannerConfig
 from runtime.planning.cost_to_go import CostToGo
 from runtime.planning.feasibility import StepChecker
-from runtime.planning.feasibility_kernels import CODE_NAMES, CODE_OK, REJECTION_SLOTS
+from runtime.planning.feasibility_kernels import (
+    CODE_NAMES,
+    CODE_OK,
+    CODE_UNKNOWN,
+    REJECTION_SLOTS,
+)
 from runtime.planning.model import Footstep, Goal, PlanResult, PlanStats, Stance, Tree
 
 Clock = Callable[[], float]
@@ -312,18 +317,24 @@ class Planner:
             new_index[i] = tree.add(np.array([target[0], target[1], z, target[3]]),
                                     support.copy(), not support_left, int(parent), apex, cost)
 
-    def check_footsteps(self, start: Stance, footsteps: list[Footstep]) -> int:
+    def check_footsteps(self, start: Stance, footsteps: list[Footstep],
+                        z_tolerance: float = 1e-6, unknown_breaks: bool = True) -> int:
         """Index of the first footstep that breaks R1-R3 (or the capability), or -1.
 
         The planner daemon calls this when the map changes, to decide whether to
-        replan under the remaining steps.
+        replan under the remaining steps. A footstep whose height on this map
+        differs from its planned one by more than ``z_tolerance`` [m] breaks them too;
+        one over cells now unknown does only with ``unknown_breaks`` (unknown is not
+        an obstacle seen: the daemon's stop asks for one).
         """
         feet = {"left": start.left.as_array(), "right": start.right.as_array()}
         for j, step in enumerate(footsteps):
             other = "right" if step.side == "left" else "left"
             code, z, apex = self.checker.check(feet[other], feet[step.side], step.x, step.y,
                                                step.yaw, other == "left")
-            if code != CODE_OK or abs(z - step.z) > 1e-6 or apex > step.swing_height:
+            if code == CODE_UNKNOWN and not unknown_breaks:
+                pass  # the planned height and apex stand
+            elif code != CODE_OK or abs(z - step.z) > z_tolerance or apex > step.swing_height:
                 return j
             feet[step.side] = step.pose.copy()
         return -1

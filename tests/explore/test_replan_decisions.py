@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from protocol import PlanAck
 from protocol.mapfile import GridMap
 from runtime.config import load_config
 from runtime.daemons.planner import PlannerDaemon, PlannerDaemonConfig, Walk
@@ -80,19 +81,63 @@ def test_a_landing_off_its_plan_or_a_broken_step_calls_for_a_replan(daemon):
     left = feet.get("left", np.array([0.0, 0.055]))
     right = feet.get("right", np.array([0.0, -0.055]))
     _estimate(daemon, left, right)
-    reason, shift = daemon._replan_reason(walk, landed)
-    assert reason == "" and shift is None  # landed on its plan, the map unchanged
+    reason, shift, blocked = daemon._replan_reason(walk, landed)
+    assert reason == "" and shift is None and blocked == -1  # on its plan, the map unchanged
     off = {"left": left, "right": right}
     off[steps[landed].side] = off[steps[landed].side] + np.array([0.0, 0.02])
     _estimate(daemon, off["left"], off["right"])
-    reason, shift = daemon._replan_reason(walk, landed)
+    reason, shift, _ = daemon._replan_reason(walk, landed)
     assert "landed 20 mm" in reason and shift == pytest.approx([0.0, 0.02], abs=1e-6)
     _estimate(daemon, left, right)
     blocked = GridMap(elevation=grid.elevation.copy(), resolution=RES, origin=grid.origin,
                       variance=grid.variance)
     later = steps[-1]
     iy, ix = blocked.cell_of(later.x, later.y)
+    bumped = GridMap(elevation=grid.elevation.copy(), resolution=RES, origin=grid.origin,
+                     variance=grid.variance)
+    iy, ix = blocked.cell_of(later.x, later.y)
+    # map noise: a bump of 1.5 cm under the last sole breaks R2, no more: a replan, no cut
+    bumped.elevation[int(iy) - 3:int(iy) + 4, int(ix) - 3:int(ix) + 4] = 0.015
+    daemon.current_map = lambda: bumped  # type: ignore[method-assign]
+    reason, _, cut_at = daemon._replan_reason(walk, landed)
+    assert "breaks R1-R3" in reason and cut_at == -1
     blocked.elevation[int(iy) - 3:int(iy) + 4, int(ix) - 3:int(ix) + 4] = 0.08  # a box appears
     daemon.current_map = lambda: blocked  # type: ignore[method-assign]
-    reason, _ = daemon._replan_reason(walk, landed)
-    assert "breaks R1-R3" in reason
+    reason, _, cut_at = daemon._replan_reason(walk, landed)
+    assert cut_at == len(steps) - 1 and f"step {cut_at} is blocked" in reason
+
+
+def test_a_step_the_map_shows_blocked_is_cut_off_the_walk_before_the_robot_gets_there(daemon):
+    """A box moved into the way: the plan ends before the blocked step, replans or not."""
+    grid = _platform_map(known_up_to_x=1.9, platform=0.0)  # open floor
+    walk = _walk(daemon, grid)
+    steps = walk.result.footsteps
+    box = GridMap(elevation=grid.elevation.copy(), resolution=RES, origin=grid.origin,
+                  variance=grid.variance)
+    iy, ix = box.cell_of(steps[5].x, steps[5].y)
+    box.elevation[int(iy) - 20:int(iy) + 20, int(ix) - 3:int(ix) + 20] = 0.25  # 25 cm tall
+    daemon.file_map = None
+    daemon.current_map = lambda: box  # type: ignore[method-assign]
+    feet = {"left": [0.0, 0.055], "right": [0.0, -0.055], steps[0].side: [steps[0].x, steps[0].y]}
+    _estimate(daemon, feet["left"], feet["right"])  # step 0 landed on its plan
+    sent = []
+
+    def gait_takes(plan):
+        sent.append(plan)
+        return PlanAck(plan_id=plan.plan_id, accepted=True)
+
+    daemon._send = gait_takes  # type: ignore[method-assign]
+    reason, _, blocked = daemon._replan_reason(walk, 0)
+    assert 0 < blocked <= 5 and "blocked" in reason
+    assert daemon._cut(walk, 0, blocked)
+    (cut,) = sent
+    # joined two steps after the landing, the steps up to the blocked one kept as planned
+    assert len(cut.footsteps) == blocked - 2
+    kept = [np.array([float(s.x), float(s.y)]) for s in cut.footsteps]
+    assert all(np.allclose(k, [s.x, s.y]) for k, s in zip(kept, steps[2:blocked], strict=True))
+    # the walk goes on in stages from the cut plan's end, which is clear of the box
+    assert walk.staged and walk.plan_id == cut.plan_id and walk.plan_ids[0] == "p"
+    assert Planner(box, daemon.config.planner, daemon.capability).check_footsteps(
+        walk.result.start, walk.result.footsteps) == -1
+    # nothing of the cut plan is blocked any more: no second cut
+    assert daemon._replan_reason(walk, 0)[2] == -1
