@@ -11,6 +11,12 @@ smaller one (candidates are tried in increasing order; the first failure ends
 that limit's sweep); a limit whose first candidate fails gets that candidate's
 floor value (no such step at all: 0, or the least the planner needs).
 
+The sweeps walk 4-8 steps each. Whole plans walked through the stack (tens of
+steps, ``bench/robustness.py``) found some limits tighter: they are
+:data:`PLAN_LIMITS`, and the value written is the smaller of the sweep's and
+the plan limit, with both in the file's comments. ``stairs capability sweep
+--out config/capability.toml`` regenerates the shipped contract.
+
 The file written is ``config/capability.toml``'s format (``runtime.capability``),
 with what each sweep found as comments. About 25 closed-loop runs of 5-10 s
 each: about 2.5 minutes on two cores (measured); ``--only LIMIT`` sweeps a
@@ -22,6 +28,7 @@ Exit codes: 0 the file was written, 2 bad input.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -87,6 +94,7 @@ def _after(first: Offset, second: Offset) -> tuple[tuple[str, Offset], ...]:
 
 
 LONG: Offset = (0.17, 0.11, 0.0)  # the step that crosses a full-width riser
+DOWN: Offset = LONG  # off a platform edge 8.5 cm ahead: the heel lands 1 cm past it
 
 # The sweep list: limit -> trials in increasing order of the value they would establish.
 SWEEPS: dict[str, tuple[Trial, ...]] = {
@@ -105,7 +113,9 @@ SWEEPS: dict[str, tuple[Trial, ...]] = {
     # steps up and down as the thesis walks them (10 cm steps, each foot its own lane)
     "height.rise_max": tuple(Trial("height.rise_max", h, scenario=f"simple-staircase-{c}cm")
                              for h, c in ((0.02, 2), (0.03, 3), (0.04, 4))),
-    "height.drop_max": (Trial("height.drop_max", 0.02, scenario="multiple-staircases-down"),),
+    "height.drop_max": (Trial("height.drop_max", 0.02, scenario="multiple-staircases-down"),
+                        *(Trial("height.drop_max", h, _step_to(DOWN), "drop", h)
+                          for h in (0.03, 0.04))),
     # 18 cm: the turned sole's heel corner still lands a centimetre past the edge
     "height.turn_rising_max": (Trial("height.turn_rising_max", 15.0 * DEG,
                                      _step_to((0.18, 0.11, 15.0 * DEG)), "rise", 0.02),),
@@ -129,6 +139,21 @@ MARGIN = {"reach.turn_out_max": 0.005, "swing.turn_max": 0.005,  # [rad] round-o
           "height.turn_rising_max": 0.005, "height.turn_dropping_max": 0.005,
           "swing.length_max": 0.005, "reach.lateral_max": 0.005}  # [m] lateral drift
 EDGE = 0.075 + 0.01  # [m] riser or platform edge ahead of the start sole centres
+
+# Limits that whole plans walked through the stack hold tighter than the short sweeps:
+# limit -> (value, why). Each of these changes the plans the planner makes, so each is
+# loosened only after a robustness run of plans that use it (bench/robustness.py).
+PLAN_LIMITS: dict[str, tuple[float, str]] = {
+    "swing.length_max": (0.21, "2 x 13.5 cm swings landed 1.3 cm off in long plans; a 17 cm "
+                               "step chained with a 10 cm one is not walked through the stack"),
+    "swing.turn_max": (0.27, "turning in place at 15 deg per swing is what the stack walks "
+                             "(turn-180 trials); 30 deg swings are untried in long plans"),
+    "sequence.backward_after_forward_max": (
+        0.10, "the fall diagnosis (issue 10): a backward step after a long one left the "
+              "trailing foot 13 cm behind, the hip pitch at its limit"),
+    "sequence.turn_reversal": (0.0, "the fall diagnosis (issue 10): turn reversals inside one "
+                                    "stride fell; plans without them turn smoothly"),
+}
 SCENARIOS = SHIPPED.parent / "scenarios"
 
 
@@ -212,6 +237,12 @@ def derive(rows: list[dict[str, Any]]) -> dict[str, float]:
     return out
 
 
+def within_plan_limits(found: dict[str, float]) -> dict[str, float]:
+    """The swept limits, each no looser than its :data:`PLAN_LIMITS` value."""
+    return {limit: min(value, PLAN_LIMITS[limit][0]) if limit in PLAN_LIMITS else value
+            for limit, value in found.items()}
+
+
 def _set(table: dict[str, Any], dotted: str, value: float) -> None:
     section, key = dotted.split(".", 1)
     if key == "turn_reversal":
@@ -220,13 +251,19 @@ def _set(table: dict[str, Any], dotted: str, value: float) -> None:
         table[section][key] = round(float(value), 4)
 
 
+SECTIONS = ("reach", "swing", "height", "sequence", "timing")
+
+
 def capability_toml(base: Capability, found: dict[str, float], rows: list[dict[str, Any]],
                     command: str) -> str:
-    """The capability file text: ``base`` with the ``found`` limits, each sweep as comments."""
-    table: dict[str, Any] = {
-        "reach": vars(base.reach).copy(), "swing": vars(base.swing).copy(),
-        "height": vars(base.height).copy(), "sequence": vars(base.sequence).copy()}
-    for dotted, value in found.items():
+    """The capability file text: ``base`` with the ``found`` limits, each sweep as comments.
+
+    A found limit is written no looser than :data:`PLAN_LIMITS`; ``[timing]`` (what the
+    gait runs, not swept) is the base file's.
+    """
+    table: dict[str, Any] = {section: vars(getattr(base, section)).copy()
+                             for section in SECTIONS}
+    for dotted, value in within_plan_limits(found).items():
         _set(table, dotted, value)
     notes: dict[str, list[str]] = {}
     for row in rows:
@@ -244,16 +281,29 @@ def capability_toml(base: Capability, found: dict[str, float], rows: list[dict[s
         "# kept from the base file.",
         f"robot = {json.dumps(base.robot)}",
         "source = " + json.dumps(f"closed-loop sweeps of {', '.join(sorted(found)) or 'nothing'}"
-                                 "; the rest kept from the base file"),
+                                 ", within the plan limits; the rest kept from the base file"),
     ]
-    for section in ("reach", "swing", "height", "sequence"):
+    for section in SECTIONS:
         lines += ["", f"[{section}]"]
+        meta = {f.name: f.metadata for f in dataclasses.fields(getattr(base, section))}
         for key, value in table[section].items():
             text = ("true" if value else "false") if isinstance(value, bool) else repr(value)
-            lines.append(f"{key} = {text}")
-            for note in notes.get(f"{section}.{key}", []):
+            unit, doc = meta[key].get("unit", ""), meta[key].get("doc", "")
+            lines.append(f"{key} = {text}  # " + (f"[{unit}] " if unit else "") + doc)
+            dotted = f"{section}.{key}"
+            for note in notes.get(dotted, []):
                 lines.append(f"#   swept: {note}")
+            if dotted in found and dotted in PLAN_LIMITS and found[dotted] > PLAN_LIMITS[dotted][0]:
+                lines.append(f"#   plan limit (the sweep found {found[dotted]:.4g}): "
+                             f"{PLAN_LIMITS[dotted][1]}")
     return "\n".join(lines) + "\n"
+
+
+def _shown(path: str) -> str:
+    """``path`` as the file's header names it: relative to the checkout when inside it."""
+    resolved = Path(path).resolve()
+    root = SHIPPED.parent.parent
+    return str(resolved.relative_to(root)) if resolved.is_relative_to(root) else resolved.name
 
 
 def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
@@ -295,7 +345,7 @@ def run(args: argparse.Namespace, progress: Callable[[str], None] = print) -> in
             if not row["passed"]:
                 break  # larger candidates of this limit are not tried
     found = derive(rows)
-    command = "stairs capability sweep --out " + Path(args.out).name + "".join(
+    command = "stairs capability sweep --out " + _shown(args.out) + "".join(
         f" --only {limit}" for limit in args.only)
     text = capability_toml(base, found, rows, command)
     tomllib.loads(text)  # the file reads back

@@ -212,8 +212,10 @@ def test_the_sweep_command_writes_a_valid_contract(tmp_path, capsys):
     assert written.height == shipped.height
     log = capsys.readouterr().out
     passed = "sequence.turn_reversal = 1: pass" in log
-    assert passed == written.sequence.turn_reversal
+    # reversals stay refused whatever the short sweep finds: a plan limit (the fall diagnosis)
+    assert written.sequence.turn_reversal is False
     assert "#   swept: 1 " in out.read_text()
+    assert passed == ("plan limit (the sweep found 1)" in out.read_text())
 
 
 def test_the_sweep_command_refuses_bad_input(tmp_path, capsys):
@@ -224,3 +226,55 @@ def test_the_sweep_command_refuses_bad_input(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--only" in err and "reach.nose" in err and err.count("\n") == 1
     assert not (tmp_path / "c.toml").exists()
+
+
+def _recorded_sweep(text: str) -> tuple[dict[str, float], list[dict[str, object]]]:
+    """The values of a capability file and the sweep rows recorded in its comments."""
+    import re
+
+    values: dict[str, float] = {}
+    rows: list[dict[str, object]] = []
+    section = key = ""
+    for line in text.splitlines():
+        if line.startswith("["):
+            section = line.strip("[]")
+        elif (m := re.match(r"(\w+) = (\S+)", line)):
+            key = m.group(1)
+            raw = m.group(2)
+            values[f"{section}.{key}"] = (1.0 if raw == "true" else 0.0 if raw == "false"
+                                          else float(raw)) if section else 0.0
+        elif (m := re.match(r"#   swept: (\S+) (pass|FAIL)", line)):
+            rows.append({"limit": f"{section}.{key}", "value": float(m.group(1)),
+                         "passed": m.group(2) == "pass"})
+    return values, rows
+
+
+def test_the_shipped_contract_is_what_its_recorded_sweeps_give():
+    """config/capability.toml is the sweep command's output: every swept limit is the value its
+    recorded trials give (the largest passing with every smaller one, no looser than the plan
+    limit), so a hand edit of a value, or a plan limit loosened without a sweep, fails here."""
+    from robot_sim.commands.capability import PLAN_LIMITS, SWEEPS, derive, within_plan_limits
+
+    values, rows = _recorded_sweep(SHIPPED.read_text())
+    assert {row["limit"] for row in rows} == set(SWEEPS)  # every limit was swept
+    expected = within_plan_limits(derive(rows))
+    for limit, value in expected.items():
+        assert values[limit] == pytest.approx(value, abs=1e-4), limit
+    for limit, (plan_value, why) in PLAN_LIMITS.items():
+        assert values[limit] <= plan_value + 1e-9 and why
+
+
+def test_the_sweep_writes_the_base_timing_and_holds_the_plan_limits(tmp_path):
+    """The file the sweep writes keeps [timing] (what the gait runs, not swept) and writes a
+    limit the short sweeps passed beyond its plan limit at the plan limit, saying why."""
+    from robot_sim.commands.capability import PLAN_LIMITS, capability_toml
+
+    base = load_capability(SHIPPED)
+    rows = [{"limit": "swing.length_max", "value": 0.27, "passed": True,
+             "tilt_deg": 2.2, "landing_error_m": 0.002, "steps": "6/6"}]
+    out = tmp_path / "c.toml"
+    out.write_text(capability_toml(base, {"swing.length_max": 0.275}, rows, "test"))
+    written = load_capability(out)
+    assert written.timing == base.timing
+    assert written.swing.length_max == PLAN_LIMITS["swing.length_max"][0]
+    assert "plan limit (the sweep found 0.275)" in out.read_text()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -62,7 +63,9 @@ def test_a_plan_carries_the_timing_it_is_given_and_the_gait_checks_it(result):
 
 def test_a_phase_off_the_control_tick_is_a_config_error(tmp_path):
     path = tmp_path / "capability.toml"
-    path.write_text(SHIPPED.read_text().replace("single_support = 0.30", "single_support = 0.305"))
+    text = re.sub(r"(?m)^single_support = \S+", "single_support = 0.305", SHIPPED.read_text())
+    assert "single_support = 0.305" in text
+    path.write_text(text)
     with pytest.raises(ConfigError) as info:
         load_capability(path)
     assert info.value.field.endswith("single_support") and str(path) in str(info.value)
