@@ -102,6 +102,22 @@ class FeasibilityParams:
                                               "bottom (map noise); default: flatness_tolerance")
     swing_samples: int = param(31, ge=3, le=1000, doc="R3: phases sampled lift-off to touch-down")
     unknown_blocks_swing: bool = param(True, doc="R3: unknown (NaN) cells count as obstacles")
+    body_half_width: float = param(
+        0.0, unit="m", ge=0.0, le=0.5,
+        doc="body clearance: terrain taller than body_height over the stance, within this "
+            "of the stance midpoint sideways (and body_back .. body_front along it), touches "
+            "the arms or torso: the stance is refused. NAO v5 standing (StandInit arms, "
+            "config/robots/nao_v5.urdf collision shapes): forearms and wrists reach 0.176 m "
+            "to each side, 0.248 m above the soles at the lowest. 0: off (the thesis)")
+    body_back: float = param(0.07, unit="m", ge=0.0, le=0.5,
+                             doc="body clearance: the box reaches this far behind the "
+                                 "midpoint (NAO's torso: 0.075 m)")
+    body_front: float = param(0.15, unit="m", ge=0.0, le=0.5,
+                              doc="body clearance: the box reaches this far ahead of the "
+                                  "midpoint (NAO's wrists: 0.129 m)")
+    body_height: float = param(0.22, unit="m", gt=0.0,
+                               doc="body clearance: terrain this far above the higher foot "
+                                   "of the stance reaches the body (NAO's wrists: 0.248 m)")
 
     @property
     def swing_margin(self) -> float:

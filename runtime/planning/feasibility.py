@@ -140,6 +140,9 @@ class StepChecker:
         self.feas[fk.F_DH] = feas.dh
         self.feas[fk.F_BLOCK_CELLS] = float(BLOCK_CELLS)
         self.feas[fk.F_LEVEL_TOLERANCE] = self.basis.level_tolerance
+        self.feas[fk.F_BODY_HALF_WIDTH] = feas.body_half_width
+        self.feas[fk.F_BODY_BACK], self.feas[fk.F_BODY_FRONT] = feas.body_back, feas.body_front
+        self.feas[fk.F_BODY_HEIGHT] = feas.body_height
 
     def offsets(self, support_left: bool) -> np.ndarray:
         """Catalogue offsets [n, 3] of the swing foot w.r.t. the support foot."""
@@ -157,15 +160,20 @@ class StepChecker:
               yaw: float, support_left: bool | None = None) -> tuple[int, float, float]:
         """(code, z, apex) for moving ``swing`` to (x, y, yaw) next to ``support``.
 
-        R1-R3, then (when ``support_left`` says which foot supports) the capability.
+        R1-R3, then (when ``support_left`` says which foot supports) the capability,
+        then the body beside the new stance (``feasibility_kernels.body_clear``).
         """
         swing = np.ascontiguousarray(swing, dtype=np.float64)
         code, z, apex = fk.check_packed(self.terrain, self.feas, float(support[2]), swing,
                                         float(x), float(y), float(yaw))
+        support = np.ascontiguousarray(support, dtype=np.float64)
         if code == fk.CODE_OK and support_left is not None and step_violation(
-                np.ascontiguousarray(support, dtype=np.float64), swing, bool(support_left),
-                float(x), float(y), float(z), float(yaw), self.rules) != 0:
+                support, swing, bool(support_left), float(x), float(y), float(z), float(yaw),
+                self.rules) != 0:
             return fk.CODE_CAPABILITY, z, apex
+        if code == fk.CODE_OK and not fk.body_clear(self.terrain, self.feas, support, float(x),
+                                                    float(y), float(z), float(yaw)):
+            return fk.CODE_BODY, z, apex
         return code, z, apex
 
     def step_cost(self, support: np.ndarray, swing: np.ndarray, support_left: bool, x: float,

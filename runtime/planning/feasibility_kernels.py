@@ -26,14 +26,16 @@ CODE_HEIGHT_STEP = 3  # R1: |dz| > dz_max
 CODE_SWING = 4  # R3: no apex in [h_min, h_max] clears the terrain
 FOOTHOLD_CLEARANCE = 0.01  # [m] R3's largest margin where the swing foot only rises or sinks
 CODE_CAPABILITY = 5  # beyond what the gait can walk (runtime.capability)
-CODE_NAMES = ("ok", "R2 unknown", "R2 uneven", "R1", "R3", "capability")
+CODE_BODY = 6  # the body (arms, torso) beside the stance would touch terrain (body_clear)
+CODE_NAMES = ("ok", "R2 unknown", "R2 uneven", "R1", "R3", "capability", "body")
 REJECTION_SLOTS = len(CODE_NAMES)  # counts per code 1.., then one for the search bound
 
 # feas vector layout
 F_OX, F_OY, F_RES, F_HALF_LENGTH, F_HALF_WIDTH, F_FLATNESS, F_DZ_MAX, F_CLEARANCE = range(8)
 F_SWING_TOLERANCE, F_UNKNOWN_BLOCKS, F_H_MIN, F_H_MAX, F_DH, F_BLOCK_CELLS = range(8, 14)
 F_LEVEL_TOLERANCE = 14
-FEAS_SIZE = 15
+F_BODY_HALF_WIDTH, F_BODY_BACK, F_BODY_FRONT, F_BODY_HEIGHT = range(15, 19)
+FEAS_SIZE = 19
 
 _EPS = 1e-9  # [m] slack for float round-off in bound comparisons
 
@@ -162,3 +164,39 @@ def check_packed(terrain: tuple, feas: np.ndarray, support_z: float, swing_start
                             feas[F_H_MIN], feas[F_H_MAX], feas[F_DH], terrain[2],
                             feas[F_LEVEL_TOLERANCE], terrain[3], terrain[4], terrain[5],
                             terrain[1], int(feas[F_BLOCK_CELLS]))
+
+
+@njit
+def body_clear(terrain: tuple, feas: np.ndarray, support: np.ndarray, x: float, y: float,
+               z: float, yaw: float) -> bool:
+    """Whether the body above the stance (support foot, new foot at (x, y, z, yaw)) is clear.
+
+    The body beside and above the legs (NAO's arms and torso) spans a box around
+    the stance midpoint, along the stance heading from ``F_BODY_BACK`` behind to
+    ``F_BODY_FRONT`` ahead, ``F_BODY_HALF_WIDTH`` to each side, from
+    ``F_BODY_HEIGHT`` over the higher foot up: terrain higher than that inside it
+    would touch the robot (a box beside the path, wider than the sole margin R2
+    and R3 keep). Unknown cells do not count (R2 and R3 keep the feet off them).
+    A half width of 0 switches the check off.
+    """
+    half_width = feas[F_BODY_HALF_WIDTH]
+    if half_width <= 0.0:
+        return True
+    elevation, blocks = terrain[0], terrain[1]
+    ox, oy, res = feas[F_OX], feas[F_OY], feas[F_RES]
+    syaw = support[3]
+    heading = math.atan2(math.sin(yaw) + math.sin(syaw), math.cos(yaw) + math.cos(syaw))
+    back, front = feas[F_BODY_BACK], feas[F_BODY_FRONT]
+    half_length = 0.5 * (back + front)
+    ahead = 0.5 * (front - back)  # [m] the box's centre ahead of the midpoint
+    cx = 0.5 * (support[0] + x) + ahead * math.cos(heading)
+    cy = 0.5 * (support[1] + y) + ahead * math.sin(heading)
+    limit = max(support[2], z) + feas[F_BODY_HEIGHT]
+    reach = math.sqrt(half_length * half_length + half_width * half_width) + res
+    ny, nx = elevation.shape
+    _, bhi, _ = region_summary(blocks, int(feas[F_BLOCK_CELLS]), ox, oy, res, ny, nx,
+                               cx - reach, cx + reach, cy - reach, cy + reach)
+    if not math.isnan(bhi) and bhi <= limit:
+        return True  # every known cell around is below the body
+    return not box_max(elevation, ox, oy, res, cx, cy, heading, half_length, half_width,
+                       False) > limit

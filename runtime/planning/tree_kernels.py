@@ -14,7 +14,13 @@ import numpy as np
 
 from runtime.capability import OK, step_violation
 from runtime.jit import njit
-from runtime.planning.feasibility_kernels import CODE_CAPABILITY, CODE_OK, check_packed
+from runtime.planning.feasibility_kernels import (
+    CODE_BODY,
+    CODE_CAPABILITY,
+    CODE_OK,
+    body_clear,
+    check_packed,
+)
 
 FEASIBLE = -1  # check_step's slot for a footstep that passed every check
 
@@ -23,11 +29,12 @@ FEASIBLE = -1  # check_step's slot for a footstep that passed every check
 def check_step(terrain: tuple, feas: np.ndarray, rules: np.ndarray, support: np.ndarray,
                swing: np.ndarray, sup_left: bool, x: float, y: float, yaw: float
                ) -> tuple[int, float, float]:
-    """The capability, then R1-R3, then the capability with the height, for one footstep.
+    """The capability, then R1-R3, then the capability with the height, then the body.
 
     The cheap capability test (no height yet) comes first; the terrain's checks
     (``check_packed``) give the height and the swing apex; the capability is
-    checked again with that height (step-up limits).
+    checked again with that height (step-up limits); last the body beside the new
+    stance (``body_clear``).
 
     Args:
         terrain: The packed terrain arrays (``check_packed``).
@@ -52,6 +59,8 @@ def check_step(terrain: tuple, feas: np.ndarray, rules: np.ndarray, support: np.
         return code - 1, z, apex
     if step_violation(support, swing, sup_left, x, y, z, yaw, rules) != OK:
         return CODE_CAPABILITY - 1, z, apex
+    if not body_clear(terrain, feas, support, x, y, z, yaw):
+        return CODE_BODY - 1, z, apex
     return FEASIBLE, z, apex
 
 
