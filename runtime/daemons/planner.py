@@ -149,6 +149,8 @@ class PlannerDaemon(WalkFollowing, DepthMapping):
         # plans to staging points: short, with a small budget (they must fail fast)
         self._staging_config = replan_planner_config(config.planner, config.replan,
                                                      config.replan.staging_budget)
+        # plans to staging points from where the robot stands: the full budget
+        self._standing_config = replan_planner_config(config.planner, config.replan, 0)
         # replans while walking: a counted budget that fits in the lead steps
         self._replan_config = replan_planner_config(config.planner, config.replan,
                                                     config.replan.budget)

@@ -172,6 +172,7 @@ class WalkFollowing(BusDaemon):
     _field: DistanceField | None  # the last staging decision's way to the goal
     _staging_config: PlannerConfig  # plans to staging points: a small budget
     _replan_config: PlannerConfig  # replans while walking: a counted budget, no lattice
+    _standing_config: PlannerConfig  # plans to staging points from a standing robot
     _decided_on: GridMap | None = None  # the planning map the last replan was decided on
     planning_map: Callable[[], GridMap | None]
     _send: Callable[[FootstepPlan], PlanAck | None]
@@ -181,17 +182,21 @@ class WalkFollowing(BusDaemon):
 
     def _plan_towards(self, planner: Planner, grid: GridMap, start: Stance, goal: PlanGoal,
                       previous: tuple[PlanResult, int] | None,
-                      timing: ReplanTiming | None = None) -> tuple[PlanResult, bool]:
+                      timing: ReplanTiming | None = None,
+                      stager: PlannerConfig | None = None) -> tuple[PlanResult, bool]:
         """A plan to ``goal``, or (exploring) to the staging point nearest to it; staged?
 
         ``previous`` (plan, steps done) replans from that plan's stance, keeping the
         part of its tree that still holds (``Planner.replan``). ``timing`` gets the
-        phases' times (field, checker, tables, search).
+        phases' times (field, checker, tables, search). ``stager``: the configuration
+        of plans to staging points (default the small staging budget: the robot
+        walks on meanwhile).
         """
         timing = timing if timing is not None else ReplanTiming()
         started = time.monotonic()
         try:
-            return self._plan_towards_timed(planner, grid, start, goal, previous, timing)
+            return self._plan_towards_timed(planner, grid, start, goal, previous, timing,
+                                            stager or self._staging_config)
         finally:
             # what is not the field, the stager's checker or the tables is the search
             spent = 1e3 * (time.monotonic() - started)
@@ -200,7 +205,8 @@ class WalkFollowing(BusDaemon):
 
     def _plan_towards_timed(self, planner: Planner, grid: GridMap, start: Stance,
                             goal: PlanGoal, previous: tuple[PlanResult, int] | None,
-                            timing: ReplanTiming) -> tuple[PlanResult, bool]:
+                            timing: ReplanTiming, staging: PlannerConfig
+                            ) -> tuple[PlanResult, bool]:
         seed = self.config.seed
         tables0 = planner.tables_ms
         if np.isfinite(grid.height_at(goal.x, goal.y)):
@@ -220,7 +226,7 @@ class WalkFollowing(BusDaemon):
         field = distance_to_goal(grid, goal.x, goal.y, self.config.planner.feasibility.dz_max)
         self._field = field  # the staging decision's field, for _progresses
         t0 = timing.since("field", t0)
-        stager = Planner(grid, self._staging_config, self.capability)
+        stager = Planner(grid, staging, self.capability)
         timing.since("stager", t0)
         tried: PlanResult | None = None
         excluded: list[tuple[float, float]] = []
@@ -316,9 +322,11 @@ class WalkFollowing(BusDaemon):
             reason, shift, blocked = self._replan_reason(walk, landed)
             timing.since("check", checked)
             if blocked >= 0:
-                # never walked: the plan ends before it; replans go on from the cut plan
+                # never walked: the plan ends before it, and goes on from there
                 if self._cut(walk, landed, blocked):
                     seen = -1
+                    replans += 1
+                    self._plan_on_from_cut(walk)
                 continue
             if reason:
                 replans += 1
@@ -397,6 +405,65 @@ class WalkFollowing(BusDaemon):
                                    reason=f"step {blocked} is blocked on the map"))
         return False
 
+    def _plan_on_from_cut(self, walk: Walk) -> bool:
+        """Plan on from where the cut walk stops (the full budget) and send it; True if taken.
+
+        The way round what blocked the walk is long: a replan within the walking
+        budget rarely finds it, and the robot stops within a few steps anyway. The
+        plan starts at the cut plan's end; the gait joins it there if its last step has
+        not lifted yet, or starts it once the robot stands there.
+        """
+        end = walk.result.stance_after(len(walk.result.footsteps))
+        grid = self.planning_map()
+        if grid is None:
+            return False
+        grid = self._with_feet(grid, end)
+        planner = Planner(grid, self.config.planner, self.capability)
+        with self.busy("planning", self.config.plan_stall_s, cpu=True):
+            result, staged = self._plan_towards(planner, grid, end, walk.goal, None,
+                                                stager=self._standing_config)
+        if not result.ok or not result.footsteps:
+            self.log.info("goal %s: no plan on from the cut walk's end: %s", walk.goal_id,
+                          result.reason)
+            return False
+        plan = self._message(result, walk.goal_id)
+        self.tree_pub.put(tree_message(result, plan.plan_id, walk.goal_id))
+        ack = self._send(plan)
+        if ack is not None and not ack.accepted and ack.reason.startswith("busy"):
+            # its last step lifted meanwhile: the robot stands at the cut's end soon
+            deadline = time.monotonic() + WALK_LOST_S
+            while time.monotonic() < deadline and not self.stop_event.is_set():
+                self.alive("planning")
+                status = self.status.get()
+                if status is not None and str(status.state) != "executing" and \
+                        self.status.received_at > walk.switched_at:
+                    break
+                self.stop_event.wait(0.02)
+            plan = self._message(result, walk.goal_id)
+            ack = self._send(plan)
+        if ack is None or not ack.accepted:
+            self.log.info("goal %s: the plan on from the cut walk's end was refused: %s",
+                          walk.goal_id, ack.reason if ack is not None else "no answer")
+            return False
+        self.stats.add("replans")
+        self.log.info("goal %s: plan %s on from the cut walk's end: %d steps%s", walk.goal_id,
+                      plan.plan_id, len(plan.footsteps), " (staged)" if staged else "")
+        walk.switch(result, plan.plan_id, staged)
+        return True
+
+    def _with_feet(self, grid: GridMap, start: Stance) -> GridMap:
+        """``grid`` with the soles of ``start`` (and 2 cm around them) at their height.
+
+        The feet will stand there: whatever the map shows within a sole (and the
+        edges of the robot's own feet, seen as it walked) is the foot.
+        """
+        zone = self.config.mapping.safe_zone
+        soles = dataclasses.replace(zone, sole_length=zone.sole_length + 0.04,
+                                    sole_width=zone.sole_width + 0.04, behind=0.0,
+                                    ahead=0.0, side=0.0)
+        return apply_safe_zone(grid, start.left.as_array().tolist(),
+                               start.right.as_array().tolist(), soles)
+
     def _replan(self, walk: Walk, landed: int, reason: str, shift: np.ndarray | None,
                 timing: ReplanTiming | None = None) -> bool:
         """Plan from the stance ``lead_steps`` after ``landed``, send it; True if switched."""
@@ -412,14 +479,7 @@ class WalkFollowing(BusDaemon):
         grid = apply_safe_zone(grid, list(map(float, gait.left_foot)),
                                list(map(float, gait.right_foot)), self.config.mapping.safe_zone)
         start = walk.result.stance_after(keep)
-        # the feet will stand there: whatever the map shows within a sole (and 2 cm
-        # around it: the edges of the robot's own feet, seen as it walked) is the foot
-        zone = self.config.mapping.safe_zone
-        soles = dataclasses.replace(zone, sole_length=zone.sole_length + 0.04,
-                                    sole_width=zone.sole_width + 0.04, behind=0.0,
-                                    ahead=0.0, side=0.0)
-        grid = apply_safe_zone(grid, start.left.as_array().tolist(),
-                               start.right.as_array().tolist(), soles)
+        grid = self._with_feet(grid, start)  # the feet will stand there
         t0 = timing.since("zone", t0)
         planner = Planner(grid, self._replan_config, self.capability)
         timing.since("checker", t0)
@@ -502,7 +562,10 @@ class WalkFollowing(BusDaemon):
         start = Stance(left=FootPose(*map(float, left)), right=FootPose(*map(float, right)),
                        support=self.config.planner.rrt.first_support)
         with self.busy("planning", self.config.plan_stall_s, cpu=True):
-            result, staged = self._plan_towards(planner, grid, start, walk.goal, None)
+            # the robot stands: its next stage may take the full budget (a cut walk stops
+            # before an obstacle, and the way round it is long)
+            result, staged = self._plan_towards(planner, grid, start, walk.goal, None,
+                                                stager=self._standing_config)
         if not result.ok or not result.footsteps:
             self.log.info("goal %s: no plan on from the staging point: %s", walk.goal_id,
                           result.reason)

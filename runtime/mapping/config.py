@@ -101,6 +101,25 @@ class MappingConfig:
                                      doc="measurements within this time belong to one scan")
     increase_height_alpha: float = param(0.0, unit="-", ge=0.0, le=0.99,
                                          doc="blend of old height when a higher point replaces")
+    new_obstacle_jump: float = param(
+        0.0, unit="m", ge=0.0,
+        doc="a point this much higher than an old cell (not fused in this scan) resets it as "
+            "an unknown cell would be, and the cell's shadow (the cells the point hides, "
+            "out to new_obstacle_shadow) takes its height until seen: an object moved in "
+            "where floor was known (elevation_mapping grows the old cell's variance by "
+            "multi_height_noise per point instead: a 25 cm box moved onto known floor read "
+            "3 cm after 30 frames, the floor behind its face stayed). 0: off "
+            "(elevation_mapping)")
+    new_obstacle_shadow: float = param(0.3, unit="m", ge=0.0,
+                                       doc="longest shadow behind a new obstacle's point "
+                                           "that takes its height")
+    new_obstacle_hidden_height: float = param(
+        0.0, unit="m", ge=0.0,
+        doc="the shadow of a new obstacle is at least this much higher than the floor it "
+            "hides, until seen: the face is seen only up to the view's upper edge (NAO's "
+            "Xtion sees a 25 cm box's face to 13 cm from 0.7 m and its top from nowhere: "
+            "0.5 m of least range), so the object may be taller than the point that found "
+            "it. 0: the point's height")
     enable_visibility_cleanup: bool = param(True, doc="clear cells that rays pass through")
     visibility_cleanup_rate: float = param(1.0, unit="Hz", gt=0.0,
                                            doc="rate of the visibility clean-up")

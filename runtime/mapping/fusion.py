@@ -7,6 +7,10 @@ For each point, in order, in the cell it falls into:
 2. Mahalanobis distance ``|z - h| / sigma`` above the threshold (evaluated as
    ``(z - h)^2 > threshold^2 sigma^2``: the same test without a square root on
    the per-cell dependency chain):
+   - (``new_obstacle_jump`` > 0, not elevation_mapping's) cell not fused within
+     the last ``scanning_duration`` and the point higher by more than the jump:
+     the cell is taken as unknown (rule 1), its time becoming the scan time:
+     an object moved in;
    - cell fused within the last ``scanning_duration`` and the point is lower:
      ignore the point;
    - cell fused within the last ``scanning_duration`` and the point is higher:
@@ -61,10 +65,11 @@ FloatArray = npt.NDArray[np.float64]
 
 
 def fusion_parameters(config: MappingConfig) -> FloatArray:
-    """Packed parameters for the kernels (threshold, duration, alpha, noise, min hvar)."""
+    """Packed parameters for the kernels (threshold, duration, alpha, noise, min hvar, jump)."""
     return np.array([config.mahalanobis_distance_threshold, config.scanning_duration,
                      config.increase_height_alpha, config.multi_height_noise,
-                     config.min_horizontal_variance_value])
+                     config.min_horizontal_variance_value,
+                     config.new_obstacle_jump if config.new_obstacle_jump > 0.0 else math.inf])
 
 
 def _clean_args(config: MappingConfig) -> tuple[float, float, float, float]:
@@ -78,8 +83,8 @@ def fuse_kernel(xyz: np.ndarray, point_variance: np.ndarray, data: np.ndarray,
                 start_x: int, scan_time: float, sensor: np.ndarray, params: np.ndarray) -> int:
     """Fuse points into ``data`` in order (ElevationMap::add); return how many hit the map."""
     ny, nx = data.shape[1], data.shape[2]
-    threshold, duration, alpha, multi_noise, min_hvar = (
-        params[0], params[1], params[2], params[3], params[4])
+    threshold, duration, alpha, multi_noise, min_hvar, jump = (
+        params[0], params[1], params[2], params[3], params[4], params[5])
     threshold2 = threshold * threshold
     hits = 0
     for i in range(xyz.shape[0]):
@@ -100,14 +105,19 @@ def fuse_kernel(xyz: np.ndarray, point_variance: np.ndarray, data: np.ndarray,
         pv = point_variance[i]
         h = data[ELEVATION, by, bx]
         v = data[VARIANCE, by, bx]
-        if not (math.isfinite(h) and math.isfinite(v)):
+        dz = z - h
+        known = math.isfinite(h) and math.isfinite(v)
+        moved_in = (known and dz > jump and dz * dz > threshold2 * v
+                    and not scan_time - data[TIME, by, bx] <= duration)
+        if not known or moved_in:
             data[ELEVATION, by, bx] = z
             data[VARIANCE, by, bx] = pv
             data[HVAR_X, by, bx] = min_hvar
             data[HVAR_Y, by, bx] = min_hvar
             data[HVAR_XY, by, bx] = 0.0
+            if moved_in:  # measured now: the clean-up must not take it for what it replaced
+                data[TIME, by, bx] = scan_time
             continue
-        dz = z - h
         if dz * dz > threshold2 * v:  # Mahalanobis |z - h| / sigma > threshold, no sqrt
             recent = scan_time - data[TIME, by, bx] <= duration
             if recent and h > z:
@@ -206,6 +216,11 @@ def _fuse_round(layers: np.ndarray, cells: np.ndarray, z: np.ndarray, pv: np.nda
         dz = z - h
         far = known & (dz * dz > (threshold * threshold) * v)
         recent = scan_time - layers[TIME, cells] <= config.scanning_duration
+    jump = config.new_obstacle_jump if config.new_obstacle_jump > 0.0 else np.inf
+    with np.errstate(invalid="ignore"):
+        moved_in = far & ~recent & (dz > jump)  # an old cell far below: taken as unknown
+    known = known & ~moved_in
+    far = far & ~moved_in
     replace = far & recent & ~(h > z)
     noise = far & ~recent
     fuse = known & ~far
@@ -228,6 +243,7 @@ def _fuse_round(layers: np.ndarray, cells: np.ndarray, z: np.ndarray, pv: np.nda
         layers[layer, cells[reset]] = value
     fcells = cells[fuse]
     layers[TIME, fcells] = scan_time
+    layers[TIME, cells[moved_in]] = scan_time
     lowest = zf + 3.0 * np.sqrt(pf)
     stored = layers[LOWEST_SCAN, fcells]
     lower = np.isnan(stored) | (lowest < stored)

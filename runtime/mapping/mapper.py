@@ -35,6 +35,7 @@ from runtime.mapping.config import MappingConfig
 from runtime.mapping.fused import FusedMap, fuse_map
 from runtime.mapping.fusion import fuse_points, fuse_points_numpy
 from runtime.mapping.grid import HVAR_X, HVAR_XY, HVAR_Y, TIME, VARIANCE, RawMap, clean_numpy
+from runtime.mapping.new_obstacles import fill_shadows_of_new_obstacles, stale_cells
 from runtime.mapping.projection import (
     CameraIntrinsics,
     CameraPose,
@@ -78,6 +79,7 @@ class MapperCounters:
     points_fused: int = 0
     cells_cleared_by_visibility: int = 0
     points_on_robot: int = 0
+    cells_shadowed: int = 0  # given a new obstacle's height (runtime.mapping.new_obstacles)
 
 
 class ElevationMapper:
@@ -209,7 +211,15 @@ class ElevationMapper:
     def _fuse(self, points: MeasuredPoints, sensor: np.ndarray, stamp: float) -> FrameReport:
         scan_time = self._scan_time(stamp)
         fuse = fuse_points if self.backend == "jit" else fuse_points_numpy
+        cfg = self.config
+        before = (stale_cells(self.raw, scan_time, cfg.scanning_duration)
+                  if cfg.new_obstacle_jump > 0.0 else None)
         hits = fuse(self.raw, points.xyz, points.variance, scan_time, sensor, self.config)
+        if before is not None:  # what an object moved in hides takes its height
+            self.counters.cells_shadowed += fill_shadows_of_new_obstacles(
+                self.raw, before, sensor, scan_time, cfg.new_obstacle_jump,
+                cfg.new_obstacle_shadow, cfg.new_obstacle_hidden_height, cfg.scanning_duration,
+                cfg.min_horizontal_variance_value)
         self._last_stamp = max(self._last_stamp, stamp)
         self.counters.frames_fused += 1
         self.counters.points_fused += hits

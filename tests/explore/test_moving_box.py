@@ -168,3 +168,76 @@ def test_the_map_forgets_where_the_box_was_and_the_walk_is_replanned_around_it(
     assert planner.check_footsteps(start, replanned.footsteps) == -1
     end = replanned.stance_after(len(replanned.footsteps)).midpoint
     assert GOAL.contains(end[0], end[1])
+
+
+def _with_new_obstacles(mapper: ElevationMapper, config) -> None:
+    """The planner daemon's mapping settings for objects that move in (config/planner.toml)."""
+    for key in ("new_obstacle_jump", "new_obstacle_shadow", "new_obstacle_hidden_height"):
+        setattr(mapper.config, key, getattr(config.mapping, key))
+
+
+def test_a_tall_box_slid_onto_mapped_floor_is_an_obstacle_at_once_and_what_it_hides_too():
+    """The face of a 25 cm box is seen to 13-21 cm (the view's upper edge), its top never.
+
+    elevation_mapping forgets the floor it knew where the box now stands by a little
+    variance per point: the box read 3 cm after 30 frames and the floor behind its
+    face stayed, so plans walked round the face into the box and beside it within
+    arm's reach.
+    """
+    daemon = load_config(PlannerDaemonConfig, "config/planner.toml", [
+        'bus.listen=["tcp/127.0.0.1:1"]', 'bus.zenoh_config=""'])
+    body = daemon.planner.feasibility
+    tall = Scenario(name="tall-box", description="", start=(0.0, 0.0, 0.0),
+                    goal_position=(2.0, 0.0), goal_radius=0.1, map_source="depth",
+                    map_resolution=0.01, patches=(Patch((1.0, 0.45), (0.3, 0.3), 0.25),),
+                    footsteps=())
+    moved = Scenario(**{**tall.__dict__, "patches": (Patch((1.0, 0.0), (0.3, 0.3), 0.25),)})
+    heads = {"elevation_mapping": Head(), "shipped": Head()}
+    _with_new_obstacles(heads["shipped"].mapper, daemon)
+    for head in heads.values():
+        for x in (0.0, 0.1, 0.2):  # the floor where the box will stand, mapped
+            head.pose = head.at(x)
+            head.look(tall, 6)
+        head.look(moved, 10)  # it slid in front of the robot, 0.65 m ahead of the head
+
+    def box_cells(grid, low: float) -> float:
+        """Fraction of the box's front half (1 cm inside) the map shows higher than ``low``."""
+        xs, ys = np.arange(0.86, 1.0, 0.01), np.arange(-0.14, 0.14, 0.01)
+        heights = np.array([[grid.height_at(x, y) for x in xs] for y in ys])
+        return float(np.mean(heights > low))
+
+    old = heads["elevation_mapping"].mapper.grid_map()
+    new = heads["shipped"].mapper.grid_map()
+    assert box_cells(old, 0.05) < 0.2  # still floor, mostly: a plan would walk in
+    # the whole front half is as tall as the body clearance takes: the arms keep off it
+    assert box_cells(new, body.body_height) > 0.9
+    assert heads["shipped"].mapper.counters.cells_shadowed > 0
+    # the way beside it stays floor (on the side it came from, where it stood is the
+    # visibility clean-up's): the shadow is the box's, not the way's
+    assert abs(new.height_at(0.95, -0.25)) < 0.02 and abs(new.height_at(0.95, 0.22)) < 0.02
+
+
+def test_fusing_a_box_moved_in_gives_the_same_map_in_every_backend():
+    """The moved-in rule in the numba kernel, its Python original and the numpy rounds."""
+    from runtime.mapping.config import MappingConfig
+    from runtime.mapping.fusion import fuse_points, fuse_points_numpy, fuse_points_python
+    from runtime.mapping.grid import RawMap
+
+    config = MappingConfig(new_obstacle_jump=0.10)
+    rng = np.random.default_rng(4)
+    floor = np.column_stack([rng.uniform(0.0, 0.5, 4000), rng.uniform(0.0, 0.5, 4000),
+                             rng.normal(0.0, 0.002, 4000)])
+    box = floor.copy()
+    on_box = (box[:, 0] > 0.2) & (box[:, 1] > 0.2)
+    box[on_box, 2] += 0.25
+    maps = []
+    for fuse in (fuse_points, fuse_points_python, fuse_points_numpy):
+        raw = RawMap((60, 60), 0.01, (0.0, 0.0))
+        fuse(raw, floor, np.full(len(floor), 1e-5), 0.0, [0.0, 0.0, 0.5], config)
+        fuse(raw, box, np.full(len(box), 1e-5), 1.0, [0.0, 0.0, 0.5], config)
+        maps.append(raw.data.copy())
+    for other in maps[1:]:
+        np.testing.assert_array_equal(np.isnan(maps[0]), np.isnan(other))
+        np.testing.assert_allclose(np.nan_to_num(maps[0]), np.nan_to_num(other), atol=1e-12)
+    elevation = maps[0][0]
+    assert np.nanmin(elevation[22:50, 22:50]) > 0.2  # the box's cells took it at once
