@@ -1,6 +1,6 @@
 """The off-board planning daemon: depth -> elevation map, goal -> RRT footstep plan.
 
-Three threads, so that mapping never blocks planning and neither stalls the bus:
+Four threads, so that mapping never blocks planning and neither stalls the bus:
 
 - mapping: fuses the newest DepthFrame (older queued frames are skipped and
   counted: the map wants the freshest view, not a backlog) and publishes the
@@ -17,7 +17,11 @@ Three threads, so that mapping never blocks planning and neither stalls the bus:
   plan is a stage towards a goal not yet on the known map
   (:mod:`runtime.planning.exploration`), or (``replan.on_landing``) when the
   landed foot is off its plan by the robot's estimate; the gait joins the new
-  plan at a step boundary.
+  plan at a step boundary;
+- block watch: at each landing of the walk followed, it cuts the plan before a
+  remaining step the map now shows blocked (a box moved into the way), even
+  while the planning thread is busy replanning; the planning thread then plans
+  on from the cut's end (``planner_walk``).
 
 Depth frames are placed by the robot's own estimate
 (:mod:`runtime.daemons.planner_mapping`).
@@ -26,7 +30,7 @@ The parts: the configuration (``planner_config``), the map from depth
 (``planner_mapping``), following a walk and replanning (``planner_walk``); the
 messages of a planning result are ``runtime.planning.plan_message``'s.
 
-The watchdog is fed only while all three threads and the main loop make
+The watchdog is fed only while all four threads and the main loop make
 progress: each reports every iteration (at most 0.1 s apart while idle) and a
 plan runs within its declared budget (``plan_stall_s``); a hung thread stops
 the pings and systemd restarts the daemon. SIGTERM stops the daemon within
@@ -145,6 +149,7 @@ class PlannerDaemon(WalkFollowing, DepthMapping):
         self.body = BodyFrames()
         self.motion = MotionUncertainty()
         self._walk: Walk | None = None  # the walk the planning thread follows after a goal
+        self._send_lock = threading.Lock()  # plans to the gait: planning thread, block watch
         self._field: DistanceField | None = None  # the last staging decision's way to the goal
         # plans to staging points: short, with a small budget (they must fail fast)
         self._staging_config = replan_planner_config(config.planner, config.replan,
@@ -193,7 +198,8 @@ class PlannerDaemon(WalkFollowing, DepthMapping):
         b.subscribe(self.keys.plan_ack, PlanAck, self._on_ack)
         self.queryable = self.session.declare_queryable(self.keys.goal, self._on_goal_query)
         for name, target in (("mapping", self._mapping_loop), ("cleanup", self._cleanup_loop),
-                             ("planning", self._planning_loop)):
+                             ("planning", self._planning_loop),
+                             ("blockwatch", self._watch_loop)):
             self.watch(name)  # the watchdog is fed only while this thread makes progress
             thread = threading.Thread(target=self._guard(name, target), name=name, daemon=True)
             thread.start()

@@ -50,10 +50,18 @@ BLOCK_SLACK_M = 0.03  # [m] a remaining step is blocked when the terrain breaks 
 #   (the strict check then only replans), a box moved into the way by its height
 CUT_AHEAD_STEPS = 2  # a cut joins the plan this many steps after the one just landed (the
 #   next one may lift before the cut is validated), or at the blocked step if that is nearer
+CUT_BODY_MARGIN_M = 0.05  # [m] the stances a cut keeps clear the body by this much more
+# A Cancel stops after the step in progress, or after at most 2 more if the MPC cannot stop
+# sooner (runtime.gait.controller.STOP_EXTRA_STEPS = 2): only a blocked step at least 3 after
+# the one landed is surely not walked
+STOP_LEAD_STEPS = 3
 
 
-def blocking_config(config: PlannerConfig, slack: float = BLOCK_SLACK_M) -> PlannerConfig:
+def blocking_config(config: PlannerConfig, slack: float = BLOCK_SLACK_M,
+                    body_margin: float = 0.0) -> PlannerConfig:
     """``config`` with R1-R3 loosened by ``slack`` [m]: what only a real obstacle breaks.
+
+    The body clearance's box (when on) grows by ``body_margin`` [m] ahead and to the sides.
 
     The sole may straddle ``2 slack`` more of height, land ``slack`` higher or lower
     than R1 allows, and the terrain may reach ``slack`` into the swing (which keeps
@@ -61,10 +69,13 @@ def blocking_config(config: PlannerConfig, slack: float = BLOCK_SLACK_M) -> Plan
     ``unknown_breaks=False``: only what the camera saw stops the robot).
     """
     feas = config.feasibility
+    body = feas.body_half_width > 0.0
     return dataclasses.replace(config, feasibility=dataclasses.replace(
         feas, flatness_tolerance=feas.flatness_tolerance + slack, dz_max=feas.dz_max + slack,
         swing_tolerance=feas.swing_margin + slack, swing_clearance=0.0,
-        unknown_blocks_swing=False))
+        unknown_blocks_swing=False,
+        body_half_width=feas.body_half_width + (body_margin if body else 0.0),
+        body_front=feas.body_front + (body_margin if body else 0.0)))
 
 
 @dataclass
@@ -90,6 +101,7 @@ class Walk:
     plan_ids: list[str] = dataclasses.field(default_factory=list)
     # [s, monotonic] the gait took the plan walked now (a status older than that is stale)
     switched_at: float = dataclasses.field(default_factory=time.monotonic)
+    cut: bool = False  # the plan walked was cut before a blocked step: plan on from its end
 
     def __post_init__(self) -> None:
         if self.plan_id not in self.plan_ids:
@@ -174,6 +186,8 @@ class WalkFollowing(BusDaemon):
     _replan_config: PlannerConfig  # replans while walking: a counted budget, no lattice
     _standing_config: PlannerConfig  # plans to staging points from a standing robot
     _decided_on: GridMap | None = None  # the planning map the last replan was decided on
+    _following: Walk | None = None  # the walk the planning thread follows (the block watch's)
+    _send_lock: threading.Lock  # one plan offered to the gait at a time (planning, block watch)
     planning_map: Callable[[], GridMap | None]
     _send: Callable[[FootstepPlan], PlanAck | None]
     _message: Callable[[PlanResult, str], FootstepPlan]
@@ -229,7 +243,8 @@ class WalkFollowing(BusDaemon):
         stager = Planner(grid, staging, self.capability)
         timing.since("stager", t0)
         tried: PlanResult | None = None
-        excluded: list[tuple[float, float]] = []
+        # a staging point where the robot stands already is no stage (a plan of no steps)
+        excluded: list[tuple[float, float]] = [(float(mx), float(my))]
         for _ in range(self.config.replan.staging_candidates):
             point = staging_point(field, mx, my, self.config.replan.staging_reach,
                                   excluded=excluded)
@@ -283,12 +298,25 @@ class WalkFollowing(BusDaemon):
         the stance ``replan.lead_steps`` steps ahead is made, sent and (if the gait
         switches to it) followed instead. A new goal ends the following.
         """
+        self._following = walk  # the block watch checks its landings from now on
+        try:
+            self._follow(walk)
+        finally:
+            self._following = None
+
+    def _follow(self, walk: Walk) -> None:
         config = self.config.replan
         seen = -1
         replans = 0
         while not self.stop_event.is_set() and len(self.goals) == 0:
             self.alive("planning")
             self.stop_event.wait(0.02)
+            if walk.cut and replans < config.max_replans:  # the block watch cut the walk
+                walk.cut = False
+                replans += 1
+                self._plan_on_from_cut(walk)
+                seen = -1
+                continue
             status, gait = self.status.get(), self.gait_state.get()
             if status is None or gait is None:
                 continue
@@ -319,75 +347,105 @@ class WalkFollowing(BusDaemon):
                 timing.add("fuse", 1e3 * (fused - arrived))
                 checked = timing.since("wait", fused)
             landed = gait.step_index
-            reason, shift, blocked = self._replan_reason(walk, landed)
+            reason, shift = self._replan_reason(walk, landed)
             timing.since("check", checked)
-            if blocked >= 0:
-                # never walked: the plan ends before it, and goes on from there
-                if self._cut(walk, landed, blocked):
-                    seen = -1
-                    replans += 1
-                    self._plan_on_from_cut(walk)
-                continue
             if reason:
                 replans += 1
                 if self._replan(walk, landed, reason, shift, timing):
                     seen = -1
 
-    def _replan_reason(self, walk: Walk, landed: int) -> tuple[str, np.ndarray | None, int]:
-        """Why the walk needs a new plan after step ``landed`` ('' when it does not).
-
-        Also the first remaining step the map now shows blocked (:func:`blocking_config`),
-        -1 when none is: that one must not be walked, replanned or not.
-        """
+    def _replan_reason(self, walk: Walk, landed: int) -> tuple[str, np.ndarray | None]:
+        """Why the walk needs a new plan after step ``landed`` ('' when it does not)."""
         steps = walk.result.footsteps
         step = steps[landed]
         self._decided_on = None  # only a map this check decides on is planned on
-        grid = self.planning_map()
-        blocked = -1
-        if grid is not None and landed + 1 < len(steps):
-            blocked = Planner(grid, blocking_config(self.config.planner)).check_footsteps(
-                walk.result.stance_after(landed + 1), steps[landed + 1:],
-                z_tolerance=BLOCK_SLACK_M, unknown_breaks=False)
-            blocked = landed + 1 + blocked if blocked >= 0 else -1
         feet = self.estimated_feet() if self.config.replan.on_landing else None
         if feet is not None:
             got = feet[0] if step.side == "left" else feet[1]
             offset = got[:2] - np.array([step.x, step.y])
             if float(np.linalg.norm(offset)) > self.config.replan.landing_tolerance:
                 return (f"step {landed} landed {1e3 * float(np.linalg.norm(offset)):.0f} mm "
-                        "from its plan"), offset, blocked
-        keep = min(landed + self.config.replan.lead_steps, len(steps))
-        if grid is None:
-            return "", None, blocked
-        self._decided_on = grid  # the replan plans on the map it was decided on
-        if blocked >= 0:
-            return f"step {blocked} is blocked on the new map", None, blocked
+                        "from its plan"), offset
         if walk.staged:
-            return "staging plan: the map has grown", None, blocked
-        if keep >= len(steps):
-            self._decided_on = None
-            return "", None, blocked
+            return "staging plan: the map has grown", None
+        keep = min(landed + self.config.replan.lead_steps, len(steps))
+        grid = self.planning_map()
+        if grid is None or keep >= len(steps):
+            return "", None
         planner = Planner(grid, self.config.planner, self.capability)
         broken = planner.check_footsteps(walk.result.stance_after(keep), steps[keep:])
         if broken >= 0:
-            return f"step {keep + broken} breaks R1-R3 on the new map", None, blocked
-        self._decided_on = None
-        return "", None, blocked
+            self._decided_on = grid  # the replan plans on the map it was decided on
+            return f"step {keep + broken} breaks R1-R3 on the new map", None
+        return "", None
 
-    def _cut(self, walk: Walk, landed: int, blocked: int) -> bool:
+    def blocked_step(self, walk: Walk, landed: int, grid: GridMap) -> int:
+        """The first step after ``landed`` that ``grid`` shows blocked, or -1.
+
+        Blocked: R1-R3 broken by more than map noise (:func:`blocking_config`) by
+        what the camera saw (unknown cells block nothing): that step must not be
+        walked, replanned or not.
+        """
+        steps = walk.result.footsteps
+        if landed + 1 >= len(steps):
+            return -1
+        blocked = Planner(grid, blocking_config(self.config.planner)).check_footsteps(
+            walk.result.stance_after(landed + 1), steps[landed + 1:],
+            z_tolerance=BLOCK_SLACK_M, unknown_breaks=False)
+        return landed + 1 + blocked if blocked >= 0 else -1
+
+    def _watch_loop(self) -> None:
+        """The block watch thread: cut the walk followed before a step shown blocked.
+
+        At each landing of the walk, on the map as it is then: the planning thread
+        may be busy with a replan of several seconds meanwhile (a plan it then
+        offers for the walk before the cut is dropped, ``_offer``).
+        """
+        seen: tuple[str, int] = ("", -1)
+        while not self.stop_event.is_set():
+            self.alive("blockwatch")
+            self.stop_event.wait(0.02)
+            walk, gait = self._following, self.gait_state.get()
+            if walk is None or gait is None or gait.plan_id != walk.plan_id or \
+                    gait.step_index < 0 or str(gait.support) != "double":
+                continue
+            landed = (walk.plan_id, int(gait.step_index))
+            if landed[0] == seen[0] and landed[1] <= seen[1]:
+                continue
+            seen = landed
+            with self.busy("blockwatch", self.config.plan_stall_s, cpu=True), self._send_lock:
+                grid = self.planning_map()
+                if grid is None or walk.plan_id != landed[0]:
+                    continue
+                blocked = self.blocked_step(walk, landed[1], grid)
+                if blocked >= 0 and self._cut(walk, landed[1], blocked, grid):
+                    walk.cut = True  # the planning thread plans on from the cut's end
+
+    def _cut(self, walk: Walk, landed: int, blocked: int, grid: GridMap | None = None) -> bool:
         """End the walk's plan before its step ``blocked``; True if the gait took the cut.
 
         The cut joins :data:`CUT_AHEAD_STEPS` after step ``landed`` (or at ``blocked``
-        if nearer) and keeps the steps up to ``blocked``: the gait stops there as at
-        any plan's end, and the walk goes on in stages. A cut refused (too late) leaves
-        a Cancel (the gait stops after the step under way, or the fewest after it it
-        can stop on).
+        if nearer) and keeps the steps up to ``blocked``, and (on ``grid``) only those
+        whose stance keeps :data:`CUT_BODY_MARGIN_M` more body clearance (the map of
+        what blocked them grows as the robot comes nearer: the cut's last stance must
+        not be blocked in turn): the gait stops there as at any plan's end, and the
+        walk goes on in stages. A cut refused (too late) while a stop can still come
+        before the blocked step (:data:`STOP_LEAD_STEPS`) leaves a Cancel (the gait
+        stops after the step under way, or the fewest after it it can stop on).
         """
         result = walk.result
         join = min(blocked, landed + CUT_AHEAD_STEPS)
+        end = blocked
+        if grid is not None and join < blocked:
+            margin = Planner(grid, blocking_config(self.config.planner,
+                                                   body_margin=CUT_BODY_MARGIN_M))
+            closer = margin.check_footsteps(result.stance_after(join),
+                                            result.footsteps[join:blocked],
+                                            z_tolerance=BLOCK_SLACK_M, unknown_breaks=False)
+            end = join + closer if closer >= 0 else blocked
         cut = dataclasses.replace(result, start=result.stance_after(join),
-                                  footsteps=result.footsteps[join:blocked],
-                                  vertices=result.vertices[join:blocked + 1])
+                                  footsteps=result.footsteps[join:end],
+                                  vertices=result.vertices[join:end + 1])
         plan = self._message(cut, walk.goal_id)
         ack = self._send(plan)
         if ack is not None and ack.accepted:
@@ -397,10 +455,16 @@ class WalkFollowing(BusDaemon):
                           blocked, walk.plan_id, plan.plan_id, len(plan.footsteps), join)
             walk.switch(cut, plan.plan_id, True)
             return True
+        why = ack.reason if ack is not None else "no answer"
+        if blocked - landed < STOP_LEAD_STEPS:
+            self.log.warning("goal %s: step %d of plan %s is blocked on the new map and the "
+                             "cut was refused (%s): too near to stop before it", walk.goal_id,
+                             blocked, walk.plan_id, why)
+            return False
         self.stats.add("stops")
         self.log.warning("goal %s: step %d of plan %s is blocked on the new map and the cut "
                          "was refused (%s): cancelling", walk.goal_id, blocked, walk.plan_id,
-                         ack.reason if ack is not None else "no answer")
+                         why)
         self.cancel_pub.put(Cancel(plan_id=walk.plan_id,
                                    reason=f"step {blocked} is blocked on the map"))
         return False
@@ -413,6 +477,7 @@ class WalkFollowing(BusDaemon):
         plan starts at the cut plan's end; the gait joins it there if its last step has
         not lifted yet, or starts it once the robot stands there.
         """
+        planned_from = walk.plan_id
         end = walk.result.stance_after(len(walk.result.footsteps))
         grid = self.planning_map()
         if grid is None:
@@ -426,9 +491,7 @@ class WalkFollowing(BusDaemon):
             self.log.info("goal %s: no plan on from the cut walk's end: %s", walk.goal_id,
                           result.reason)
             return False
-        plan = self._message(result, walk.goal_id)
-        self.tree_pub.put(tree_message(result, plan.plan_id, walk.goal_id))
-        ack = self._send(plan)
+        plan, ack = self._offer(walk, planned_from, result, staged)
         if ack is not None and not ack.accepted and ack.reason.startswith("busy"):
             # its last step lifted meanwhile: the robot stands at the cut's end soon
             deadline = time.monotonic() + WALK_LOST_S
@@ -439,17 +502,33 @@ class WalkFollowing(BusDaemon):
                         self.status.received_at > walk.switched_at:
                     break
                 self.stop_event.wait(0.02)
-            plan = self._message(result, walk.goal_id)
-            ack = self._send(plan)
-        if ack is None or not ack.accepted:
-            self.log.info("goal %s: the plan on from the cut walk's end was refused: %s",
-                          walk.goal_id, ack.reason if ack is not None else "no answer")
+            plan, ack = self._offer(walk, planned_from, result, staged)
+        if plan is None or ack is None or not ack.accepted:
+            self.log.info("goal %s: the plan on from the cut walk's end was not taken: %s",
+                          walk.goal_id, _refusal(plan, ack))
             return False
         self.stats.add("replans")
         self.log.info("goal %s: plan %s on from the cut walk's end: %d steps%s", walk.goal_id,
                       plan.plan_id, len(plan.footsteps), " (staged)" if staged else "")
-        walk.switch(result, plan.plan_id, staged)
         return True
+
+    def _offer(self, walk: Walk, planned_from: str, result: PlanResult, staged: bool
+               ) -> tuple[FootstepPlan | None, PlanAck | None]:
+        """Send ``result`` to the gait unless the walk changed since it was planned.
+
+        The block watch may cut the walk while a plan is made: a plan made for the
+        walk before the cut may lead into what it was cut for, and is dropped (no
+        plan returned). The gait's ack; the walk goes on with the plan if taken.
+        """
+        with self._send_lock:
+            if walk.plan_id != planned_from:
+                return None, None
+            plan = self._message(result, walk.goal_id)
+            self.tree_pub.put(tree_message(result, plan.plan_id, walk.goal_id))
+            ack = self._send(plan)
+            if ack is not None and ack.accepted:
+                walk.switch(result, plan.plan_id, staged)
+            return plan, ack
 
     def _with_feet(self, grid: GridMap, start: Stance) -> GridMap:
         """``grid`` with the soles of ``start`` (and 2 cm around them) at their height.
@@ -469,6 +548,7 @@ class WalkFollowing(BusDaemon):
         """Plan from the stance ``lead_steps`` after ``landed``, send it; True if switched."""
         timing = timing if timing is not None else ReplanTiming()
         t0 = time.monotonic()
+        planned_from = walk.plan_id
         keep = min(landed + self.config.replan.lead_steps, len(walk.result.footsteps))
         # the map the trigger decided on (a snapshot less), else the planning map now
         grid, self._decided_on = self._decided_on or self.planning_map(), None
@@ -520,17 +600,14 @@ class WalkFollowing(BusDaemon):
                 return False
             reason += "; the stage walked is blocked"
         t0 = timing.since("progress", t0)
-        plan = self._message(result, walk.goal_id)
-        self.tree_pub.put(tree_message(result, plan.plan_id, walk.goal_id))
-        t0 = timing.since("message", t0)
-        ack = self._send(plan)
+        plan, ack = self._offer(walk, planned_from, result, staged)
         timing.since("ack", t0)
         latency_ms = timing.total_ms
         cpu_ms = timing.cpu_ms
-        if ack is None or not ack.accepted:
+        if plan is None or ack is None or not ack.accepted:
             self.stats.add("replans_refused")
             self.log.info("goal %s: replan after step %d (%s) refused: %s", walk.goal_id,
-                          landed, reason, ack.reason if ack is not None else "no answer")
+                          landed, reason, _refusal(plan, ack))
             return False
         self.stats.add("replans")
         self.stats.raise_to("replan_latency_ms_max", round(latency_ms))
@@ -538,7 +615,6 @@ class WalkFollowing(BusDaemon):
                       "latency %.0f ms (replan %.0f ms, cpu %.0f ms; %s)%s", walk.goal_id,
                       plan.plan_id, landed, reason, len(plan.footsteps), keep, latency_ms,
                       timing.replan_ms, cpu_ms, timing.text(), " (staged)" if staged else "")
-        walk.switch(result, plan.plan_id, staged)
         return True
 
     def _progresses(self, walk: Walk, result: PlanResult, grid: GridMap) -> bool:
@@ -551,6 +627,7 @@ class WalkFollowing(BusDaemon):
 
     def _next_stage(self, walk: Walk) -> bool:
         """The staging plan is walked: plan again from where the robot stands; False: stop."""
+        planned_from = walk.plan_id
         gait = self._wait_for_gait_state()
         grid = self.planning_map()
         if gait is None or grid is None:
@@ -570,17 +647,20 @@ class WalkFollowing(BusDaemon):
             self.log.info("goal %s: no plan on from the staging point: %s", walk.goal_id,
                           result.reason)
             return False
-        plan = self._message(result, walk.goal_id)
-        self.tree_pub.put(tree_message(result, plan.plan_id, walk.goal_id))
-        ack = self._send(plan)
-        if ack is None or not ack.accepted:
-            self.log.info("goal %s: next stage refused: %s", walk.goal_id,
-                          ack.reason if ack is not None else "no answer")
+        plan, ack = self._offer(walk, planned_from, result, staged)
+        if plan is None or ack is None or not ack.accepted:
+            self.log.info("goal %s: next stage refused: %s", walk.goal_id, _refusal(plan, ack))
             return False
         self.log.info("goal %s: next stage %s: %d steps%s", walk.goal_id, plan.plan_id,
                       len(plan.footsteps), " (staged)" if staged else "")
-        walk.switch(result, plan.plan_id, staged)
         return True
+
+
+def _refusal(plan: FootstepPlan | None, ack: PlanAck | None) -> str:
+    """Why a plan offered to the gait was not taken (for the log)."""
+    if plan is None:
+        return "dropped: the walk was cut meanwhile"
+    return ack.reason if ack is not None else "no answer"
 
 
 __all__ = ["WALK_LOST_S", "ReplanTiming", "Walk", "WalkFollowing"]

@@ -9,7 +9,8 @@ then to the lower vertex index.
 Arrays, grouped as tuples so the kernels' signatures stay readable:
 
 - ``terrain`` = (elevation [ny, nx], blocks [3, nby, nbx], blend [2, n], c_start,
-  c_end, c_top): the map and the swing basis (``feasibility.StepChecker``);
+  c_end, c_top, body blocks [3, ., .]): the map and the swing basis
+  (``feasibility.StepChecker``);
 - ``feas``: float64 [FEAS_SIZE] of the R1-R3 scalars (``feasibility_kernels.F_*``);
 - ``tree`` = (support, swing, support_left, parent, depth, apex, cost, mid_x,
   mid_y, mid_z, heading, active, bucket_head, bucket_next, geometry, ny, nx) of

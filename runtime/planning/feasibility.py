@@ -127,7 +127,9 @@ class StepChecker:
         # the map, swing basis and R1-R3 scalars as the kernels take them
         # (feasibility_kernels: ``terrain`` and ``feas``, layout F_*)
         self.terrain = (self.elevation, self.blocks, self.basis.blend, self.basis.c_start,
-                        self.basis.c_end, self.basis.c_top)
+                        self.basis.c_end, self.basis.c_top,
+                        block_summary(self.elevation, fk.BODY_BLOCK_CELLS)
+                        if feas.body_half_width > 0.0 else np.zeros((3, 1, 1)))
         self.feas = np.zeros(fk.FEAS_SIZE)
         self.feas[fk.F_OX], self.feas[fk.F_OY], self.feas[fk.F_RES] = self.ox, self.oy, self.res
         self.feas[fk.F_HALF_LENGTH] = self.half_length

@@ -4,7 +4,8 @@
 growth and A*): R2 (the sole on known, flat-enough cells), R1 (the height step)
 and R3 (the lowest swing apex that clears the terrain). The searches pass the
 map and the swing basis as ``terrain`` = (elevation [ny, nx], blocks [3, nby,
-nbx], blend [2, n], c_start, c_end, c_top) and the R1-R3 scalars as ``feas``,
+nbx], blend [2, n], c_start, c_end, c_top, the body check's blocks [3, ., .])
+and the R1-R3 scalars as ``feas``,
 float64 [FEAS_SIZE] (layout ``F_*``), to :func:`check_packed`
 (``feasibility.StepChecker`` builds both).
 """
@@ -166,6 +167,9 @@ def check_packed(terrain: tuple, feas: np.ndarray, support_z: float, swing_start
                             terrain[1], int(feas[F_BLOCK_CELLS]))
 
 
+BODY_BLOCK_CELLS = 4  # [cells] edge of the blocks body_clear answers whole (terrain[6])
+
+
 @njit
 def body_clear(terrain: tuple, feas: np.ndarray, support: np.ndarray, x: float, y: float,
                z: float, yaw: float) -> bool:
@@ -178,25 +182,63 @@ def body_clear(terrain: tuple, feas: np.ndarray, support: np.ndarray, x: float, 
     would touch the robot (a box beside the path, wider than the sole margin R2
     and R3 keep). Unknown cells do not count (R2 and R3 keep the feet off them).
     A half width of 0 switches the check off.
+
+    Exactly the cells whose centres lie in the box (grown by half a cell, as
+    ``terrain_kernels.box_cells``) count; the blocks of ``terrain[6]``
+    (``BODY_BLOCK_CELLS``) answer for all their cells at once where they lie
+    wholly inside or outside the box, or hold nothing that tall.
     """
     half_width = feas[F_BODY_HALF_WIDTH]
     if half_width <= 0.0:
         return True
-    elevation, blocks = terrain[0], terrain[1]
+    elevation, blocks, body_blocks = terrain[0], terrain[1], terrain[6]
     ox, oy, res = feas[F_OX], feas[F_OY], feas[F_RES]
     syaw = support[3]
     heading = math.atan2(math.sin(yaw) + math.sin(syaw), math.cos(yaw) + math.cos(syaw))
     back, front = feas[F_BODY_BACK], feas[F_BODY_FRONT]
     half_length = 0.5 * (back + front)
     ahead = 0.5 * (front - back)  # [m] the box's centre ahead of the midpoint
-    cx = 0.5 * (support[0] + x) + ahead * math.cos(heading)
-    cy = 0.5 * (support[1] + y) + ahead * math.sin(heading)
+    c = math.cos(heading)
+    s = math.sin(heading)
+    cx = 0.5 * (support[0] + x) + ahead * c
+    cy = 0.5 * (support[1] + y) + ahead * s
     limit = max(support[2], z) + feas[F_BODY_HEIGHT]
-    reach = math.sqrt(half_length * half_length + half_width * half_width) + res
+    reach_u = half_length + 0.5 * res
+    reach_v = half_width + 0.5 * res
+    # the box's world bounds (cell centres within reach, and the cells around them)
+    ext_x = abs(c) * reach_u + abs(s) * reach_v + 0.5 * res
+    ext_y = abs(s) * reach_u + abs(c) * reach_v + 0.5 * res
     ny, nx = elevation.shape
     _, bhi, _ = region_summary(blocks, int(feas[F_BLOCK_CELLS]), ox, oy, res, ny, nx,
-                               cx - reach, cx + reach, cy - reach, cy + reach)
+                               cx - ext_x, cx + ext_x, cy - ext_y, cy + ext_y)
     if not math.isnan(bhi) and bhi <= limit:
         return True  # every known cell around is below the body
-    return not box_max(elevation, ox, oy, res, cx, cy, heading, half_length, half_width,
-                       False) > limit
+    b = BODY_BLOCK_CELLS
+    spread = 0.5 * (b - 1) * res * (abs(c) + abs(s))  # [m] a block's cell centres, box frame
+    nby, nbx = body_blocks.shape[1], body_blocks.shape[2]
+    j0 = max(0, int(math.floor((cy - ext_y - oy) / (b * res))))
+    j1 = min(nby - 1, int(math.floor((cy + ext_y - oy) / (b * res))))
+    i0 = max(0, int(math.floor((cx - ext_x - ox) / (b * res))))
+    i1 = min(nbx - 1, int(math.floor((cx + ext_x - ox) / (b * res))))
+    for bj in range(j0, j1 + 1):
+        for bi in range(i0, i1 + 1):
+            if not body_blocks[1, bj, bi] > limit:
+                continue  # nothing that tall in it (or nothing known)
+            dx = ox + (bi + 0.5) * b * res - cx
+            dy = oy + (bj + 0.5) * b * res - cy
+            u = abs(c * dx + s * dy)
+            v = abs(-s * dx + c * dy)
+            if u - spread > reach_u or v - spread > reach_v:
+                continue  # wholly outside
+            if u + spread <= reach_u and v + spread <= reach_v:
+                return False  # wholly inside, and something in it that tall
+            for iy in range(bj * b, min(ny, bj * b + b)):
+                for ix in range(bi * b, min(nx, bi * b + b)):
+                    h = elevation[iy, ix]
+                    if not h > limit:
+                        continue
+                    ex = ox + (ix + 0.5) * res - cx
+                    ey = oy + (iy + 0.5) * res - cy
+                    if abs(c * ex + s * ey) <= reach_u and abs(-s * ex + c * ey) <= reach_v:
+                        return False
+    return True

@@ -81,12 +81,13 @@ def test_a_landing_off_its_plan_or_a_broken_step_calls_for_a_replan(daemon):
     left = feet.get("left", np.array([0.0, 0.055]))
     right = feet.get("right", np.array([0.0, -0.055]))
     _estimate(daemon, left, right)
-    reason, shift, blocked = daemon._replan_reason(walk, landed)
-    assert reason == "" and shift is None and blocked == -1  # on its plan, the map unchanged
+    reason, shift = daemon._replan_reason(walk, landed)
+    assert reason == "" and shift is None  # landed on its plan, the map unchanged
+    assert daemon.blocked_step(walk, landed, grid) == -1
     off = {"left": left, "right": right}
     off[steps[landed].side] = off[steps[landed].side] + np.array([0.0, 0.02])
     _estimate(daemon, off["left"], off["right"])
-    reason, shift, _ = daemon._replan_reason(walk, landed)
+    reason, shift = daemon._replan_reason(walk, landed)
     assert "landed 20 mm" in reason and shift == pytest.approx([0.0, 0.02], abs=1e-6)
     _estimate(daemon, left, right)
     blocked = GridMap(elevation=grid.elevation.copy(), resolution=RES, origin=grid.origin,
@@ -99,12 +100,13 @@ def test_a_landing_off_its_plan_or_a_broken_step_calls_for_a_replan(daemon):
     # map noise: a bump of 1.5 cm under the last sole breaks R2, no more: a replan, no cut
     bumped.elevation[int(iy) - 3:int(iy) + 4, int(ix) - 3:int(ix) + 4] = 0.015
     daemon.current_map = lambda: bumped  # type: ignore[method-assign]
-    reason, _, cut_at = daemon._replan_reason(walk, landed)
-    assert "breaks R1-R3" in reason and cut_at == -1
+    reason, _ = daemon._replan_reason(walk, landed)
+    assert "breaks R1-R3" in reason and daemon.blocked_step(walk, landed, bumped) == -1
     blocked.elevation[int(iy) - 3:int(iy) + 4, int(ix) - 3:int(ix) + 4] = 0.08  # a box appears
     daemon.current_map = lambda: blocked  # type: ignore[method-assign]
-    reason, _, cut_at = daemon._replan_reason(walk, landed)
-    assert cut_at == len(steps) - 1 and f"step {cut_at} is blocked" in reason
+    reason, _ = daemon._replan_reason(walk, landed)
+    assert "breaks R1-R3" in reason
+    assert daemon.blocked_step(walk, landed, blocked) == len(steps) - 1
 
 
 def test_a_step_the_map_shows_blocked_is_cut_off_the_walk_before_the_robot_gets_there(daemon):
@@ -127,8 +129,8 @@ def test_a_step_the_map_shows_blocked_is_cut_off_the_walk_before_the_robot_gets_
         return PlanAck(plan_id=plan.plan_id, accepted=True)
 
     daemon._send = gait_takes  # type: ignore[method-assign]
-    reason, _, blocked = daemon._replan_reason(walk, 0)
-    assert 0 < blocked <= 5 and "blocked" in reason
+    blocked = daemon.blocked_step(walk, 0, box)
+    assert 0 < blocked <= 5
     assert daemon._cut(walk, 0, blocked)
     (cut,) = sent
     # joined two steps after the landing, the steps up to the blocked one kept as planned
@@ -140,4 +142,9 @@ def test_a_step_the_map_shows_blocked_is_cut_off_the_walk_before_the_robot_gets_
     assert Planner(box, daemon.config.planner, daemon.capability).check_footsteps(
         walk.result.start, walk.result.footsteps) == -1
     # nothing of the cut plan is blocked any more: no second cut
-    assert daemon._replan_reason(walk, 0)[2] == -1
+    assert daemon.blocked_step(walk, 0, box) == -1
+    # a replan made for the walk before the cut (on the map without the box) is dropped
+    before_cut = Planner(grid, daemon.config.planner, daemon.capability).replan(
+        _walk(daemon, grid).result, 3)
+    assert daemon._offer(walk, "p", before_cut, False) == (None, None)
+    assert len(sent) == 1 and walk.plan_id == cut.plan_id
