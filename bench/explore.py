@@ -29,10 +29,17 @@ from the check to the PlanAck: the figure load does not inflate),
 
 ``--quick``: the first two scenarios only. ``--compare``: each scenario also with
 replans as before the replan budget and the tables' horizon (``BEFORE``), the
-two in turns; their figures join the JSON as ``before_*``. Each table notes the
-load averages (the machine is shared).
+two in turns; their figures join the JSON as ``before_*``. ``--runs N``: each
+scenario N times; explore-moving-box's runs after the first move the box by the
+scripts of ``MOVE_BOX_VARIANTS`` in turn (earlier or later, slower or faster,
+by time or by distance) instead of its ``.moves``. Each table notes the load
+averages (the machine is shared).
 
-Usage: python bench/explore.py [--quick] [--compare] [--out DIR] [--timeout S] [--scenarios A,B]
+The JSON also holds ``fall_rate`` and ``touched_box_runs`` (runs in which the
+robot touched a box the simulator moved: the referee's ``touched_moved_box``).
+
+Usage: python bench/explore.py [--quick] [--compare] [--runs N] [--out DIR] [--timeout S]
+[--scenarios A,B]
 """
 
 from __future__ import annotations
@@ -66,18 +73,32 @@ def stairs_command() -> list[str]:
     return [str(script)] if script.exists() else [sys.executable, "-m", "runtime.cli"]
 
 
+# --runs: explore-moving-box's box scripts after its own .moves (stairs sim run --move-box):
+# into the way nearer or farther, slower or faster, by distance or by robot time
+MOVE_BOX_VARIANTS = ("0.9m:0:1.0,0.0@0.3", "1.2m:0:1.0,0.0@0.5", "6.0s:0:1.0,0.0@0.2",
+                     "1.0m:0:1.0,-0.05@0.4", "0.8m:0:1.0,0.05@0.5")
+
+
+def move_box_args(name: str, run: int) -> tuple[str, ...]:
+    """The ``--move-box`` of run ``run`` of ``name`` (none: the scenario's own script)."""
+    if name != "explore-moving-box" or run == 0:
+        return ()
+    return ("--move-box", MOVE_BOX_VARIANTS[(run - 1) % len(MOVE_BOX_VARIANTS)])
+
+
 # --compare: replans as before the replan budget and the tables' horizon (the full
 # [planner] budget, the whole map's tables)
 BEFORE = ("planner.replan.budget=0", "planner.replan.lattice_horizon=0")
 
 
-def run_one(name: str, out: Path, timeout_s: float, settings: tuple[str, ...] = ()) -> dict:
+def run_one(name: str, out: Path, timeout_s: float, settings: tuple[str, ...] = (),
+            extra: tuple[str, ...] = (), label: str = "") -> dict:
     """One scenario through ``stairs sim run``; its summary plus the replan latencies."""
-    directory = out / name
+    directory = out / (label or name)
     directory.mkdir(parents=True, exist_ok=True)
     args = [*stairs_command(), "sim", "run", "--scenario",
             str(ROOT / "config" / "scenarios" / f"{name}.toml"), "--headless", "--out",
-            str(directory), "--timeout", f"{timeout_s:g}"]
+            str(directory), "--timeout", f"{timeout_s:g}", *extra]
     for setting in settings:
         args += ["--set", setting]
     started = time.monotonic()
@@ -107,22 +128,25 @@ def run_one(name: str, out: Path, timeout_s: float, settings: tuple[str, ...] = 
             (part.rsplit(" ", 1) for part in phases.split(", ") if part)}}
         for total, cpu, phases in BREAKDOWN.findall(log_text)]
     summary["bench_wall_s"] = round(time.monotonic() - started, 1)
+    summary["move_box"] = extra[1] if extra[:1] == ("--move-box",) else ""
     return summary
 
 
 def report(results: dict[str, dict], label: str) -> dict:
     """Print the table and the latency breakdown of ``results``; their figures."""
     print(f"\n{label}: uptime {uptime()}")
-    print(f"{'scenario':30s} {'reached':>7s} {'plans':>5s} {'sim s':>6s} {'err mm':>7s} "
-          f"{'replan ms (max)':>15s}  reason")
+    print(f"{'scenario':34s} {'reached':>7s} {'fell':>5s} {'box':>5s} {'plans':>5s} "
+          f"{'sim s':>6s} {'err mm':>7s} {'replan ms (max)':>15s}  reason")
     latencies: list[int] = []
     for name, r in results.items():
         lat = r["replan_latencies_ms"]
         latencies += lat
-        print(f"{name:30s} {bool(r.get('reached_goal'))!s:>7s} "
+        print(f"{name:34s} {bool(r.get('reached_goal'))!s:>7s} {bool(r.get('fell'))!s:>5s} "
+              f"{bool(r.get('touched_moved_box'))!s:>5s} "
               f"{r.get('plans_walked', 0):>5d} {r.get('sim_time_s', 0.0):>6.1f} "
               f"{1e3 * r.get('max_footstep_error_m', 0.0):>7.1f} "
-              f"{(max(lat) if lat else 0):>15d}  {str(r.get('reason', ''))[:60]}")
+              f"{(max(lat) if lat else 0):>15d}  "
+              f"{(r.get('move_box', '') + ' ' + str(r.get('reason', ''))).strip()[:60]}")
     breakdowns = [b for r in results.values() for b in r["replan_breakdowns"]]
     if breakdowns:
         print(f"where an accepted replan's latency goes ({len(breakdowns)} replans; ms, "
@@ -139,6 +163,9 @@ def report(results: dict[str, dict], label: str) -> dict:
     reached = [r for r in results.values() if r.get("reached_goal")]
     return {
         "success_rate": round(len(reached) / max(1, len(results)), 3),
+        "fall_rate": round(sum(bool(r.get("fell")) for r in results.values())
+                           / max(1, len(results)), 3),
+        "touched_box_runs": sum(bool(r.get("touched_moved_box")) for r in results.values()),
         "replans_per_run": round(float(np.mean([r.get("replans", 0)
                                                 for r in results.values()])), 2),
         "time_to_goal_median_s": round(float(np.median([r["sim_time_s"] for r in reached])),
@@ -171,6 +198,9 @@ def main() -> None:
     parser.add_argument("--out", default=str(ROOT / "out" / "explore"))
     parser.add_argument("--timeout", type=float, default=600.0, help="per run [s] wall time")
     parser.add_argument("--scenarios", default="", help="comma-separated names")
+    parser.add_argument("--runs", type=int, default=1,
+                        help="runs of each scenario (explore-moving-box: its box scripts in "
+                             "turn, MOVE_BOX_VARIANTS)")
     parser.add_argument("--compare", action="store_true",
                         help="each scenario also with replans as before (the full planner "
                              "budget, the whole map's tables), the two in turns")
@@ -180,15 +210,22 @@ def main() -> None:
     out = Path(args.out)
     results: dict[str, dict] = {}
     before: dict[str, dict] = {}
+    if args.runs < 1:
+        parser.error(f"--runs: must be at least 1, got {args.runs}")
     for name in names:
-        if args.compare:
-            before[name] = run_one(name, out / "before", args.timeout, BEFORE)
-        results[name] = run_one(name, out, args.timeout)
+        for run in range(args.runs):
+            label = name if args.runs == 1 else f"{name}-{run}"
+            extra = move_box_args(name, run)
+            if args.compare:
+                before[label] = run_one(name, out / "before", args.timeout, BEFORE, extra,
+                                        label)
+            results[label] = run_one(name, out, args.timeout, (), extra, label)
     figures = report(results, "replans as shipped")
     if args.compare:
         old = report(before, "replans as before (" + ", ".join(BEFORE) + ")")
         figures.update({f"before_{key}": value for key, value in old.items()
-                        if key in ("success_rate", "replan_latency_p99_ms",
+                        if key in ("success_rate", "fall_rate", "touched_box_runs",
+                                   "replan_latency_p99_ms",
                                    "replan_compute_p99_ms", "replan_sent_p99_ms",
                                    "replan_cpu_p99_ms",
                                    "plan_switches", "load_average_1min")})
