@@ -52,15 +52,26 @@ class TimingParams:
             "max_swing_speed); a swing across a riser keeps max_swing_speed. The simulated "
             "NAO uses 0.7 (SIMULATED_NAO_GAIT)")
 
+    level_double_support: float = param(
+        0.0, unit="s", ge=0.0,
+        doc="(ours) t_DS between two swings that each stay on one level, with both feet of "
+            "the stance on one level (0 = double_support); a transfer across a riser keeps "
+            "double_support. Off for the simulated NAO (SIMULATED_NAO_GAIT says why)")
+
     max_zmp_shift_speed: float = param(
         0.0, unit="m/s", ge=0.0,
         doc="(ours) average speed of the box sliding from one foot to the other in double "
             "support; a wider shift gets a longer double support (0 = always t_DS). Long "
             "steps need it: the trailing leg is near full stretch while the CoM transfers")
 
-    def double_support_for(self, shift: float) -> float:
-        """Double-support time [s] for a ZMP box shift of ``shift`` [m] (whole periods)."""
-        duration = self.double_support
+    def double_support_for(self, shift: float, level: bool = False) -> float:
+        """Double-support time [s] for a ZMP box shift of ``shift`` [m] (whole periods).
+
+        ``level``: the stance and the swings before and after it stay on one level
+        (``level_double_support`` applies).
+        """
+        duration = (self.level_double_support if level and self.level_double_support > 0.0
+                    else self.double_support)
         if self.max_zmp_shift_speed > 0.0:
             needed = shift / self.max_zmp_shift_speed
             if needed > duration:
@@ -95,7 +106,7 @@ class TimingParams:
     def validate(self) -> None:
         """Every phase must last a whole number of control periods."""
         for name in ("single_support", "double_support", "first_double_support",
-                     "final_double_support"):
+                     "final_double_support", "level_double_support"):
             if not _is_multiple(getattr(self, name), self.control_period):
                 raise ConfigError(
                     f"must be a multiple of control_period ({self.control_period} s), "
@@ -214,6 +225,13 @@ walks. ``stance-mean`` keeps the CoM lower while the trailing foot is still on
 the lower step, which a 4 cm riser needs (NAO's leg is 0.20 m from hip to ankle).
 Level swings up to 0.7 m/s (robot_sim.gait_trials, 2 start delays: every flat trial
 within 2.7 mm; 0.7 m/s for every swing made 4 cm crossings fall 3 of 3).
+``timing.level_double_support`` stays off (0.18 s everywhere): six stored flat plans of
+34-65 steps replayed (``stairs sim replay DIR --delay 5``) walked 6 of 6 at 0.12 s and
+0.14 s (worst landings 3.9 and 4.1 mm mean against 4.2 mm, 0.06 and 0.04 s a step
+faster), but the MPC's QP then fails 2-5 times as often (primal infeasible at the tick
+before a touch-down or a lift-off, where the first input must both hold the ZMP in the
+support box for 10 ms and reach the sliding box 60 ms later); 0.10 s made the arc trial
+(8 cm steps turning 15 deg) tilt 33 deg.
 """
 
 

@@ -116,8 +116,10 @@ class GaitSchedule:
             if j + 1 < len(steps):
                 target = feet[_other(steps[j + 1].side)]
                 mean = 0.5 * float(support_pose[2] + step.pose[2])
+                level = (is_level(start, step.pose) and is_level(support_pose, step.pose)
+                         and is_level(feet[steps[j + 1].side], steps[j + 1].pose))
                 double = timing.double_support_for(
-                    float(np.linalg.norm(target[:3] - support_pose[:3])))
+                    float(np.linalg.norm(target[:3] - support_pose[:3])), level)
                 add(t, t + double, support_pose, target, DOUBLE, (mean, mean),
                     reach.com_height_cap(support_pose, step.pose))
                 t += double

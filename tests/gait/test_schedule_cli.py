@@ -136,3 +136,20 @@ def test_a_level_swing_may_be_faster_than_one_across_a_riser():
                for name, sched in (("level", level), ("rising", rising))}
     assert timing.max_level_swing_speed > timing.max_swing_speed
     assert longest["level"] < longest["rising"]
+
+
+def test_a_double_support_on_one_level_may_be_shorter_than_one_across_a_riser():
+    """level_double_support: the transfer between two level swings on one level is shorter;
+    every transfer next to a riser crossing keeps the thesis' t_DS."""
+    timing = TimingParams(level_double_support=0.12)
+    schedule = GaitSchedule(stairs_plan(step=0.10, riser=0.03), timing)
+    swings = schedule.swings
+    transfers = [round(b.t_lift - a.t_land, 9) for a, b in zip(swings, swings[1:], strict=False)]
+    # floor, floor | up, up | top, top: only after the first floor step and the first top
+    # step do the stance and both swings stay on one level
+    assert transfers == [0.12, 0.18, 0.18, 0.18, 0.12]
+    shipped = GaitSchedule(stairs_plan(step=0.10, riser=0.03), TimingParams())
+    assert [round(b.t_lift - a.t_land, 9) for a, b in zip(shipped.swings, shipped.swings[1:],
+                                                            strict=False)] == [0.18] * 5
+    with pytest.raises(Exception, match="level_double_support"):
+        TimingParams(level_double_support=0.125).validate()
