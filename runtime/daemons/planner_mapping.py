@@ -260,6 +260,19 @@ class DepthMapping(BusDaemon):
             raw = self.mapper.snapshot()  # a copy; fusing it (up to 0.1 s) must not block frames
         return grid_map_of(raw)
 
+    def raw_map(self) -> GridMap | None:
+        """The raw map as it is now (no fusion of neighbours: a copy of two layers).
+
+        What the block watch checks at each landing: a whole-map fusion costs
+        hundreds of milliseconds on a loaded host, in which the robot walks on.
+        """
+        if self.file_map is not None:
+            return self.file_map
+        if self.stats["frames_fused"] == 0:
+            return None
+        with self.map_lock:
+            return self.mapper.raw_grid_map()
+
     def planning_map(self) -> GridMap | None:
         """The map plans are made on: the current map, its short step-down shadows filled."""
         grid = self.current_map()

@@ -189,6 +189,7 @@ class WalkFollowing(BusDaemon):
     _following: Walk | None = None  # the walk the planning thread follows (the block watch's)
     _send_lock: threading.Lock  # one plan offered to the gait at a time (planning, block watch)
     planning_map: Callable[[], GridMap | None]
+    raw_map: Callable[[], GridMap | None]
     _send: Callable[[FootstepPlan], PlanAck | None]
     _message: Callable[[PlanResult, str], FootstepPlan]
     _wait_for_gait_state: Callable[[], GaitState | None]
@@ -414,10 +415,13 @@ class WalkFollowing(BusDaemon):
                 continue
             seen = landed
             with self.busy("blockwatch", self.config.plan_stall_s, cpu=True), self._send_lock:
-                grid = self.planning_map()
+                grid = self.raw_map()
                 if grid is None or walk.plan_id != landed[0]:
                     continue
                 blocked = self.blocked_step(walk, landed[1], grid)
+                now = self.gait_state.get()  # the robot walked on while the map was checked
+                if now is not None and now.plan_id == landed[0]:
+                    landed = (landed[0], max(landed[1], int(now.step_index)))
                 if blocked >= 0 and self._cut(walk, landed[1], blocked, grid):
                     walk.cut = True  # the planning thread plans on from the cut's end
 
