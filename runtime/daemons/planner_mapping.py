@@ -33,6 +33,7 @@ from runtime.estimation.body_frames import BodyFrames, Placement, in_world, quat
 from runtime.estimation.pose_buffer import ExtrapolationError, PoseBuffer, StampedPose
 from runtime.mapping.mapper import ElevationMapper, grid_map_of
 from runtime.mapping.motion import MotionUncertainty
+from runtime.mapping.new_obstacles import fill_shadows_of_new_obstacles, stale_cells
 from runtime.mapping.projection import CameraIntrinsics, CameraPose
 from runtime.mapping.safe_zone import apply_safe_zone
 from runtime.mapping.self_filter import FootBox
@@ -63,6 +64,7 @@ class DepthMapping(BusDaemon):
     _frames_seen: int
     newest_fused: tuple[float, float]  # [s, monotonic] the newest fused frame arrived, fused
     check_jit: Callable[[str], None]
+    _published: GridMap | None = None  # the map last published (fused_map_rate)
 
     def _warm_up_mapping(self) -> GridMap:
         """Fuse a decoded synthetic depth frame of a floor as live frames are; the map."""
@@ -98,6 +100,13 @@ class DepthMapping(BusDaemon):
             if config.enable_visibility_cleanup:
                 snapshot = mapper.visibility_snapshot(1.0 + 0.1 * k)
                 mapper.apply_visibility_cleanup(visibility_cleanup(snapshot))
+        if config.new_obstacle_jump > 0.0:  # what a box moved in hides (no frame here has one)
+            heights, stale = stale_cells(mapper.raw, 1.0, config.scanning_duration)
+            fill_shadows_of_new_obstacles(
+                mapper.raw, (heights - 2.0 * config.new_obstacle_jump, stale),
+                np.array([0.0, 0.0, 0.5]), 1.0, config.new_obstacle_jump,
+                config.new_obstacle_shadow, config.new_obstacle_hidden_height,
+                config.scanning_duration, config.min_horizontal_variance_value)
         grid = grid_map_of(mapper.snapshot())
         ElevationMap.from_grid(grid)
         feet = ([0.0, 0.055, 0.0, 0.0], [0.0, -0.055, 0.0, 0.0])
@@ -171,6 +180,7 @@ class DepthMapping(BusDaemon):
                 next_publish = now + period
                 grid = self.current_map()
                 if grid is not None:
+                    self._published = grid
                     self.map_pub.put(ElevationMap.from_grid(grid))
                 self.check_jit("mapping")
 
@@ -260,18 +270,20 @@ class DepthMapping(BusDaemon):
             raw = self.mapper.snapshot()  # a copy; fusing it (up to 0.1 s) must not block frames
         return grid_map_of(raw)
 
-    def raw_map(self) -> GridMap | None:
-        """The raw map as it is now (no fusion of neighbours: a copy of two layers).
+    def published_map(self) -> GridMap | None:
+        """The map as last published (``mapping.fused_map_rate``), its shadows filled.
 
-        What the block watch checks at each landing: a whole-map fusion costs
-        hundreds of milliseconds on a loaded host, in which the robot walks on.
+        What the block watch checks at each landing: the map plans are made on
+        (the raw map's cells differ from it by the neighbours' fusion: plans made
+        on one broke on the other), without fusing the whole map once more
+        (hundreds of milliseconds on a loaded host, in which the robot walks on).
         """
         if self.file_map is not None:
             return self.file_map
-        if self.stats["frames_fused"] == 0:
-            return None
-        with self.map_lock:
-            return self.mapper.raw_grid_map()
+        grid = self._published
+        if grid is None or self.config.fill_shadows == 0:
+            return grid
+        return fill_shadows(grid, self.config.fill_shadows)
 
     def planning_map(self) -> GridMap | None:
         """The map plans are made on: the current map, its short step-down shadows filled."""

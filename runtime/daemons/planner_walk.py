@@ -189,7 +189,7 @@ class WalkFollowing(BusDaemon):
     _following: Walk | None = None  # the walk the planning thread follows (the block watch's)
     _send_lock: threading.Lock  # one plan offered to the gait at a time (planning, block watch)
     planning_map: Callable[[], GridMap | None]
-    raw_map: Callable[[], GridMap | None]
+    published_map: Callable[[], GridMap | None]
     _send: Callable[[FootstepPlan], PlanAck | None]
     _message: Callable[[PlanResult, str], FootstepPlan]
     _wait_for_gait_state: Callable[[], GaitState | None]
@@ -415,7 +415,7 @@ class WalkFollowing(BusDaemon):
                 continue
             seen = landed
             with self.busy("blockwatch", self.config.plan_stall_s, cpu=True), self._send_lock:
-                grid = self.raw_map()
+                grid = self.published_map()
                 if grid is None or walk.plan_id != landed[0]:
                     continue
                 blocked = self.blocked_step(walk, landed[1], grid)
