@@ -348,7 +348,11 @@ class WalkFollowing(BusDaemon):
                 timing.add("fuse", 1e3 * (fused - arrived))
                 checked = timing.since("wait", fused)
             landed = gait.step_index
-            reason, shift = self._replan_reason(walk, landed)
+            # the walk as at this landing (the block watch may cut it meanwhile)
+            view = dataclasses.replace(walk)
+            if view.plan_id != gait.plan_id:
+                continue
+            reason, shift = self._replan_reason(view, landed)
             timing.since("check", checked)
             if reason:
                 replans += 1
@@ -481,8 +485,8 @@ class WalkFollowing(BusDaemon):
         plan starts at the cut plan's end; the gait joins it there if its last step has
         not lifted yet, or starts it once the robot stands there.
         """
-        planned_from = walk.plan_id
-        end = walk.result.stance_after(len(walk.result.footsteps))
+        planned_from, cut = walk.plan_id, walk.result  # (the block watch may cut it again)
+        end = cut.stance_after(len(cut.footsteps))
         grid = self.planning_map()
         if grid is None:
             return False
@@ -547,9 +551,14 @@ class WalkFollowing(BusDaemon):
         return apply_safe_zone(grid, start.left.as_array().tolist(),
                                start.right.as_array().tolist(), soles)
 
-    def _replan(self, walk: Walk, landed: int, reason: str, shift: np.ndarray | None,
+    def _replan(self, followed: Walk, landed: int, reason: str, shift: np.ndarray | None,
                 timing: ReplanTiming | None = None) -> bool:
-        """Plan from the stance ``lead_steps`` after ``landed``, send it; True if switched."""
+        """Plan from the stance ``lead_steps`` after ``landed``, send it; True if switched.
+
+        Planned on the walk as it is now: the block watch may cut ``followed``
+        meanwhile (the plan is then dropped, ``_offer``).
+        """
+        walk = dataclasses.replace(followed)  # this replan's view of the walk
         timing = timing if timing is not None else ReplanTiming()
         t0 = time.monotonic()
         planned_from = walk.plan_id
@@ -604,7 +613,7 @@ class WalkFollowing(BusDaemon):
                 return False
             reason += "; the stage walked is blocked"
         t0 = timing.since("progress", t0)
-        plan, ack = self._offer(walk, planned_from, result, staged)
+        plan, ack = self._offer(followed, planned_from, result, staged)
         timing.since("ack", t0)
         latency_ms = timing.total_ms
         cpu_ms = timing.cpu_ms

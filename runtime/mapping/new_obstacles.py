@@ -7,9 +7,12 @@ obstacle (``MappingConfig.new_obstacle_jump``, ``runtime.mapping.fusion``),
 the cells in its shadow (along the ray from the sensor through the cell, out to
 where that ray comes down to the cell's old height, at most
 ``new_obstacle_shadow``) that this scan did not measure and that lie lower
-take the obstacle's height (at least ``new_obstacle_hidden_height`` over the
-old one: its face may reach above the view): the object may reach that far
-until it is seen.
+take the obstacle's height: the object may reach that far until it is seen.
+Where they held the floor the object moved onto (within half the jump of the
+raised cell's old height) they take at least ``new_obstacle_hidden_height``
+over it (its face may reach above the view: NAO's camera sees a 25 cm box's
+face to 13 cm from 0.7 m); cells never seen (a static platform's far part,
+first seen from its front) take the height seen.
 They are left old (fused before this scan), so the visibility clean-up clears
 them once rays pass below them (the object was thinner) and a point much higher
 resets them in turn; the rays gathered for the clean-up before the object came
@@ -57,7 +60,7 @@ def stale_cells(raw: RawMap, scan_time: float, scanning_duration: float
 def _fill_kernel(data: np.ndarray, bys: np.ndarray, bxs: np.ndarray, before: np.ndarray,
                  origin_x: float, origin_y: float, resolution: float, start_y: int,
                  start_x: int, sensor: np.ndarray, shadow: float, hidden: float,
-                 scan_time: float, duration: float, min_hvar: float) -> int:
+                 jump: float, scan_time: float, duration: float, min_hvar: float) -> int:
     ny, nx = data.shape[1], data.shape[2]
     sx, sy, sz = sensor[0], sensor[1], sensor[2]
     step = 0.5 * resolution
@@ -81,7 +84,7 @@ def _fill_kernel(data: np.ndarray, bys: np.ndarray, bxs: np.ndarray, before: np.
         length = min(d * (sz - h0) / (sz - h) - d, shadow)
         ux, uy = (px - sx) / d, (py - sy) / d
         variance = data[VARIANCE, by, bx]
-        top = max(h, h0 + hidden)  # [m] what the shadow may hold
+        top = max(h, h0 + hidden)  # [m] what the shadow may hold where the old floor was
         k = 1
         while k * step <= length:
             fx = (px + ux * k * step - origin_x) / resolution
@@ -98,9 +101,15 @@ def _fill_kernel(data: np.ndarray, bys: np.ndarray, bxs: np.ndarray, before: np.
             ch = data[ELEVATION, cy, cx]
             cv = data[VARIANCE, cy, cx]
             seen = math.isfinite(ch) and math.isfinite(cv)
-            if seen and (ch >= top or scan_time - data[TIME, cy, cx] <= duration):
-                continue  # as high already, or measured in this scan: what is there
-            data[ELEVATION, cy, cx] = top
+            if seen and scan_time - data[TIME, cy, cx] <= duration:
+                continue  # measured in this scan: what is there
+            # the floor the object moved onto, hidden now: the object may be taller than
+            # seen; a cell never seen (a static object's own far side) or of another
+            # level: the object's height as seen
+            fill = top if seen and abs(ch - h0) <= 0.5 * jump else h
+            if seen and ch >= fill:
+                continue  # as high already
+            data[ELEVATION, cy, cx] = fill
             data[VARIANCE, cy, cx] = variance
             data[TIME, cy, cx] = scan_time - 2.0 * duration - 1e-6  # old: clean-up may clear it
             data[HVAR_X, cy, cx] = min_hvar
@@ -116,7 +125,7 @@ def fill_shadows_of_new_obstacles(raw: RawMap, before: tuple[np.ndarray, np.ndar
                                   scanning_duration: float, min_hvar: float) -> int:
     """Give the shadows of the cells this frame raised by more than ``jump`` [m] their height.
 
-    Their height, or ``hidden`` [m] over the old one if that is more.
+    Their height, or (over the floor they hid) ``hidden`` [m] over the old one if more.
 
     ``before`` is :func:`stale_cells` taken before the frame was fused. Returns the
     cells filled.
@@ -135,7 +144,8 @@ def fill_shadows_of_new_obstacles(raw: RawMap, before: tuple[np.ndarray, np.ndar
     return int(_fill_kernel(raw.data, bys.astype(np.int64), bxs.astype(np.int64), heights,
                             float(raw.origin[0]), float(raw.origin[1]), raw.resolution,
                             int(raw.start[0]), int(raw.start[1]), sensor, float(shadow),
-                            float(hidden), float(scan_time), float(scanning_duration),
+                            float(hidden), float(jump), float(scan_time),
+                            float(scanning_duration),
                             float(min_hvar)))
 
 
