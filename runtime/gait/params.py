@@ -58,6 +58,12 @@ class TimingParams:
             "the stance on one level (0 = double_support); a transfer across a riser keeps "
             "double_support. Off for the simulated NAO (SIMULATED_NAO_GAIT says why)")
 
+    zmp_slide: str = param(
+        "linear", choices=("linear", "smooth"),
+        doc="how the ZMP box slides from one foot to the other over a double support: at "
+            "constant speed (thesis Fig. 4.5) or (ours) 'smooth', a cubic ease in and out "
+            "(zero speed at both ends, 1.5 x the mean in the middle)")
+
     max_zmp_shift_speed: float = param(
         0.0, unit="m/s", ge=0.0,
         doc="(ours) average speed of the box sliding from one foot to the other in double "

@@ -155,6 +155,11 @@ class GaitSchedule:
     def zmp_centres(self, times: np.ndarray) -> np.ndarray:
         """Box centres [len(times), 3] at the given plan times [s] (Fig. 4.5)."""
         idx, alpha = self._segment(np.asarray(times, dtype=np.float64))
+        if self.timing.zmp_slide == "smooth":
+            # the box comes to rest on the support foot before lift-off: a linear slide
+            # leaves the ZMP, which trails the moving box, a few mm outside the support box
+            # at the last tick of the double support, where the QP is then infeasible
+            alpha = alpha * alpha * (3.0 - 2.0 * alpha)
         return self._c0[idx] + alpha[:, None] * (self._c1[idx] - self._c0[idx])
 
     def stance_mean_heights(self, times: np.ndarray) -> np.ndarray:

@@ -1,5 +1,6 @@
 """Footstep timing, plan input and the offline `stairs gait` command."""
 
+import itertools
 import json
 import subprocess
 import sys
@@ -144,12 +145,35 @@ def test_a_double_support_on_one_level_may_be_shorter_than_one_across_a_riser():
     timing = TimingParams(level_double_support=0.12)
     schedule = GaitSchedule(stairs_plan(step=0.10, riser=0.03), timing)
     swings = schedule.swings
-    transfers = [round(b.t_lift - a.t_land, 9) for a, b in zip(swings, swings[1:], strict=False)]
+    transfers = [round(b.t_lift - a.t_land, 9) for a, b in itertools.pairwise(swings)]
     # floor, floor | up, up | top, top: only after the first floor step and the first top
     # step do the stance and both swings stay on one level
     assert transfers == [0.12, 0.18, 0.18, 0.18, 0.12]
     shipped = GaitSchedule(stairs_plan(step=0.10, riser=0.03), TimingParams())
-    assert [round(b.t_lift - a.t_land, 9) for a, b in zip(shipped.swings, shipped.swings[1:],
-                                                            strict=False)] == [0.18] * 5
+    assert [round(b.t_lift - a.t_land, 9)
+            for a, b in itertools.pairwise(shipped.swings)] == [0.18] * 5
     with pytest.raises(Exception, match="level_double_support"):
         TimingParams(level_double_support=0.125).validate()
+
+
+def test_a_smooth_slide_brings_the_zmp_box_to_rest_on_the_support_foot_before_lift_off():
+    """zmp_slide = "smooth": over a double support the box eases out of one foot and into
+    the other (zero speed at both ends, 1.5 x the mean speed halfway), where the thesis'
+    linear slide is still moving at the last tick; single supports are unchanged."""
+    plan = stairs_plan(step=0.10, riser=0.0)
+    linear = GaitSchedule(plan, TimingParams())
+    smooth = GaitSchedule(plan, TimingParams(zmp_slide="smooth"))
+    a, b = linear.swings[0].t_land, linear.swings[1].t_lift  # a double support
+    dt = 1e-4
+    def speed(schedule, t):
+        c = schedule.zmp_centres(np.array([t - dt, t + dt]))
+        return float(np.linalg.norm(c[1, :2] - c[0, :2])) / (2 * dt)
+    mean = float(np.linalg.norm(linear.zmp_centres(np.array([b]))[0, :2]
+                                - linear.zmp_centres(np.array([a]))[0, :2])) / (b - a)
+    assert speed(linear, b - 0.01) == pytest.approx(mean, rel=1e-3)
+    assert speed(smooth, b - dt) < 0.01 * mean and speed(smooth, a + dt) < 0.01 * mean
+    assert speed(smooth, 0.5 * (a + b)) == pytest.approx(1.5 * mean, rel=1e-3)
+    ends = np.array([a, b])
+    assert np.allclose(smooth.zmp_centres(ends), linear.zmp_centres(ends))
+    single = np.linspace(linear.swings[1].t_lift, linear.swings[1].t_land, 7)
+    assert np.allclose(smooth.zmp_centres(single), linear.zmp_centres(single))
