@@ -31,6 +31,7 @@ from runtime.daemons.counters import SharedCounters
 from runtime.daemons.planner_config import PlannerDaemonConfig
 from runtime.estimation.body_frames import BodyFrames, Placement, in_world, quaternion_matrix
 from runtime.estimation.pose_buffer import ExtrapolationError, PoseBuffer, StampedPose
+from runtime.mapping.grid import RawMap
 from runtime.mapping.mapper import ElevationMapper, grid_map_of
 from runtime.mapping.motion import MotionUncertainty
 from runtime.mapping.new_obstacles import fill_shadows_of_new_obstacles, stale_cells
@@ -269,6 +270,40 @@ class DepthMapping(BusDaemon):
         with self.map_lock:
             raw = self.mapper.snapshot()  # a copy; fusing it (up to 0.1 s) must not block frames
         return grid_map_of(raw)
+
+    def window_map(self, x_lo: float, x_hi: float, y_lo: float, y_hi: float) -> GridMap | None:
+        """The planning map over a world window [m] only (fused, its shadows filled).
+
+        What the block watch checks at each landing, around the steps left: the
+        whole map's fusion costs hundreds of milliseconds on a loaded host, in which
+        the robot walks on, and the map published at ``fused_map_rate`` is up to a
+        second older still (the cut came too late). Cells within the fusion's
+        neighbourhood of the window's edge may differ from the whole map's.
+        """
+        if self.file_map is not None:
+            return self.file_map
+        if self.stats["frames_fused"] == 0:
+            return None
+        with self.map_lock:
+            raw = self.mapper.raw
+            res = raw.resolution
+            ny, nx = raw.shape
+            ix0 = max(0, int(np.floor((x_lo - raw.origin[0]) / res)))
+            ix1 = min(nx, int(np.ceil((x_hi - raw.origin[0]) / res)))
+            iy0 = max(0, int(np.floor((y_lo - raw.origin[1]) / res)))
+            iy1 = min(ny, int(np.ceil((y_hi - raw.origin[1]) / res)))
+            if ix1 <= ix0 or iy1 <= iy0:
+                return None
+            rows = (np.arange(iy0, iy1) + int(raw.start[0])) % ny
+            cols = (np.arange(ix0, ix1) + int(raw.start[1])) % nx
+            layers = raw.data[:, rows[:, None], cols[None, :]]  # a copy, logical order
+            origin = raw.origin + res * np.array([ix0, iy0], dtype=np.float64)
+        window = RawMap((iy1 - iy0, ix1 - ix0), res, origin)
+        window.data[...] = layers
+        grid = grid_map_of(window)
+        if self.config.fill_shadows == 0:
+            return grid
+        return fill_shadows(grid, self.config.fill_shadows)
 
     def published_map(self) -> GridMap | None:
         """The map as last published (``mapping.fused_map_rate``), its shadows filled.

@@ -51,6 +51,8 @@ BLOCK_SLACK_M = 0.03  # [m] a remaining step is blocked when the terrain breaks 
 CUT_AHEAD_STEPS = 2  # a cut joins the plan this many steps after the one just landed (the
 #   next one may lift before the cut is validated), or at the blocked step if that is nearer
 CUT_BODY_MARGIN_M = 0.05  # [m] the stances a cut keeps clear the body by this much more
+WATCH_MARGIN_M = 0.45  # [m] the block watch's map reaches this far around the steps left (the
+#   body box's corner 0.32 m from a sole centre, the swing's sweep, the fusion's neighbours)
 # A Cancel stops after the step in progress, or after at most 2 more if the MPC cannot stop
 # sooner (runtime.gait.controller.STOP_EXTRA_STEPS = 2): only a blocked step at least 3 after
 # the one landed is surely not walked
@@ -189,7 +191,7 @@ class WalkFollowing(BusDaemon):
     _following: Walk | None = None  # the walk the planning thread follows (the block watch's)
     _send_lock: threading.Lock  # one plan offered to the gait at a time (planning, block watch)
     planning_map: Callable[[], GridMap | None]
-    published_map: Callable[[], GridMap | None]
+    window_map: Callable[[float, float, float, float], GridMap | None]
     _send: Callable[[FootstepPlan], PlanAck | None]
     _message: Callable[[PlanResult, str], FootstepPlan]
     _wait_for_gait_state: Callable[[], GaitState | None]
@@ -399,6 +401,14 @@ class WalkFollowing(BusDaemon):
             z_tolerance=BLOCK_SLACK_M, unknown_breaks=False)
         return landed + 1 + blocked if blocked >= 0 else -1
 
+    def _map_around(self, result: PlanResult, landed: int) -> GridMap | None:
+        """The planning map around the steps of ``result`` after ``landed`` (the watch's)."""
+        stance = result.stance_after(landed + 1)
+        xy = np.array([[stance.left.x, stance.left.y], [stance.right.x, stance.right.y]]
+                      + [[step.x, step.y] for step in result.footsteps[landed + 1:]])
+        lo, hi = xy.min(axis=0) - WATCH_MARGIN_M, xy.max(axis=0) + WATCH_MARGIN_M
+        return self.window_map(float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
+
     def _watch_loop(self) -> None:
         """The block watch thread: cut the walk followed before a step shown blocked.
 
@@ -419,8 +429,10 @@ class WalkFollowing(BusDaemon):
                 continue
             seen = landed
             with self.busy("blockwatch", self.config.plan_stall_s, cpu=True), self._send_lock:
-                grid = self.published_map()
-                if grid is None or walk.plan_id != landed[0]:
+                if walk.plan_id != landed[0]:
+                    continue
+                grid = self._map_around(walk.result, landed[1])
+                if grid is None:
                     continue
                 blocked = self.blocked_step(walk, landed[1], grid)
                 now = self.gait_state.get()  # the robot walked on while the map was checked

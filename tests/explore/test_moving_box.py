@@ -241,3 +241,29 @@ def test_fusing_a_box_moved_in_gives_the_same_map_in_every_backend():
         np.testing.assert_allclose(np.nan_to_num(maps[0]), np.nan_to_num(other), atol=1e-12)
     elevation = maps[0][0]
     assert np.nanmin(elevation[22:50, 22:50]) > 0.2  # the box's cells took it at once
+
+
+def test_the_block_watch_sees_the_planning_map_around_the_steps_left():
+    """The watch fuses only a window around the steps left (its whole-map fusion, at a
+    landing of a loaded host, came two steps late): inside, it is the planning map."""
+    from runtime.daemons.planner import PlannerDaemon
+
+    daemon = PlannerDaemon(load_config(PlannerDaemonConfig, "config/planner.toml", [
+        'bus.listen=["tcp/127.0.0.1:1"]', 'bus.zenoh_config=""']))
+    head = Head()
+    daemon.mapper = head.mapper
+    boxed = Scenario(name="box", description="", start=(0.0, 0.0, 0.0), goal_position=(2.0, 0.0),
+                     goal_radius=0.1, map_source="depth", map_resolution=0.01,
+                     patches=(Patch((1.0, 0.0), (0.3, 0.3), 0.25),), footsteps=())
+    for x in (0.0, 0.1, 0.2):
+        head.pose = head.at(x)
+        head.look(boxed, 5)
+    daemon.stats.add("frames_fused", head.frames)
+    full, window = daemon.planning_map(), daemon.window_map(0.3, 1.4, -0.5, 0.5)
+    assert window.elevation.size < 0.1 * full.elevation.size
+    xs, ys = np.arange(0.45, 1.25, 0.01), np.arange(-0.35, 0.35, 0.01)
+    a = np.array([[full.height_at(x, y) for x in xs] for y in ys])
+    b = np.array([[window.height_at(x, y) for x in xs] for y in ys])
+    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
+    assert np.nanmax(np.abs(a - b)) < 0.005  # [m] the fusion's neighbours at the edge
+    assert np.nanmax(b) > 0.1  # the box's face (as far up as the camera sees it) is in it
