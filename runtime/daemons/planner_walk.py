@@ -63,7 +63,8 @@ def blocking_config(config: PlannerConfig, slack: float = BLOCK_SLACK_M,
                     body_margin: float = 0.0) -> PlannerConfig:
     """``config`` with R1-R3 loosened by ``slack`` [m]: what only a real obstacle breaks.
 
-    The body clearance's box (when on) grows by ``body_margin`` [m] ahead and to the sides.
+    The body clearance's box (when on) shrinks by ``slack`` on every side and reaches
+    ``slack`` higher up, then grows by ``body_margin`` [m] ahead and to the sides.
 
     The sole may straddle ``2 slack`` more of height, land ``slack`` higher or lower
     than R1 allows, and the terrain may reach ``slack`` into the swing (which keeps
@@ -71,13 +72,17 @@ def blocking_config(config: PlannerConfig, slack: float = BLOCK_SLACK_M,
     ``unknown_breaks=False``: only what the camera saw stops the robot).
     """
     feas = config.feasibility
-    body = feas.body_half_width > 0.0
+    # the body's box shrinks by the slack too (plans hug it: a map a few millimetres off
+    # must not stop the robot), and grows by the margin asked for
+    grow = body_margin - slack
+    body = feas.body_half_width > 0.0 and feas.body_half_width + grow > 0.0
     return dataclasses.replace(config, feasibility=dataclasses.replace(
         feas, flatness_tolerance=feas.flatness_tolerance + slack, dz_max=feas.dz_max + slack,
         swing_tolerance=feas.swing_margin + slack, swing_clearance=0.0,
         unknown_blocks_swing=False,
-        body_half_width=feas.body_half_width + (body_margin if body else 0.0),
-        body_front=feas.body_front + (body_margin if body else 0.0)))
+        body_half_width=feas.body_half_width + grow if body else 0.0,
+        body_front=max(0.0, feas.body_front + grow), body_back=max(0.0, feas.body_back - slack),
+        body_height=feas.body_height + slack))
 
 
 @dataclass

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from protocol.mapfile import GridMap
+from runtime.daemons.planner_walk import BLOCK_SLACK_M, blocking_config
 from runtime.planning.config import load_planning
 from runtime.planning.model import Goal
 from runtime.planning.planner import Planner
@@ -25,13 +26,13 @@ BOX_Y = (0.13, 0.45)  # [m] the box beside the straight way to the goal, x 0.35 
 GOAL = Goal(1.0, 0.0, 0.10)
 
 
-def _map(height: float) -> GridMap:
+def _map(height: float, near_edge: float = BOX_Y[0]) -> GridMap:
     n = 160
     origin = np.array([-0.3, -0.8])
     x, y = np.meshgrid(origin[0] + (np.arange(n) + 0.5) * RES,
                        origin[1] + (np.arange(n) + 0.5) * RES)
     elevation = np.zeros((n, n), np.float32)
-    elevation[(x > 0.35) & (x < 0.65) & (y > BOX_Y[0]) & (y < BOX_Y[1])] = height
+    elevation[(x > 0.35) & (x < 0.65) & (y > near_edge) & (y < BOX_Y[1])] = height
     return GridMap(elevation=elevation, resolution=RES, origin=origin)
 
 
@@ -70,6 +71,12 @@ def test_the_arms_keep_off_a_box_beside_the_way_that_the_soles_would_clear(shipp
     # and the remaining steps of the soles-only plan are refused on that map
     planner = Planner(tall, config, capability)
     assert planner.check_footsteps(soles_only.start, soles_only.footsteps) >= 0
+    # the planner daemon stops a walk only for what map noise does not explain: the box
+    # 1 cm nearer than when the plan (which hugs the clearance) was made stops nothing
+    nearer = _map(0.25, BOX_Y[0] - 0.01)
+    assert Planner(nearer, blocking_config(config)).check_footsteps(
+        with_body.start, with_body.footsteps, z_tolerance=BLOCK_SLACK_M,
+        unknown_breaks=False) == -1
 
 
 def test_an_obstacle_lower_than_the_arms_changes_no_plan(shipped):
