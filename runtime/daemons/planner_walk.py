@@ -537,20 +537,26 @@ class WalkFollowing(BusDaemon):
                       plan.plan_id, len(plan.footsteps), " (staged)" if staged else "")
         return True
 
-    def _offer(self, walk: Walk, planned_from: str, result: PlanResult, staged: bool
+    def _offer(self, walk: Walk, planned_from: str, result: PlanResult, staged: bool,
+               timing: ReplanTiming | None = None
                ) -> tuple[FootstepPlan | None, PlanAck | None]:
         """Send ``result`` to the gait unless the walk changed since it was planned.
 
         The block watch may cut the walk while a plan is made: a plan made for the
         walk before the cut may lead into what it was cut for, and is dropped (no
         plan returned). The gait's ack; the walk goes on with the plan if taken.
+        ``timing`` gets the ``message`` and ``ack`` phases.
         """
+        timing = timing if timing is not None else ReplanTiming()
         with self._send_lock:
             if walk.plan_id != planned_from:
                 return None, None
+            t0 = time.monotonic()
             plan = self._message(result, walk.goal_id)
             self.tree_pub.put(tree_message(result, plan.plan_id, walk.goal_id))
+            t0 = timing.since("message", t0)
             ack = self._send(plan)
+            timing.since("ack", t0)
             if ack is not None and ack.accepted:
                 walk.switch(result, plan.plan_id, staged)
             return plan, ack
@@ -629,9 +635,8 @@ class WalkFollowing(BusDaemon):
                     walk.result.stance_after(keep), walk.result.footsteps[keep:]) < 0:
                 return False
             reason += "; the stage walked is blocked"
-        t0 = timing.since("progress", t0)
-        plan, ack = self._offer(followed, planned_from, result, staged)
-        timing.since("ack", t0)
+        timing.since("progress", t0)
+        plan, ack = self._offer(followed, planned_from, result, staged, timing)
         latency_ms = timing.total_ms
         cpu_ms = timing.cpu_ms
         if plan is None or ack is None or not ack.accepted:
