@@ -75,8 +75,9 @@ def stairs_command() -> list[str]:
 
 # --runs: explore-moving-box's box scripts after its own .moves (stairs sim run --move-box):
 # into the way nearer or farther, slower or faster, by distance or by robot time
+# (not nearer than 0.9 m: "0.8m:0:1.0,0.05@0.5" slid the box into the robot's own foot)
 MOVE_BOX_VARIANTS = ("0.9m:0:1.0,0.0@0.3", "1.2m:0:1.0,0.0@0.5", "6.0s:0:1.0,0.0@0.2",
-                     "1.0m:0:1.0,-0.05@0.4", "0.8m:0:1.0,0.05@0.5")
+                     "1.0m:0:1.0,-0.05@0.4", "1.1m:0:1.0,0.05@0.5")
 
 
 def move_box_args(name: str, run: int) -> tuple[str, ...]:
