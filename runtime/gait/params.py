@@ -222,7 +222,7 @@ class LegReach:
 
 
 SIMULATED_NAO_GAIT = ("mpc.omega=6.14", "mpc.zmp_height_target=stance-mean",
-                      "timing.max_level_swing_speed=0.7")
+                      "timing.max_level_swing_speed=0.7", "timing.zmp_slide=smooth")
 """GaitParams overrides (``--set`` syntax) for the simulated NAO, found in closed loop.
 
 omega = 6.68 1/s (thesis) puts the CoM 0.22 m above the ZMP: the simulated NAO
@@ -231,6 +231,13 @@ walks. ``stance-mean`` keeps the CoM lower while the trailing foot is still on
 the lower step, which a 4 cm riser needs (NAO's leg is 0.20 m from hip to ankle).
 Level swings up to 0.7 m/s (robot_sim.gait_trials, 2 start delays: every flat trial
 within 2.7 mm; 0.7 m/s for every swing made 4 cm crossings fall 3 of 3).
+``timing.zmp_slide = smooth``: the linear slide left the QP infeasible at the tick
+before most lift-offs (19-65 fallbacks on six stored 34-65-step flat plans, 0-14
+smooth); the hand-written full-width 4 cm stairs (``python -m robot_sim.gait_trials
+--trial stairs-up-4cm-20cm --trial stairs-up-4cm-30cm``, 3 start delays) walk 6 of 6
+against 3 of 6, the flat and turning trials 21 of 21 both ways; through the stack on
+seeds 7000:7026 and the thesis set, paired with linear: 25 of 26 and 7 of 7 both ways,
+worst landing per run median 4.8 against 4.6 mm.
 ``timing.level_double_support`` stays off (0.18 s everywhere): six stored flat plans of
 34-65 steps replayed (``stairs sim replay DIR --delay 5``) walked 6 of 6 at 0.12 s and
 0.14 s (worst landings 3.9 and 4.1 mm mean against 4.2 mm, 0.06 and 0.04 s a step
