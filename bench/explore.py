@@ -14,7 +14,7 @@ switched to at a step boundary), sim time to the goal, the largest landing error
 against the plan executing when the foot landed, and, from the planner's log,
 each accepted replan's latency: from the depth frame newest in the map the
 replan was decided on (its arrival at the planner) to the gait's PlanAck of the
-new plan, and where it went (``runtime.daemons.planner_walk.ReplanTiming``:
+new plan, and where it went (``runtime.daemons.replan_timing.ReplanTiming``:
 fusion, the wait for the trigger check at a landing, the check, the planning
 map, safe zones, step checker, staging field, heuristic tables, search,
 messages, the gait's validation and join), printed as a table of phases.

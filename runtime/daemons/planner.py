@@ -72,8 +72,9 @@ from runtime.capability import Capability, load_capability, resolve
 from runtime.daemons.counters import SharedCounters
 from runtime.daemons.planner_config import PlannerDaemonConfig, ReplanConfig
 from runtime.daemons.planner_mapping import CLEANUP_STALL_S, IDLE_BEAT_S, DepthMapping
-from runtime.daemons.planner_walk import WALK_LOST_S, Walk, WalkFollowing
+from runtime.daemons.planner_walk import WALK_LOST_S, WalkFollowing
 from runtime.daemons.queues import DropOldestQueue
+from runtime.daemons.walk_record import Walk
 from runtime.estimation.body_frames import BodyFrames
 from runtime.estimation.pose_buffer import PoseBuffer
 from runtime.footsteps import FootPose, Stance

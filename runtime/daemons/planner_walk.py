@@ -8,7 +8,7 @@ goal not yet on the known map (:mod:`runtime.planning.exploration`), or
 estimate; the gait joins the new plan at a step boundary.
 
 A remaining step that the map now shows blocked (an obstacle under its sole or
-in its swing, beyond what map noise explains: :func:`blocking_config`) is never
+in its swing, beyond what map noise explains: :mod:`runtime.daemons.walk_blocking`) is never
 walked: the plan is cut before it at once (a replan that ends at the stance
 before it, joined like any other at a step boundary, so the gait stops there
 as at any plan's end), and the walk goes on in stages from there: replanned
@@ -22,7 +22,6 @@ import dataclasses
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -33,6 +32,16 @@ from runtime.capability import Capability
 from runtime.daemons.base import BusDaemon
 from runtime.daemons.counters import SharedCounters
 from runtime.daemons.planner_config import PlannerDaemonConfig
+from runtime.daemons.replan_timing import ReplanTiming
+from runtime.daemons.walk_blocking import (
+    BLOCK_SLACK_M,
+    CUT_AHEAD_STEPS,
+    CUT_BODY_MARGIN_M,
+    STOP_LEAD_STEPS,
+    WATCH_MARGIN_M,
+    blocking_config,
+)
+from runtime.daemons.walk_record import Walk
 from runtime.estimation.body_frames import BodyFrames, Placement, in_world, quaternion_matrix
 from runtime.estimation.pose_buffer import ExtrapolationError, PoseBuffer
 from runtime.footsteps import FootPose, Stance
@@ -45,131 +54,6 @@ from runtime.planning.plan_message import tree_message
 from runtime.planning.planner import Planner
 
 WALK_LOST_S = 10.0  # [s] no ExecutionStatus this long (the gait sends >= 5 Hz): walk lost
-BLOCK_SLACK_M = 0.03  # [m] a remaining step is blocked when the terrain breaks its R1-R3 by
-#   more than this: the map's noise and a stair edge a cell off break them by millimetres
-#   (the strict check then only replans), a box moved into the way by its height
-CUT_AHEAD_STEPS = 2  # a cut joins the plan this many steps after the one just landed (the
-#   next one may lift before the cut is validated), or at the blocked step if that is nearer
-CUT_BODY_MARGIN_M = 0.05  # [m] the stances a cut keeps clear the body by this much more
-WATCH_MARGIN_M = 0.45  # [m] the block watch's map reaches this far around the steps left (the
-#   body box's corner 0.32 m from a sole centre, the swing's sweep, the fusion's neighbours)
-# A Cancel stops after the step in progress, or after at most 2 more if the MPC cannot stop
-# sooner (runtime.gait.controller.STOP_EXTRA_STEPS = 2): only a blocked step at least 3 after
-# the one landed is surely not walked
-STOP_LEAD_STEPS = 3
-
-
-def blocking_config(config: PlannerConfig, slack: float = BLOCK_SLACK_M,
-                    body_margin: float = 0.0) -> PlannerConfig:
-    """``config`` with R1-R3 loosened by ``slack`` [m]: what only a real obstacle breaks.
-
-    The body clearance's box (when on) shrinks by ``slack`` on every side and reaches
-    ``slack`` higher up, then grows by ``body_margin`` [m] ahead and to the sides.
-
-    The sole may straddle ``2 slack`` more of height, land ``slack`` higher or lower
-    than R1 allows, and the terrain may reach ``slack`` into the swing (which keeps
-    no horizontal margin); unknown cells block nothing (check them with
-    ``unknown_breaks=False``: only what the camera saw stops the robot).
-    """
-    feas = config.feasibility
-    # the body's box shrinks by the slack too (plans hug it: a map a few millimetres off
-    # must not stop the robot), and grows by the margin asked for
-    grow = body_margin - slack
-    body = feas.body_half_width > 0.0 and feas.body_half_width + grow > 0.0
-    return dataclasses.replace(config, feasibility=dataclasses.replace(
-        feas, flatness_tolerance=feas.flatness_tolerance + slack, dz_max=feas.dz_max + slack,
-        swing_tolerance=feas.swing_margin + slack, swing_clearance=0.0,
-        unknown_blocks_swing=False,
-        body_half_width=feas.body_half_width + grow if body else 0.0,
-        body_front=max(0.0, feas.body_front + grow), body_back=max(0.0, feas.body_back - slack),
-        body_height=feas.body_height + slack))
-
-
-@dataclass
-class Walk:
-    """A goal being walked: the plan the robot executes now and whether it is a stage.
-
-    Attributes:
-        goal_id: The goal's id (every plan of the walk carries it).
-        goal: The goal region.
-        result: The plan executed now (its steps and tree, for replanning).
-        plan_id: That plan's id.
-        staged: The plan ends at a staging point, not in the goal region.
-        plan_ids: Every plan of the walk the gait took, the first one first (the gait
-            reports the one whose step is under way: a cut or a replan shows once its
-            first step lifts, a cut with no steps never does).
-    """
-
-    goal_id: str
-    goal: PlanGoal
-    result: PlanResult
-    plan_id: str
-    staged: bool
-    plan_ids: list[str] = dataclasses.field(default_factory=list)
-    # [s, monotonic] the gait took the plan walked now (a status older than that is stale)
-    switched_at: float = dataclasses.field(default_factory=time.monotonic)
-    cut: bool = False  # the plan walked was cut before a blocked step: plan on from its end
-
-    def __post_init__(self) -> None:
-        if self.plan_id not in self.plan_ids:
-            self.plan_ids.append(self.plan_id)
-
-    def switch(self, result: PlanResult, plan_id: str, staged: bool) -> None:
-        """The gait took plan ``plan_id``: it is the one walked from now on."""
-        self.result, self.plan_id, self.staged = result, plan_id, staged
-        self.plan_ids.append(plan_id)
-        self.switched_at = time.monotonic()
-
-
-@dataclass
-class ReplanTiming:
-    """Where one replan's latency went, phase by phase [ms] (wall time, monotonic clock).
-
-    From the depth frame newest in the map the replan was decided on to the
-    gait's PlanAck: ``fuse`` (the frame's arrival to its fusion), ``wait`` (its
-    fusion to the trigger check, which runs at landings), ``check`` (the
-    trigger decision: the map and R1-R3 on the remaining steps), then the
-    replan: ``map`` (the planning map), ``zone`` (safe zones), ``checker``
-    (the step checker's tables), ``field`` (the staging distance field),
-    ``tables`` (the A* heuristic tables), ``search`` (the search itself),
-    ``progress`` (whether a new stage gets farther), ``message`` (plan and tree
-    messages), ``ack`` (the plan sent to the gait's PlanAck: its validation and
-    join). ``cpu_ms``: the planning thread's CPU time from the check on (the
-    figure the machine's load does not inflate).
-    """
-
-    phases: dict[str, float] = dataclasses.field(default_factory=dict)
-    # [s] the planning thread's CPU time when the check began (load-independent figure)
-    cpu_started: float = dataclasses.field(default_factory=time.thread_time)
-
-    @property
-    def cpu_ms(self) -> float:
-        """[ms] CPU time of the planning thread since the check began."""
-        return 1e3 * (time.thread_time() - self.cpu_started)
-
-    def add(self, phase: str, ms: float) -> None:
-        """Add ``ms`` [ms] to ``phase``."""
-        self.phases[phase] = self.phases.get(phase, 0.0) + ms
-
-    def since(self, phase: str, started: float) -> float:
-        """Add the time since ``started`` [s, monotonic] to ``phase``; now [s]."""
-        now = time.monotonic()
-        self.add(phase, 1e3 * (now - started))
-        return now
-
-    @property
-    def total_ms(self) -> float:
-        """[ms] the frame's arrival to the PlanAck."""
-        return sum(self.phases.values())
-
-    @property
-    def replan_ms(self) -> float:
-        """[ms] the replan itself: its start to the PlanAck (the trigger decided)."""
-        return sum(v for k, v in self.phases.items() if k not in ("fuse", "wait", "check"))
-
-    def text(self) -> str:
-        """``phase ms, ...`` in the order the phases ran."""
-        return ", ".join(f"{k} {v:.0f}" for k, v in self.phases.items())
 
 
 class WalkFollowing(BusDaemon):

@@ -11,7 +11,7 @@ from protocol import PlanAck
 from protocol.mapfile import GridMap
 from runtime.config import load_config
 from runtime.daemons.planner import PlannerDaemon, PlannerDaemonConfig, Walk, replan_planner_config
-from runtime.daemons.planner_walk import ReplanTiming
+from runtime.daemons.replan_timing import ReplanTiming
 from runtime.planning.model import FootPose, Stance
 from runtime.planning.model import Goal as PlanGoal
 from runtime.planning.planner import Planner

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from protocol.mapfile import GridMap
-from runtime.daemons.planner_walk import BLOCK_SLACK_M, blocking_config
+from runtime.daemons.walk_blocking import BLOCK_SLACK_M, blocking_config
 from runtime.planning.config import load_planning
 from runtime.planning.model import Goal
 from runtime.planning.planner import Planner
