@@ -234,7 +234,8 @@ def _attack(stack: SecureStack, observer: Observer, kind: str, n: int) -> dict[s
 def _control(stack: SecureStack, observer: Observer, n: int) -> dict[str, int]:
     """The intruders' traffic from the identities allowed to send it: the counts see it.
 
-    Goals and cancels from the ``operator`` client, plans from a ``planner`` session,
+    Goals and cancels from the ``operator`` client, plans and cancels (its stop before a
+    blocked step) from a ``planner`` session,
     marker joint commands from a ``gait`` session (the planner answers each goal,
     refusing the ones it cannot take; the gait refuses the plans; the marker joint
     moves nothing), undecodable state messages from a ``sim`` and a ``gait`` session
@@ -251,6 +252,7 @@ def _control(stack: SecureStack, observer: Observer, n: int) -> dict[str, int]:
         time.sleep(SETTLE_S)
         plan_pub = sessions["planner"].declare_publisher(KEYS.plan)
         cancel_pub = sessions["operator"].declare_publisher(KEYS.cancel)
+        planner_cancel_pub = sessions["planner"].declare_publisher(KEYS.cancel)
         command_pub = sessions["gait"].declare_publisher(KEYS.joint_command)
         state_pubs = [sessions[STATE_OWNER[key]].declare_publisher(key) for key in STATE_KEYS]
         for i in range(n):
@@ -259,6 +261,7 @@ def _control(stack: SecureStack, observer: Observer, n: int) -> dict[str, int]:
                 timeout=QUERY_TIMEOUT_S)
             plan_pub.put(encode(intruder_plan(i), sender="planner"))
             cancel_pub.put(encode(Cancel(reason=f"control {i}"), sender="client"))
+            planner_cancel_pub.put(encode(Cancel(reason=f"blocked {i}"), sender="planner"))
             command_pub.put(encode(JointCommand(tick=2 * 10**9 + i, joint_names=[MARKER_JOINT],
                                                 positions=np.array([0.5])), sender="gait"))
             for state_pub in state_pubs:

@@ -41,8 +41,9 @@ def test_no_unauthorized_goal_or_command_is_accepted(trials):
 
 
 def test_the_counts_see_traffic_from_the_allowed_identities(trials):
+    # cancels: N from the operator, N from the planner (its stop before a blocked step)
     assert trials["control"] == {"goals_answered": N, "plans_received": N,
-                                 "cancels_received": N, "joint_commands_received": N,
+                                 "cancels_received": 2 * N, "joint_commands_received": N,
                                  "states_received": N * STATE_DELIVERIES}
 
 

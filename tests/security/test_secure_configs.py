@@ -60,9 +60,11 @@ def test_secured_configs_share_one_set_of_access_rules():
     owners = {"plan": "planner", "map": "planner", "planner_tree": "planner",
               "joint_command": "gait", "gait_state": "gait", "base_pose": "gait",
               "plan_ack": "gait", "execution_status": "gait", "robot_state": "robot",
-              "depth": "robot", "cancel": "clients"}
+              "depth": "robot"}
     for topic, owner in owners.items():
         assert who_may("put", f"stairs/*/v1/{topic}") == {owner}, topic
+    # a walk is cancelled by a client, or by the planner when a step left is blocked
+    assert who_may("put", "stairs/*/v1/cancel") == {"clients", "planner"}
     assert who_may("query", "stairs/*/v1/goal") == {"clients"}
     assert who_may("reply", "stairs/*/v1/goal") == {"planner"}
     assert who_may("declare_queryable", "stairs/*/v1/goal") == {"planner"}
