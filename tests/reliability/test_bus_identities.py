@@ -122,9 +122,10 @@ def test_plans_and_cancels_reach_the_gait_only_from_their_identities(stack):
     flood(stack, KEYS.cancel, ("operator", "planner", "sim", "viz"))
     gait = stack["inbox"]["gait"]
     assert gait.of(KEYS.plan, "planner") == N
-    assert gait.of(KEYS.cancel, "operator") == N
+    # a client cancels, and so does the planner (its stop before a blocked step)
+    assert gait.of(KEYS.cancel, "operator") == gait.of(KEYS.cancel, "planner") == N
     assert sum(gait.of(KEYS.plan, s) for s in ("sim", "viz", "operator")) == 0
-    assert sum(gait.of(KEYS.cancel, s) for s in ("planner", "sim", "viz")) == 0
+    assert sum(gait.of(KEYS.cancel, s) for s in ("sim", "viz")) == 0
 
 
 def test_a_heartbeat_is_heard_only_from_the_daemon_it_names(stack):
