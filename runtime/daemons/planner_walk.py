@@ -391,15 +391,10 @@ class WalkFollowing(BusDaemon):
         grid = self.planning_map()
         if grid is None:
             return False
-        grid = self._with_feet(grid, end)
-        planner = Planner(grid, self.config.planner, self.capability)
-        with self.busy("planning", self.config.plan_stall_s, cpu=True):
-            result, staged = self._plan_towards(planner, grid, end, walk.goal, None,
-                                                stager=self._standing_config)
-        if not result.ok or not result.footsteps:
-            self.log.info("goal %s: no plan on from the cut walk's end: %s", walk.goal_id,
-                          result.reason)
+        planned = self._plan_standing(walk, self._with_feet(grid, end), end, "the cut walk's end")
+        if planned is None:
             return False
+        result, staged = planned
         plan, ack = self._offer(walk, planned_from, result, staged)
         if ack is not None and not ack.accepted and ack.reason.startswith("busy"):
             # its last step lifted meanwhile: the robot stands at the cut's end soon
@@ -544,6 +539,23 @@ class WalkFollowing(BusDaemon):
         new = field.at(*result.stance_after(len(result.footsteps)).midpoint)
         return new < old - self.config.replan.staging_progress
 
+    def _plan_standing(self, walk: Walk, grid: GridMap, start: Stance, where: str
+                       ) -> tuple[PlanResult, bool] | None:
+        """(plan, staged) on from ``start``, where the robot will stand; None (logged) if none.
+
+        The robot stands: its next stage may take the full budget (a cut walk stops
+        before an obstacle, and the way round it is long).
+        """
+        planner = Planner(grid, self.config.planner, self.capability)
+        with self.busy("planning", self.config.plan_stall_s, cpu=True):
+            result, staged = self._plan_towards(planner, grid, start, walk.goal, None,
+                                                stager=self._standing_config)
+        if not result.ok or not result.footsteps:
+            self.log.info("goal %s: no plan on from %s: %s", walk.goal_id, where,
+                          result.reason)
+            return None
+        return result, staged
+
     def _next_stage(self, walk: Walk) -> bool:
         """The staging plan is walked: plan again from where the robot stands; False: stop."""
         planned_from = walk.plan_id
@@ -554,18 +566,12 @@ class WalkFollowing(BusDaemon):
         left, right = np.asarray(gait.left_foot), np.asarray(gait.right_foot)
         grid = apply_safe_zone(grid, left.tolist(), right.tolist(),
                                self.config.mapping.safe_zone)
-        planner = Planner(grid, self.config.planner, self.capability)
         start = Stance(left=FootPose(*map(float, left)), right=FootPose(*map(float, right)),
                        support=self.config.planner.rrt.first_support)
-        with self.busy("planning", self.config.plan_stall_s, cpu=True):
-            # the robot stands: its next stage may take the full budget (a cut walk stops
-            # before an obstacle, and the way round it is long)
-            result, staged = self._plan_towards(planner, grid, start, walk.goal, None,
-                                                stager=self._standing_config)
-        if not result.ok or not result.footsteps:
-            self.log.info("goal %s: no plan on from the staging point: %s", walk.goal_id,
-                          result.reason)
+        planned = self._plan_standing(walk, grid, start, "the staging point")
+        if planned is None:
             return False
+        result, staged = planned
         plan, ack = self._offer(walk, planned_from, result, staged)
         if plan is None or ack is None or not ack.accepted:
             self.log.info("goal %s: next stage refused: %s", walk.goal_id, _refusal(plan, ack))
@@ -582,4 +588,4 @@ def _refusal(plan: FootstepPlan | None, ack: PlanAck | None) -> str:
     return ack.reason if ack is not None else "no answer"
 
 
-__all__ = ["WALK_LOST_S", "ReplanTiming", "Walk", "WalkFollowing"]
+__all__ = ["WALK_LOST_S", "WalkFollowing"]
