@@ -18,8 +18,17 @@ actually gets never trails the sliding box of the double support. The first
 input is applied over one control period and (4.13) integrated exactly over
 it (matrix exponential), Algorithm 2.
 
+With ``first_input = "control-period"`` (ours) the first sampling interval is
+split at the control period into two inputs (N + 1 in all, the same box
+instants): with one input over the first 60 ms, the tick before a lift-off
+or a touch-down must hold the ZMP in the support box for 10 ms and reach the
+box sliding away 60 ms later at one constant velocity, which short double
+supports make infeasible. The cost then weighs each squared input by its
+duration and (4.22)/(4.23) integrate exp(-omega tau) over each input's own
+interval, so both reduce to the thesis' rows when every input lasts delta.
+
 The rotation of (4.18) is dropped as on NAO (Ch. 4.6), so the three axes are
-independent QPs of N variables each: cost (Ch. 4.5)
+independent QPs of N variables each (N + 1, split): cost (Ch. 4.5)
 sum zd_i^2 + beta (z_{k+i} - f_{k+i})^2, box (4.18)/(4.19) on the predicted
 ZMP, one equality (4.22) (x, y; periodic tail) or (4.23) (z; truncated tail).
 The Hessian, the box matrix and the stability rows never change: each solver
@@ -98,44 +107,62 @@ class VariableHeightMpc:
         params: MPC parameters.
         control_period: Integration period [s] (10 ms on NAO).
         initial: Initial state [3, 3] (see :class:`MpcState`).
+        frame_yaw: Heading [rad] of the horizontal frame the boxes are aligned with
+            (the x and y QPs are posed in it; state and inputs stay in the world).
     """
 
     def __init__(self, params: MpcParams, control_period: float,
-                 initial: np.ndarray) -> None:
+                 initial: np.ndarray, frame_yaw: float = 0.0) -> None:
         params.validate()
         self.params = params
         self.control_period = control_period
         n = params.horizon_steps
         delta = params.sampling
         omega = params.omega
-        self.n = n
         self.delta = delta
         self.offsets = delta * np.arange(1, n + 1)  # [s] prediction instants after t_k
-        lower = np.tril(np.ones((n, n)))
-        prediction = delta * lower  # predicted ZMP at t_k + i delta = z_k + (delta L) U
+        if params.first_input == "control-period" and control_period < delta - 1e-12:
+            # the first delta split at the control period: inputs on [0, cp], [cp, delta],
+            # then one per delta; the box rows stay at cp, delta, 2 delta, ..., N delta
+            self.input_durations = np.array([control_period, delta - control_period]
+                                            + [delta] * (n - 1))  # [s]
+        else:
+            self.input_durations = np.full(n, delta)  # [s]
+        self.n = int(self.input_durations.size)  # inputs per axis
+        self.input_starts = np.concatenate([[0.0], np.cumsum(self.input_durations)[:-1]])  # [s]
         # one more box row at t_k + control_period, where the first input is applied
-        first = np.zeros((1, n))
-        first[0, 0] = control_period
-        self._g = np.asfortranarray(np.vstack([first, prediction]))
         self.box_offsets = np.concatenate([[control_period], self.offsets])  # [s]
+        # predicted ZMP at box_offsets[r] = z_k + sum_j G[r, j] u_j: each input's share of
+        # the time up to that instant
+        self._g = np.asfortranarray(np.clip(
+            self.box_offsets[:, None] - self.input_starts[None, :], 0.0,
+            self.input_durations[None, :]))
+        prediction = self._g[1:]  # the instants t_k + i delta, where the cost pulls the ZMP
         beta = params.zmp_weight
-        self._p = np.asfortranarray(2.0 * (np.eye(n) + beta * prediction.T @ prediction))
+        # sum zd^2 as an integral over the horizon (in units of delta): equal inputs as in
+        # Ch. 4.5 when every input lasts delta
+        self._p = np.asfortranarray(2.0 * (np.diag(self.input_durations / delta)
+                                           + beta * prediction.T @ prediction))
         self._cost_gain = 2.0 * beta * prediction.T  # c = gain @ (z_k - f)
-        decay = np.exp(-omega * delta * np.arange(n))
-        periodic = (1.0 - np.exp(-delta * omega)) / (omega * (1.0 - np.exp(-n * delta * omega)))
-        truncated = (1.0 - np.exp(-delta * omega)) / omega
-        self._a = [np.asfortranarray((periodic * decay)[None, :]),  # (4.22) x
-                   np.asfortranarray((periodic * decay)[None, :]),  # (4.22) y
-                   np.asfortranarray((truncated * decay)[None, :])]  # (4.23) z
+        # integral of exp(-omega tau) over each input's interval: (4.22) divides it by
+        # 1 - exp(-omega T_h) (periodic tail), (4.23) does not (truncated tail)
+        pieces = (np.exp(-omega * self.input_starts)
+                  - np.exp(-omega * (self.input_starts + self.input_durations))) / omega
+        periodic = pieces / (1.0 - np.exp(-n * delta * omega))
+        self._a = [np.asfortranarray(periodic[None, :]),  # (4.22) x
+                   np.asfortranarray(periodic[None, :]),  # (4.22) y
+                   np.asfortranarray(pieces[None, :])]  # (4.23) z
         self.half_box = 0.5 * np.asarray(params.shrunk_box())  # [m]
+        # the QPs' horizontal axes: the x and y QPs are the same problem in any rotated
+        # frame (the LIP is isotropic), and the boxes are axis-aligned in this one
+        self.frame_yaw = float(frame_yaw)  # [rad]
         self._ad, self._bd, self._dz = discretise(omega, params.gravity, control_period)
         self.state = MpcState(np.array(initial, dtype=np.float64).reshape(AXES, 3))
         self.stats = MpcStats()
         self._solvers: list[piqp.DenseSolver] = []
         self._ready = False
-        self.last_solution = np.zeros((AXES, n))  # [m/s] ZMP velocities of the last solve
+        self.last_solution = np.zeros((AXES, self.n))  # [m/s] ZMP velocities of the last solve
         self._last_solution_time = 0.0  # [s]
-        self._zeros = np.zeros(n)
 
     def _new_solver(self) -> piqp.DenseSolver:
         solver = piqp.DenseSolver()
@@ -146,44 +173,72 @@ class VariableHeightMpc:
         solver.settings.verbose = False
         return solver
 
-    def qp_vectors(self, centres: np.ndarray, targets: np.ndarray | None = None
+    def _to_frame(self, xy: np.ndarray) -> np.ndarray:
+        """World horizontal components [..., 2] in the QP frame (rotated by frame_yaw)."""
+        if self.frame_yaw == 0.0:
+            return xy
+        c, s = np.cos(self.frame_yaw), np.sin(self.frame_yaw)
+        return np.stack([c * xy[..., 0] + s * xy[..., 1], -s * xy[..., 0] + c * xy[..., 1]],
+                        axis=-1)
+
+    def _to_world(self, xy: np.ndarray) -> np.ndarray:
+        """QP-frame horizontal components [..., 2] in the world."""
+        if self.frame_yaw == 0.0:
+            return xy
+        c, s = np.cos(self.frame_yaw), np.sin(self.frame_yaw)
+        return np.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]],
+                        axis=-1)
+
+    def frame_points(self, points: np.ndarray) -> np.ndarray:
+        """World points [..., 3] in the QP frame (x, y rotated by -frame_yaw, z as is)."""
+        out = np.array(points, dtype=np.float64)
+        out[..., :2] = self._to_frame(out[..., :2])
+        return out
+
+    def qp_vectors(self, centres: np.ndarray, targets: np.ndarray | None = None,
+                   bounds: tuple[np.ndarray, np.ndarray] | None = None
                    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-        """(c, b, h_l, h_u) of each axis' QP.
+        """(c, b, h_l, h_u) of each axis' QP, in the QP frame.
 
         Args:
-            centres: Box centres [N + 1, 3] at :attr:`box_offsets` after t_k (the
-                end of this control period, then t_k + i delta, i = 1..N).
-            targets: Where the cost pulls the ZMP at t_k + i delta [N, 3]
-                (default: the box centres there).
+            centres: Box centres [N + 1, 3] (world) at :attr:`box_offsets` after t_k
+                (the end of this control period, then t_k + i delta, i = 1..N).
+            targets: Where the cost pulls the ZMP at t_k + i delta [N, 3] (world;
+                default: the box centres there).
+            bounds: (lower, upper) [N + 1, 3] of the ZMP at the box instants, in the
+                QP frame (:meth:`frame_points`); default: the centres +- the shrunk box.
         """
-        s = self.state.values
+        s = self.frame_points(self.state.values.T).T  # columns CoM, velocity, ZMP
         omega = self.params.omega
         if targets is None:
             targets = centres[1:]
+        centres = self.frame_points(centres)
+        targets = self.frame_points(targets)
+        if bounds is None:
+            bounds = (centres - self.half_box, centres + self.half_box)
+        lower, upper = bounds
         out = []
         for axis in range(AXES):
             c, cd, z = s[axis]
-            f = centres[:, axis]
             cost = self._cost_gain @ (z - targets[:, axis])
             b = c + cd / omega - z
             if axis == 2:
                 b -= self.params.com_height
-            half = self.half_box[axis]
-            out.append((cost, np.array([b]), f - half - z, f + half - z))
+            out.append((cost, np.array([b]), lower[:, axis] - z, upper[:, axis] - z))
         return out
 
     def qp_matrices(self) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
         """(P, G, [A_x, A_y, A_z]): the constant matrices of the three QPs."""
         return self._p, self._g, self._a
 
-    def solve(self, t: float, centres: np.ndarray,
-              targets: np.ndarray | None = None) -> np.ndarray:
-        """Solve the three QPs at plan time ``t`` [s]; returns the inputs [3, N] [m/s].
+    def solve(self, t: float, centres: np.ndarray, targets: np.ndarray | None = None,
+              bounds: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """Solve the three QPs at plan time ``t`` [s]; returns the inputs [3, n] [m/s] (world).
 
         On a failed QP the previous solution shifted to ``t`` is returned and
-        the failure counted.
+        the failure counted. ``centres``, ``targets``, ``bounds``: :meth:`qp_vectors`.
         """
-        vectors = self.qp_vectors(centres, targets)
+        vectors = self.qp_vectors(centres, targets, bounds)
         solution = np.empty((AXES, self.n))
         ok = True
         status_text = "solved"
@@ -204,6 +259,8 @@ class VariableHeightMpc:
                 status_text = str(status)
                 break
             solution[axis] = x
+        if ok:
+            solution[:2] = self._to_world(solution[:2].T).T
         self._ready = len(self._solvers) == AXES
         self.stats.solves += 1
         self.stats.last_status = status_text
@@ -215,11 +272,17 @@ class VariableHeightMpc:
         return self.shifted_solution(t)
 
     def shifted_solution(self, t: float) -> np.ndarray:
-        """The last good solution as seen from time ``t``: samples already past dropped."""
-        shift = int(np.floor((t - self._last_solution_time) / self.delta + 1e-9))
+        """The last good solution as seen from time ``t``: inputs already past dropped.
+
+        Each input of the new horizon takes the old input running when it starts
+        (zero past the old horizon's end).
+        """
+        elapsed = t - self._last_solution_time
+        old_ends = self.input_starts + self.input_durations
+        index = np.searchsorted(old_ends, elapsed + self.input_starts + 1e-9, side="right")
         out = np.zeros((AXES, self.n))
-        if 0 <= shift < self.n:
-            out[:, : self.n - shift] = self.last_solution[:, shift:]
+        inside = (elapsed >= -1e-9) & (index < self.n)
+        out[:, inside] = self.last_solution[:, index[inside]]
         return out
 
     def integrate(self, zmp_velocity: np.ndarray) -> None:
@@ -231,10 +294,10 @@ class VariableHeightMpc:
         if np.all(np.isfinite(new)):
             self.state.values = new
 
-    def step(self, t: float, centres: np.ndarray,
-             targets: np.ndarray | None = None) -> np.ndarray:
+    def step(self, t: float, centres: np.ndarray, targets: np.ndarray | None = None,
+             bounds: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Algorithm 2: solve at ``t``, apply the first input for one period; returns it [3]."""
-        solution = self.solve(t, centres, targets)
+        solution = self.solve(t, centres, targets, bounds)
         u = solution[:, 0].copy()
         self.integrate(u)
         return u

@@ -64,6 +64,15 @@ class TimingParams:
             "constant speed (thesis Fig. 4.5) or (ours) 'smooth', a cubic ease in and out "
             "(zero speed at both ends, 1.5 x the mean in the middle)")
 
+    first_double_support_box: str = param(
+        "sliding", choices=("sliding", "stance"),
+        doc="the ZMP's box over the first double support: the box sliding from the stance "
+            "midpoint to the first support foot (thesis Fig. 4.5), or (ours) 'stance': "
+            "anywhere between the two feet, the part of their support polygon that is a box "
+            "in the stance's frame, so the ZMP can first move under the swing foot and push "
+            "the CoM towards the support foot (a first double support shorter than about "
+            "0.4 s is infeasible with the sliding box: the CoM at rest cannot get moving)")
+
     max_zmp_shift_speed: float = param(
         0.0, unit="m/s", ge=0.0,
         doc="(ours) average speed of the box sliding from one foot to the other in double "
@@ -146,6 +155,13 @@ class MpcParams:
             "Ch. 4.5) or (ours) the mean height of the two footholds, inside the same box: "
             "the CoM then stays lower while the other foot is on a lower step, which a "
             "short-legged robot's trailing leg needs to reach it")
+    first_input: str = param(
+        "sampling", choices=("sampling", "control-period"),
+        doc="how long the horizon's first input lasts: one sampling interval delta, as in "
+            "Algorithm 2 (its first 10 ms are applied; the box is also imposed at the end of "
+            "the control period), or (ours) 'control-period': the first interval is split at "
+            "the control period into two inputs, so the ZMP's next 10 ms and the rest of "
+            "the first delta are planned apart (N + 1 inputs, same prediction instants)")
     solver_eps: float = param(1e-6, gt=0.0, doc="piqp eps_abs = eps_rel")
     solver_max_iter: int = param(100, ge=1)
 

@@ -162,6 +162,34 @@ class GaitSchedule:
             alpha = alpha * alpha * (3.0 - 2.0 * alpha)
         return self._c0[idx] + alpha[:, None] * (self._c1[idx] - self._c0[idx])
 
+    @property
+    def first_double_support_end(self) -> float:
+        """Plan time [s] at which the first double support ends (0 without footsteps)."""
+        return self.timing.first_double_support if self.plan.footsteps else 0.0
+
+    def start_stance_box(self, frame_yaw: float, half_box: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The ZMP's box over the first double support, in a frame of heading ``frame_yaw``.
+
+        Both feet are loaded, so the ZMP may be anywhere in their support polygon.
+        The part of it that is a box in this frame: along the frame's x, where the
+        two soles overlap; across, from one sole to the other. Each sole stands for
+        the shrunk box ``half_box`` [m] (half sizes, x y z) around its centre, which
+        fits inside it at any yaw. None when the soles do not overlap along x (a
+        staggered stance): the sliding box then applies.
+
+        Returns: (lower, upper) [2] [m] of (x, y) in the frame.
+        """
+        c, s = math.cos(frame_yaw), math.sin(frame_yaw)
+        feet = np.array([self.plan.start_left[:2], self.plan.start_right[:2]])
+        along = c * feet[:, 0] + s * feet[:, 1]
+        across = -s * feet[:, 0] + c * feet[:, 1]
+        lower = np.array([along.max() - half_box[0], across.min() - half_box[1]])
+        upper = np.array([along.min() + half_box[0], across.max() + half_box[1]])
+        if lower[0] > upper[0]:
+            return None
+        return lower, upper
+
     def stance_mean_heights(self, times: np.ndarray) -> np.ndarray:
         """Mean height [m] of the two footholds in use, at the given times.
 
