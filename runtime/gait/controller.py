@@ -281,8 +281,9 @@ class WalkingController:
         aligned = align_heights(joined, self.params.level_tolerance)
         self.plan = FootstepPlan(start_left=old.start_left, start_right=old.start_right,
                                  footsteps=old.footsteps[:keep] + aligned.footsteps[keep:])
-        self.generator.schedule = GaitSchedule(self.plan, self.params.gait.timing,
-                                               self.params.gait.reach)
+        gait = self.params.gait
+        self.generator.schedule = GaitSchedule(self.plan, gait.timing, gait.reach,
+                                               0.5 * np.asarray(gait.mpc.shrunk_box()))
         self._done_after = self.generator.schedule.duration + self.params.settle_time
 
     def _stop_probe(self, keep: int) -> GaitGenerator:

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from runtime.angles import mean_angle
 from runtime.gait.mpc import VariableHeightMpc
 from runtime.gait.params import GaitParams
 from runtime.gait.plan import FootstepPlan
@@ -48,7 +47,8 @@ class GaitGenerator:
                  initial_com: np.ndarray | None = None) -> None:
         params.validate()
         self.params = params
-        self.schedule = GaitSchedule(plan, params.timing, params.reach)
+        self.schedule = GaitSchedule(plan, params.timing, params.reach,
+                                     0.5 * np.asarray(params.mpc.shrunk_box()))
         self.dt = params.timing.control_period
         mpc = params.mpc
         if initial_com is None:
@@ -57,15 +57,7 @@ class GaitGenerator:
         com = np.asarray(initial_com, dtype=np.float64)
         initial = np.column_stack([com, np.zeros(3), com - np.array([0.0, 0.0,
                                                                     mpc.com_height])])
-        frame_yaw = 0.0
-        self._start_box: tuple[np.ndarray, np.ndarray] | None = None
-        if params.timing.first_double_support_box == "stance" and plan.footsteps:
-            # boxes aligned with the start stance, so that the box between its feet is
-            # the support polygon's (the boxes of later supports fit any foot yaw)
-            frame_yaw = mean_angle(float(plan.start_left[3]), float(plan.start_right[3]))
-            half = 0.5 * np.asarray(mpc.shrunk_box())
-            self._start_box = self.schedule.start_stance_box(frame_yaw, half)
-        self.mpc = VariableHeightMpc(mpc, self.dt, initial, frame_yaw=frame_yaw)
+        self.mpc = VariableHeightMpc(mpc, self.dt, initial, frame_yaw=self.schedule.frame_yaw)
         self.tick_index = 0
 
     @property
@@ -99,13 +91,14 @@ class GaitGenerator:
                 self.schedule.com_height_caps(times) - self.params.mpc.com_height)
         bounds = None
         first_end = self.schedule.first_double_support_end
-        if self._start_box is not None and t < first_end:
+        start_box = self.schedule.start_box
+        if start_box is not None and t < first_end:
             frame_centres = self.mpc.frame_points(centres)
             half = self.mpc.half_box
             lower, upper = frame_centres - half, frame_centres + half
             inside = t + self.mpc.box_offsets < first_end - 1e-9
-            lower[inside, :2] = self._start_box[0]
-            upper[inside, :2] = self._start_box[1]
+            lower[inside, :2] = start_box[0]
+            upper[inside, :2] = start_box[1]
             bounds = (lower, upper)
         self.mpc.step(t, centres, targets, bounds)
         self.tick_index += 1

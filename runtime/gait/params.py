@@ -72,6 +72,11 @@ class TimingParams:
             "in the stance's frame, so the ZMP can first move under the swing foot and push "
             "the CoM towards the support foot (a first double support shorter than about "
             "0.4 s is infeasible with the sliding box: the CoM at rest cannot get moving)")
+    stance_box_first_double_support: float = param(
+        0.20, unit="s", gt=0.0,
+        doc="(ours) the first double support with first_double_support_box = 'stance' "
+            "(a staggered start stance, whose soles do not overlap along its heading, has no "
+            "such box and keeps first_double_support)")
 
     max_zmp_shift_speed: float = param(
         0.0, unit="m/s", ge=0.0,
@@ -121,7 +126,8 @@ class TimingParams:
     def validate(self) -> None:
         """Every phase must last a whole number of control periods."""
         for name in ("single_support", "double_support", "first_double_support",
-                     "final_double_support", "level_double_support"):
+                     "final_double_support", "level_double_support",
+                     "stance_box_first_double_support"):
             if not _is_multiple(getattr(self, name), self.control_period):
                 raise ConfigError(
                     f"must be a multiple of control_period ({self.control_period} s), "

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from runtime.angles import mean_angle
 from runtime.gait.params import LegReach, TimingParams
 from runtime.gait.plan import FootstepPlan
 from runtime.swing import apex_height, is_level, peak_speed_factor, swing_path, swing_velocity
@@ -47,14 +48,62 @@ def _other(side: str) -> str:
     return "right" if side == "left" else "left"
 
 
+def start_stance_box(start_left: np.ndarray, start_right: np.ndarray, frame_yaw: float,
+                     half_box: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The ZMP's box over the first double support, in a frame of heading ``frame_yaw``.
+
+    Both feet are loaded, so the ZMP may be anywhere in their support polygon.
+    The part of it that is a box in this frame: along the frame's x, where the
+    two soles overlap; across, from one sole to the other. Each sole stands for
+    the shrunk box ``half_box`` [m] (half sizes, x y z) around its centre, which
+    fits inside it at any yaw. None when the soles do not overlap along x (a
+    staggered stance).
+
+    Returns: (lower, upper) [2] [m] of (x, y) in the frame.
+    """
+    c, s = math.cos(frame_yaw), math.sin(frame_yaw)
+    feet = np.array([start_left[:2], start_right[:2]], dtype=np.float64)
+    along = c * feet[:, 0] + s * feet[:, 1]
+    across = -s * feet[:, 0] + c * feet[:, 1]
+    lower = np.array([along.max() - half_box[0], across.min() - half_box[1]])
+    upper = np.array([along.min() + half_box[0], across.max() + half_box[1]])
+    if lower[0] > upper[0]:
+        return None
+    return lower, upper
+
+
 class GaitSchedule:
-    """Support phases, ZMP box centres and swing-foot references of a plan."""
+    """Support phases, ZMP box centres and swing-foot references of a plan.
+
+    Args:
+        plan: Start stance and footsteps.
+        timing: Phase durations.
+        reach: Leg reach, for the CoM height caps.
+        zmp_half_box: Half sizes [3] [m] of the MPC's shrunk ZMP box; needed for
+            ``timing.first_double_support_box = "stance"`` (without it the sliding
+            box and ``first_double_support`` apply).
+    """
 
     def __init__(self, plan: FootstepPlan, timing: TimingParams,
-                 reach: LegReach | None = None) -> None:
+                 reach: LegReach | None = None,
+                 zmp_half_box: np.ndarray | None = None) -> None:
         reach = reach or LegReach()
         self.plan = plan
         self.timing = timing
+        # the horizontal frame the MPC's boxes are aligned with, and the box between the
+        # start stance's feet for the first double support (None: the sliding box)
+        self.frame_yaw = 0.0  # [rad]
+        self.start_box: tuple[np.ndarray, np.ndarray] | None = None
+        first_double = timing.first_double_support
+        if (timing.first_double_support_box == "stance" and zmp_half_box is not None
+                and plan.footsteps):
+            self.frame_yaw = mean_angle(float(plan.start_left[3]), float(plan.start_right[3]))
+            self.start_box = start_stance_box(plan.start_left, plan.start_right,
+                                              self.frame_yaw, np.asarray(zmp_half_box))
+            if self.start_box is not None:
+                first_double = timing.stance_box_first_double_support
+        # [s] plan time at which the first double support ends (0 without footsteps)
+        self.first_double_support_end = first_double if plan.footsteps else 0.0
         feet = {"left": plan.start_left.copy(), "right": plan.start_right.copy()}
         t0s: list[float] = []
         t1s: list[float] = []
@@ -88,9 +137,9 @@ class GaitSchedule:
         steps = plan.footsteps
         if steps:
             first_support = feet[_other(steps[0].side)]
-            add(t, t + timing.first_double_support, midpoint(), first_support, DOUBLE,
+            add(t, t + first_double, midpoint(), first_support, DOUBLE,
                 (float(midpoint()[2]), float(midpoint()[2])))
-            t += timing.first_double_support
+            t += first_double
         for j, step in enumerate(steps):
             support_side = _other(step.side)
             support_pose = feet[support_side]
@@ -161,34 +210,6 @@ class GaitSchedule:
             # at the last tick of the double support, where the QP is then infeasible
             alpha = alpha * alpha * (3.0 - 2.0 * alpha)
         return self._c0[idx] + alpha[:, None] * (self._c1[idx] - self._c0[idx])
-
-    @property
-    def first_double_support_end(self) -> float:
-        """Plan time [s] at which the first double support ends (0 without footsteps)."""
-        return self.timing.first_double_support if self.plan.footsteps else 0.0
-
-    def start_stance_box(self, frame_yaw: float, half_box: np.ndarray
-                         ) -> tuple[np.ndarray, np.ndarray] | None:
-        """The ZMP's box over the first double support, in a frame of heading ``frame_yaw``.
-
-        Both feet are loaded, so the ZMP may be anywhere in their support polygon.
-        The part of it that is a box in this frame: along the frame's x, where the
-        two soles overlap; across, from one sole to the other. Each sole stands for
-        the shrunk box ``half_box`` [m] (half sizes, x y z) around its centre, which
-        fits inside it at any yaw. None when the soles do not overlap along x (a
-        staggered stance): the sliding box then applies.
-
-        Returns: (lower, upper) [2] [m] of (x, y) in the frame.
-        """
-        c, s = math.cos(frame_yaw), math.sin(frame_yaw)
-        feet = np.array([self.plan.start_left[:2], self.plan.start_right[:2]])
-        along = c * feet[:, 0] + s * feet[:, 1]
-        across = -s * feet[:, 0] + c * feet[:, 1]
-        lower = np.array([along.max() - half_box[0], across.min() - half_box[1]])
-        upper = np.array([along.min() + half_box[0], across.max() + half_box[1]])
-        if lower[0] > upper[0]:
-            return None
-        return lower, upper
 
     def stance_mean_heights(self, times: np.ndarray) -> np.ndarray:
         """Mean height [m] of the two footholds in use, at the given times.

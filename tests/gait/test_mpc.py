@@ -11,6 +11,7 @@ from runtime.gait.generator import GaitGenerator, run_offline
 from runtime.gait.mpc import VariableHeightMpc, discretise
 from runtime.gait.params import GaitParams, MpcParams
 from runtime.gait.plan import plan_from_steps
+from runtime.gait.schedule import start_stance_box
 from tests.gait.conftest import flat_plan, stairs_plan
 
 PARAMS = GaitParams()
@@ -294,7 +295,7 @@ def test_the_stance_box_lets_a_short_first_double_support_start_the_walk(yaw):
     split = _with_first_input("control-period")
     sliding = run_offline(plan, dataclasses.replace(split, timing=timing))
     stance_params = dataclasses.replace(split, timing=dataclasses.replace(
-        timing, first_double_support_box="stance"))
+        timing, first_double_support_box="stance", stance_box_first_double_support=0.2))
     stance = run_offline(plan, stance_params)
     if yaw == 0.0:  # a diagonal stance leaves the world-aligned boxes more room
         assert sliding.failures > 100
@@ -302,7 +303,9 @@ def test_the_stance_box_lets_a_short_first_double_support_start_the_walk(yaw):
     gen = GaitGenerator(plan, stance_params)
     half = np.asarray(PARAMS.mpc.shrunk_box()) / 2
     first = stance.t < 0.2 - 1e-9
-    lower, upper = gen.schedule.start_stance_box(yaw, half)
+    assert gen.schedule.first_double_support_end == pytest.approx(0.2)
+    assert gen.schedule.frame_yaw == pytest.approx(yaw)
+    lower, upper = gen.schedule.start_box
     in_frame = gen.mpc.frame_points(stance.zmp)
     assert np.all(in_frame[first, :2] >= lower - 1e-6)
     assert np.all(in_frame[first, :2] <= upper + 1e-6)
@@ -315,13 +318,18 @@ def test_the_stance_box_lets_a_short_first_double_support_start_the_walk(yaw):
                   <= half[:2] + 1e-6)
 
 
-def test_a_staggered_start_stance_has_no_box_between_its_feet():
+def test_a_staggered_start_stance_has_no_box_between_its_feet_and_keeps_the_long_start():
     half = np.asarray(PARAMS.mpc.shrunk_box()) / 2
-    side_by_side = GaitGenerator(flat_plan(n=4), PARAMS).schedule
-    lower, upper = side_by_side.start_stance_box(0.0, half)
+    lower, upper = start_stance_box(np.array([0.0, 0.055]), np.array([0.0, -0.055]), 0.0, half)
     np.testing.assert_allclose(lower, [-half[0], -0.055 - half[1]])
     np.testing.assert_allclose(upper, [half[0], 0.055 + half[1]])
+    # 6 cm apart along the heading: the soles do not overlap along x
+    assert start_stance_box(np.array([0.06, 0.055]), np.array([0.0, -0.055]), 0.0, half) is None
     staggered = plan_from_steps((0.06, 0.055, 0.0, 0.0), (0.0, -0.055, 0.0, 0.0),
                                 [("right", (0.12, -0.055, 0.0, 0.0))], apex=0.02)
-    schedule = GaitGenerator(staggered, PARAMS).schedule
-    assert schedule.start_stance_box(0.0, half) is None  # 6 cm apart along x: no overlap
+    params = dataclasses.replace(PARAMS, timing=dataclasses.replace(
+        PARAMS.timing, first_double_support_box="stance"))
+    schedule = GaitGenerator(staggered, params).schedule
+    assert schedule.start_box is None
+    assert schedule.first_double_support_end == pytest.approx(PARAMS.timing.first_double_support)
+    assert schedule.swings[0].t_lift == pytest.approx(PARAMS.timing.first_double_support)
