@@ -73,7 +73,7 @@ class TimingParams:
             "the CoM towards the support foot (a first double support shorter than about "
             "0.4 s is infeasible with the sliding box: the CoM at rest cannot get moving)")
     stance_box_first_double_support: float = param(
-        0.20, unit="s", gt=0.0,
+        0.24, unit="s", gt=0.0,
         doc="(ours) the first double support with first_double_support_box = 'stance' "
             "(a staggered start stance, whose soles do not overlap along its heading, has no "
             "such box and keeps first_double_support)")
@@ -244,7 +244,10 @@ class LegReach:
 
 
 SIMULATED_NAO_GAIT = ("mpc.omega=6.14", "mpc.zmp_height_target=stance-mean",
-                      "timing.max_level_swing_speed=0.7", "timing.zmp_slide=smooth")
+                      "mpc.first_input=control-period",
+                      "timing.max_level_swing_speed=0.8", "timing.zmp_slide=smooth",
+                      "timing.level_double_support=0.08",
+                      "timing.first_double_support_box=stance")
 """GaitParams overrides (``--set`` syntax) for the simulated NAO, found in closed loop.
 
 omega = 6.68 1/s (thesis) puts the CoM 0.22 m above the ZMP: the simulated NAO
@@ -260,13 +263,20 @@ smooth); the hand-written full-width 4 cm stairs (``python -m robot_sim.gait_tri
 against 3 of 6, the flat and turning trials 21 of 21 both ways; through the stack on
 seeds 7000:7026 and the thesis set, paired with linear: 25 of 26 and 7 of 7 both ways,
 worst landing per run median 4.8 against 4.6 mm.
-``timing.level_double_support`` stays off (0.18 s everywhere): six stored flat plans of
-34-65 steps replayed (``stairs sim replay DIR --delay 5``) walked 6 of 6 at 0.12 s and
-0.14 s (worst landings 3.9 and 4.1 mm mean against 4.2 mm, 0.06 and 0.04 s a step
-faster), but the MPC's QP then fails 2-5 times as often (primal infeasible at the tick
-before a touch-down or a lift-off, where the first input must both hold the ZMP in the
-support box for 10 ms and reach the sliding box 60 ms later); 0.10 s made the arc trial
-(8 cm steps turning 15 deg) tilt 33 deg.
+``mpc.first_input = control-period`` with ``timing.level_double_support = 0.08``
+and level swings at 0.8 m/s: with the thesis' 60 ms first input, double supports of
+0.10-0.14 s between level swings left the QP infeasible 2-5 times as often (at the tick
+before a touch-down or a lift-off the first input must both hold the ZMP in the support
+box for 10 ms and reach the sliding box 60 ms later) and 0.10 s tilted the arc trial
+33 deg; split at the control period, no QP failed on six stored flat plans of 34-65
+steps (``stairs sim replay DIR --delay 5``: 6 of 6, worst landings 4.2 mm mean as at
+0.18 s and 0.7 m/s, 0.62 against 0.76 s of robot time per step) nor in the gait trials.
+``timing.first_double_support_box = stance``: the walk starts after a 0.24 s double
+support instead of 0.6 s (the sliding box leaves the first QPs infeasible below about
+0.4 s). The 4 cm step down (``--trial stairs-down-4cm-25cm``, 3 start delays) lands
+within 6.4-7.0 mm at 0.24 s and 6.2-7.0 mm at 0.3 s, against 7.9-9.1 mm with the
+sliding box and 10.9-11.2 mm at 0.2 s (the support foot slips 2 mm sideways while the
+CoM sets off).
 """
 
 
