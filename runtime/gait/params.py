@@ -245,8 +245,7 @@ class LegReach:
 
 SIMULATED_NAO_GAIT = ("mpc.omega=6.14", "mpc.zmp_height_target=stance-mean",
                       "mpc.first_input=control-period",
-                      "timing.max_level_swing_speed=0.8", "timing.zmp_slide=smooth",
-                      "timing.level_double_support=0.08",
+                      "timing.max_level_swing_speed=0.7", "timing.zmp_slide=smooth",
                       "timing.first_double_support_box=stance")
 """GaitParams overrides (``--set`` syntax) for the simulated NAO, found in closed loop.
 
@@ -263,14 +262,23 @@ smooth); the hand-written full-width 4 cm stairs (``python -m robot_sim.gait_tri
 against 3 of 6, the flat and turning trials 21 of 21 both ways; through the stack on
 seeds 7000:7026 and the thesis set, paired with linear: 25 of 26 and 7 of 7 both ways,
 worst landing per run median 4.8 against 4.6 mm.
-``mpc.first_input = control-period`` with ``timing.level_double_support = 0.08``
-and level swings at 0.8 m/s: with the thesis' 60 ms first input, double supports of
-0.10-0.14 s between level swings left the QP infeasible 2-5 times as often (at the tick
-before a touch-down or a lift-off the first input must both hold the ZMP in the support
-box for 10 ms and reach the sliding box 60 ms later) and 0.10 s tilted the arc trial
-33 deg; split at the control period, no QP failed on six stored flat plans of 34-65
-steps (``stairs sim replay DIR --delay 5``: 6 of 6, worst landings 4.2 mm mean as at
-0.18 s and 0.7 m/s, 0.62 against 0.76 s of robot time per step) nor in the gait trials.
+``mpc.first_input = control-period``: with the thesis' 60 ms first input the QP failed
+at the tick before some lift-offs (0-14 times on six stored 34-65-step flat plans) and
+2-5 times as often with shorter double supports between level swings (the first input
+must both hold the ZMP in the support box for 10 ms and reach the sliding box 60 ms
+later); split at the control period, no QP failed on those plans, at 0.18 s or at
+0.06-0.12 s (``stairs sim replay DIR --delay 5``), nor in the gait trials.
+``timing.level_double_support`` stays off (0.18 s everywhere), and level swings at
+0.7 m/s: the QP is feasible with shorter ones now, but the landings are not as good.
+Through the stack on the same fresh generated worlds, from one frozen checkout
+(``python bench/robustness.py --seeds 7200:7250 --sets generated --set
+gait.controller.gait.timing.level_double_support=X --set
+gait.controller.gait.timing.max_level_swing_speed=V``): 0.08 s and 0.8 m/s walked flat
+at 0.53 s a step (stairs 0.67 s) but only 45 of 50 within 1 cm; 0.12 s and 0.8 m/s
+0.63 s a step, 25 of 27; as shipped 0.76 s, 36 of 37 (worst landing per run on the 24
+seeds all three walked: 6.1, 5.3 and 5.1 mm mean). The abrupt weight transfer of a
+0.08 s double support shakes the support foot (8 mm transients at touch-down in a
+replay of stairs-up-down-7205).
 ``timing.first_double_support_box = stance``: the walk starts after a 0.24 s double
 support instead of 0.6 s (the sliding box leaves the first QPs infeasible below about
 0.4 s). The 4 cm step down (``--trial stairs-down-4cm-25cm``, 3 start delays) lands
