@@ -132,14 +132,21 @@ class GaitSchedule:
         def midpoint() -> np.ndarray:
             return np.asarray(0.5 * (feet["left"][:3] + feet["right"][:3]))
 
+        def on_grid(time: float) -> float:
+            # phase boundaries on the control grid as the generator's clock computes it
+            # (tick x period): a sum of durations is off by 1e-16 s, and a touch-down
+            # would then fall one tick late or land 1e-18 m off its pose
+            return round(time / timing.control_period) * timing.control_period
+
         self.swings: list[Swing] = []
         t = 0.0
         steps = plan.footsteps
         if steps:
             first_support = feet[_other(steps[0].side)]
-            add(t, t + first_double, midpoint(), first_support, DOUBLE,
+            end = on_grid(t + first_double)
+            add(t, end, midpoint(), first_support, DOUBLE,
                 (float(midpoint()[2]), float(midpoint()[2])))
-            t += first_double
+            t = end
         for j, step in enumerate(steps):
             support_side = _other(step.side)
             support_pose = feet[support_side]
@@ -153,14 +160,15 @@ class GaitSchedule:
             # CoM stays as low as the lower of the two stances needs
             cap = min(reach.com_height_cap(start, support_pose),
                       reach.com_height_cap(support_pose, step.pose))
-            add(t, t + single, support_pose, support_pose,
+            end = on_grid(t + single)
+            add(t, end, support_pose, support_pose,
                 LEFT if support_side == "left" else RIGHT,
                 (0.5 * float(support_pose[2] + start[2]),
                  0.5 * float(support_pose[2] + step.pose[2])), cap)
-            self.swings.append(Swing(index=j, side=step.side, t_lift=t, t_land=t + single,
+            self.swings.append(Swing(index=j, side=step.side, t_lift=t, t_land=end,
                                      start=start.copy(), end=step.pose.copy(),
                                      apex=step.swing_height))
-            t += single
+            t = end
             feet[step.side] = step.pose.copy()
             if j + 1 < len(steps):
                 target = feet[_other(steps[j + 1].side)]
@@ -169,14 +177,16 @@ class GaitSchedule:
                          and is_level(feet[steps[j + 1].side], steps[j + 1].pose))
                 double = timing.double_support_for(
                     float(np.linalg.norm(target[:3] - support_pose[:3])), level)
-                add(t, t + double, support_pose, target, DOUBLE, (mean, mean),
+                end = on_grid(t + double)
+                add(t, end, support_pose, target, DOUBLE, (mean, mean),
                     reach.com_height_cap(support_pose, step.pose))
-                t += double
+                t = end
             else:
                 mean = 0.5 * float(support_pose[2] + step.pose[2])
-                add(t, t + timing.final_double_support, support_pose, midpoint(), DOUBLE,
+                end = on_grid(t + timing.final_double_support)
+                add(t, end, support_pose, midpoint(), DOUBLE,
                     (mean, mean), reach.com_height_cap(support_pose, step.pose))
-                t += timing.final_double_support
+                t = end
         if not t0s:  # no footsteps: stand on the midpoint
             add(0.0, 0.0, midpoint(), midpoint(), DOUBLE)
         self.duration = t  # [s] end of the final double support
