@@ -70,7 +70,7 @@ from runtime.daemons.gait_switching import PlanSwitching
 from runtime.daemons.queues import DropOldestQueue
 from runtime.estimation import BaseEstimator, LegKinematics
 from runtime.footsteps import FootstepPlan as GaitPlan
-from runtime.gait.acceptance import PlanRefused, validate_plan
+from runtime.gait.acceptance import PlanRefused, check_start, validate_plan
 from runtime.gait.balance import HeadingDrift
 from runtime.gait.continuation import continuation_index, plan_stances
 from runtime.gait.controller import WalkingController
@@ -250,6 +250,8 @@ class GaitDaemon(PlanSwitching, StallRecovery, RobotRestart, GaitReports, BusDae
                 with self.busy("validation", VALIDATION_STALL_S):
                     gait_plan = validate_plan(plan, left, right, self.config.limits,
                                               self.config.controller.gait.timing)
+                    if state != ExecutionState.EXECUTING:  # a walk that starts from rest
+                        check_start(gait_plan, self.config.controller.gait)
             except PlanRefused as exc:
                 busy = str(exc).startswith("busy")
                 self._refuse(plan.plan_id, str(exc), "busy" if busy else "infeasible")

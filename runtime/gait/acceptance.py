@@ -5,8 +5,11 @@ robot's own check of a protocol plan against where its feet are and what it
 can walk: the start stance, the step timing the gait runs, the capability
 contract (``runtime.capability``, the same file the planner plans with), the
 swing apex, and that the swing samples are those of the shared swing function
-(``runtime.swing.swing_path``) the gait will execute. It is pure: the gait
-daemon calls it off its control loop and answers a refusal with its reason.
+(``runtime.swing.swing_path``) the gait will execute. :func:`check_start` then
+runs the MPC alone over the plan's start: a start whose QPs are infeasible is
+never recovered, so such a plan is refused rather than begun. Both are pure:
+the gait daemon calls them off its control loop and answers a refusal with
+its reason.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ from runtime.capability import Capability, check_plan, load_capability, resolve
 from runtime.config import param
 from runtime.footsteps import FootstepPlan as GaitPlan
 from runtime.footsteps_wire import pose_from_wire, stance_from_wire
+from runtime.gait.generator import GaitGenerator
+from runtime.gait.params import GaitParams
 from runtime.gait.plan import gait_plan_from
 from runtime.swing import swing_path
 
@@ -72,6 +77,41 @@ class PhaseTiming(Protocol):
 
 class PlanRefused(Exception):
     """A plan the robot will not execute; the message is the PlanAck reason."""
+
+
+START_CHECK_AFTER_LIFT_S = 0.1  # [s] of the first single support the start check runs
+START_FAILURES_TOLERATED = 3  # failed QPs in a start that can be made: one that cannot
+#   fails from its first tick on and never recovers (a 0.3 s first double support with the
+#   sliding box: 784 of 784 ticks); the thesis' 60 ms first input fails now and then at
+#   the tick before a lift-off
+
+
+def check_start(plan: GaitPlan, params: GaitParams) -> None:
+    """The MPC can start ``plan`` from rest: its QPs are feasible up to just after lift-off.
+
+    Runs the MPC alone (no robot) over the first double support and
+    :data:`START_CHECK_AFTER_LIFT_S` of the first single support, a few
+    milliseconds of computing.
+
+    Raises:
+        PlanRefused: When more than :data:`START_FAILURES_TOLERATED` QPs fail.
+    """
+    if not plan.footsteps:
+        return
+    generator = GaitGenerator(plan, params)
+    end = generator.schedule.first_double_support_end + START_CHECK_AFTER_LIFT_S
+    first_failure = None
+    while generator.time < end - 1e-9:
+        failures = generator.mpc.stats.failures
+        t = generator.time
+        generator.tick()
+        if generator.mpc.stats.failures > failures and first_failure is None:
+            first_failure = t
+        if generator.mpc.stats.failures > START_FAILURES_TOLERATED:
+            raise PlanRefused(
+                f"start: the gait's MPC cannot start this plan ({generator.mpc.stats.failures} "
+                f"infeasible QPs from t = {first_failure:.2f} s, "
+                f"first double support {generator.schedule.first_double_support_end:.2f} s)")
 
 
 def validate_plan(plan: FootstepPlan, left: np.ndarray, right: np.ndarray,

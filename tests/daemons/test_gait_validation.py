@@ -8,7 +8,8 @@ import pytest
 from protocol import FootstepPlan
 from protocol.plan_json import plan_from_document
 from protocol.scenario import parse_scenario
-from runtime.gait.acceptance import PlanLimits, PlanRefused, validate_plan
+from runtime.gait.acceptance import PlanLimits, PlanRefused, check_start, validate_plan
+from runtime.gait.controller import simulated_nao_params
 from runtime.gait.params import TimingParams
 from runtime.planning.config import load_planning
 from runtime.planning.model import Goal
@@ -108,3 +109,18 @@ def test_a_gait_timing_other_than_the_capability_is_refused_at_start(key, value)
         load_config(GaitDaemonConfig, "config/gait.toml", [f"controller.gait.timing.{key}={value}"])
     assert info.value.field == f"controller.gait.timing.{key}"
     assert "capability's [timing]" in str(info.value) and "\n" not in str(info.value)
+
+
+def test_the_robot_refuses_a_plan_its_mpc_cannot_start(planned):
+    """A start whose QPs are infeasible is never recovered (every later tick fails too, and
+    the robot falls): the robot checks the start with its own gait before it accepts."""
+    left, right = feet(planned)
+    gait_plan = validate_plan(planned, left, right, PlanLimits(), TimingParams())
+    shipped = simulated_nao_params().gait
+    check_start(gait_plan, shipped)  # the gait as shipped starts it (0.24 s, stance box)
+    # a first double support too short for the box sliding to the support foot
+    too_short = dataclasses.replace(shipped, timing=dataclasses.replace(
+        shipped.timing, first_double_support_box="sliding", first_double_support=0.3))
+    with pytest.raises(PlanRefused, match=r"^start: the gait's MPC cannot start this plan "
+                                          r"\(\d+ infeasible QPs from t = 0\.00 s"):
+        check_start(gait_plan, too_short)
