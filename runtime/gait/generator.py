@@ -89,18 +89,14 @@ class GaitGenerator:
             targets[:, 2] = np.minimum(
                 self.schedule.stance_mean_heights(times),
                 self.schedule.com_height_caps(times) - self.params.mpc.com_height)
-        bounds = None
-        first_end = self.schedule.first_double_support_end
+        fixed_box = None
         start_box = self.schedule.start_box
+        first_end = self.schedule.first_double_support_end
         if start_box is not None and t < first_end:
-            frame_centres = self.mpc.frame_points(centres)
-            half = self.mpc.half_box
-            lower, upper = frame_centres - half, frame_centres + half
-            inside = t + self.mpc.box_offsets < first_end - 1e-9
-            lower[inside, :2] = start_box[0]
-            upper[inside, :2] = start_box[1]
-            bounds = (lower, upper)
-        self.mpc.step(t, centres, targets, bounds)
+            # the instants still inside the first double support: the box between the feet
+            rows = t + self.mpc.box_offsets < first_end - 1e-9
+            fixed_box = (rows, start_box[0], start_box[1])
+        self.mpc.step(t, centres, targets, fixed_box)
         self.tick_index += 1
         return self.reference()
 

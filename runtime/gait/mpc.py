@@ -46,6 +46,7 @@ import numpy as np
 import piqp
 import scipy.linalg
 
+from runtime.angles import rz
 from runtime.gait.params import MpcParams
 
 AXES = 3
@@ -156,6 +157,7 @@ class VariableHeightMpc:
         # the QPs' horizontal axes: the x and y QPs are the same problem in any rotated
         # frame (the LIP is isotropic), and the boxes are axis-aligned in this one
         self.frame_yaw = float(frame_yaw)  # [rad]
+        self._world_from_frame = rz(self.frame_yaw)[:2, :2]
         self._ad, self._bd, self._dz = discretise(omega, params.gravity, control_period)
         self.state = MpcState(np.array(initial, dtype=np.float64).reshape(AXES, 3))
         self.stats = MpcStats()
@@ -173,30 +175,15 @@ class VariableHeightMpc:
         solver.settings.verbose = False
         return solver
 
-    def _to_frame(self, xy: np.ndarray) -> np.ndarray:
-        """World horizontal components [..., 2] in the QP frame (rotated by frame_yaw)."""
-        if self.frame_yaw == 0.0:
-            return xy
-        c, s = np.cos(self.frame_yaw), np.sin(self.frame_yaw)
-        return np.stack([c * xy[..., 0] + s * xy[..., 1], -s * xy[..., 0] + c * xy[..., 1]],
-                        axis=-1)
-
-    def _to_world(self, xy: np.ndarray) -> np.ndarray:
-        """QP-frame horizontal components [..., 2] in the world."""
-        if self.frame_yaw == 0.0:
-            return xy
-        c, s = np.cos(self.frame_yaw), np.sin(self.frame_yaw)
-        return np.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]],
-                        axis=-1)
-
     def frame_points(self, points: np.ndarray) -> np.ndarray:
-        """World points [..., 3] in the QP frame (x, y rotated by -frame_yaw, z as is)."""
+        """World points or vectors [..., 3] in the QP frame (x, y rotated by -frame_yaw)."""
         out = np.array(points, dtype=np.float64)
-        out[..., :2] = self._to_frame(out[..., :2])
+        if self.frame_yaw != 0.0:
+            out[..., :2] = out[..., :2] @ self._world_from_frame  # row vectors: R^T v
         return out
 
     def qp_vectors(self, centres: np.ndarray, targets: np.ndarray | None = None,
-                   bounds: tuple[np.ndarray, np.ndarray] | None = None
+                   fixed_box: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
                    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
         """(c, b, h_l, h_u) of each axis' QP, in the QP frame.
 
@@ -205,8 +192,9 @@ class VariableHeightMpc:
                 (the end of this control period, then t_k + i delta, i = 1..N).
             targets: Where the cost pulls the ZMP at t_k + i delta [N, 3] (world;
                 default: the box centres there).
-            bounds: (lower, upper) [N + 1, 3] of the ZMP at the box instants, in the
-                QP frame (:meth:`frame_points`); default: the centres +- the shrunk box.
+            fixed_box: (rows [N + 1] bool, lower [2], upper [2]): at those box instants
+                the ZMP's horizontal box is this one, in the QP frame, instead of the
+                centre +- the shrunk box (the vertical box stays).
         """
         s = self.frame_points(self.state.values.T).T  # columns CoM, velocity, ZMP
         omega = self.params.omega
@@ -214,9 +202,11 @@ class VariableHeightMpc:
             targets = centres[1:]
         centres = self.frame_points(centres)
         targets = self.frame_points(targets)
-        if bounds is None:
-            bounds = (centres - self.half_box, centres + self.half_box)
-        lower, upper = bounds
+        lower, upper = centres - self.half_box, centres + self.half_box
+        if fixed_box is not None:
+            rows, box_lower, box_upper = fixed_box
+            lower[rows, :2] = box_lower
+            upper[rows, :2] = box_upper
         out = []
         for axis in range(AXES):
             c, cd, z = s[axis]
@@ -232,13 +222,14 @@ class VariableHeightMpc:
         return self._p, self._g, self._a
 
     def solve(self, t: float, centres: np.ndarray, targets: np.ndarray | None = None,
-              bounds: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+              fixed_box: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+              ) -> np.ndarray:
         """Solve the three QPs at plan time ``t`` [s]; returns the inputs [3, n] [m/s] (world).
 
         On a failed QP the previous solution shifted to ``t`` is returned and
-        the failure counted. ``centres``, ``targets``, ``bounds``: :meth:`qp_vectors`.
+        the failure counted. ``centres``, ``targets``, ``fixed_box``: :meth:`qp_vectors`.
         """
-        vectors = self.qp_vectors(centres, targets, bounds)
+        vectors = self.qp_vectors(centres, targets, fixed_box)
         solution = np.empty((AXES, self.n))
         ok = True
         status_text = "solved"
@@ -259,8 +250,8 @@ class VariableHeightMpc:
                 status_text = str(status)
                 break
             solution[axis] = x
-        if ok:
-            solution[:2] = self._to_world(solution[:2].T).T
+        if ok and self.frame_yaw != 0.0:
+            solution[:2] = self._world_from_frame @ solution[:2]
         self._ready = len(self._solvers) == AXES
         self.stats.solves += 1
         self.stats.last_status = status_text
@@ -295,9 +286,9 @@ class VariableHeightMpc:
             self.state.values = new
 
     def step(self, t: float, centres: np.ndarray, targets: np.ndarray | None = None,
-             bounds: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+             fixed_box: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Algorithm 2: solve at ``t``, apply the first input for one period; returns it [3]."""
-        solution = self.solve(t, centres, targets, bounds)
+        solution = self.solve(t, centres, targets, fixed_box)
         u = solution[:, 0].copy()
         self.integrate(u)
         return u
