@@ -23,6 +23,7 @@ ALGORITHMS = ("rrt", "anytime", "astar")
 CATALOGUE_PRESETS = ("default", "thesis", "custom")
 SIDES = ("left", "right")
 ANYTIME_REUSE = ("ara", "restart")
+ANYTIME_FIRST = ("rrt", "astar")
 
 
 @dataclass
@@ -196,6 +197,13 @@ class AnytimeParams:
                                        doc="weighted A* passes after the first plan, each "
                                            "bounded by the best so far (f = g + w h; 1 is "
                                            "plain A*: optimal)")
+    first: str = param(
+        "rrt", choices=ANYTIME_FIRST,
+        doc="what finds the first plan: \"rrt\", Algorithm 1 (rrt.i_max iterations; then the "
+            "passes improve it), or (ours) \"astar\": the passes themselves, weighted A* "
+            "from w = weights[0] (ARA*), Algorithm 1 only if they find no plan within "
+            "expansions. A* proves most plans optimal in a few ms; Algorithm 1 took 300 ms "
+            "of each on stair-climbing-unknown, which the robot stood through")
     lattice_after: int = param(1000, ge=0, doc="expansions with the cheap heuristic before "
                                                 "the steps-to-go lattice is built")
     reuse: str = param("ara", choices=ANYTIME_REUSE,

@@ -197,18 +197,29 @@ class Planner:
         history: list[tuple[float, int, int, float]] = []
         rejections = np.zeros(REJECTION_SLOTS, dtype=np.int64)
         rng = np.random.default_rng(seed)
-        out = rrt.grow(self.checker, first_tree, goal, rng, i_max=params.i_max,
-                       alpha=params.alpha,
-                       exploitation_probability=params.exploitation_probability,
-                       deadline=deadline, clock=cap_clock, jit=params.jit)
-        iterations = out.iterations
-        rejections += out.rejections
-        capped = out.timed_out
-        best_tree, best_vertex = first_tree, out.goal_vertex
-        if best_vertex >= 0:
-            history.append(_milestone(1e3 * (clock() - t0), iterations, first_tree,
-                                      best_vertex))
-        pristine = _copy_tree(first_tree) if reused else None  # the carried-over subtree
+        rrt_first = any_params.first == "rrt"
+        pristine = (_copy_tree(first_tree) if reused and not rrt_first
+                    else None)  # the carried-over subtree
+        iterations, capped = 0, False
+        best_tree, best_vertex = first_tree, -1
+
+        def algorithm_1() -> None:
+            nonlocal iterations, capped, best_tree, best_vertex
+            out = rrt.grow(self.checker, first_tree, goal, rng, i_max=params.i_max,
+                           alpha=params.alpha,
+                           exploitation_probability=params.exploitation_probability,
+                           deadline=deadline, clock=cap_clock, jit=params.jit)
+            iterations += out.iterations
+            rejections[:] += out.rejections
+            capped = capped or out.timed_out
+            best_tree, best_vertex = first_tree, out.goal_vertex
+            if best_vertex >= 0:
+                history.append(_milestone(1e3 * (clock() - t0), iterations, first_tree,
+                                          best_vertex))
+
+        if rrt_first:
+            algorithm_1()
+            pristine = _copy_tree(first_tree) if reused else None
         remaining = any_params.expansions
         proven = False
         yaw0 = float(first_tree.support[0, 3])
@@ -250,6 +261,8 @@ class Planner:
                 if found.timed_out:
                     capped = True
                     break
+        if not rrt_first and best_vertex < 0 and not capped:
+            algorithm_1()  # the passes found no plan within their budget: Algorithm 1's turn
         stats = PlanStats(iterations=iterations, tree_size=best_tree.count,
                           time_ms=1e3 * (clock() - t0),
                           rejections=_rejection_counts(rejections), algorithm="anytime",
