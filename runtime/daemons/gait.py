@@ -74,6 +74,7 @@ from runtime.gait.acceptance import PlanRefused, check_start, validate_plan
 from runtime.gait.balance import HeadingDrift
 from runtime.gait.continuation import continuation_index, plan_stances
 from runtime.gait.controller import WalkingController
+from runtime.gait.ready import ReadyPosture
 from runtime.kinematics.ik import WholeBodyIk, urdf_joint_order
 from runtime.kinematics.ik import preload as ik_preload
 
@@ -95,6 +96,7 @@ class GaitDaemon(PlanSwitching, StallRecovery, RobotRestart, GaitReports, BusDae
         # the URDF's joints: a robot state naming others is refused (check_robot_state)
         self.joint_names: list[str] = urdf_joint_order(config.controller.kinematics.urdf)[0]
         self.hold: np.ndarray | None = None  # standing targets without a plan
+        self.ready: ReadyPosture | None = None  # the walk-ready crouch under way
         self.controller: WalkingController | None = None
         ik_preload(config.controller.kinematics.urdf)  # no URDF parse inside the loop
         self.heading_drift = HeadingDrift()
@@ -323,6 +325,11 @@ class GaitDaemon(PlanSwitching, StallRecovery, RobotRestart, GaitReports, BusDae
         self.estimator.start(state.joint_positions, state.imu_orientation, self.left,
                              self.right, state.left_fsr, state.right_fsr)
         self._estimated_tick = state.tick
+        self.ready = None
+        if self.config.ready_posture:
+            mid = 0.5 * (self.left + self.right)
+            mid[3] = mean_angle(float(self.left[3]), float(self.right[3]))
+            self.ready = ReadyPosture(params, state.joint_positions, mid, self.left, self.right)
         self.log.info("standing at left %s right %s", np.round(self.left, 3),
                       np.round(self.right, 3))
 
@@ -344,6 +351,12 @@ class GaitDaemon(PlanSwitching, StallRecovery, RobotRestart, GaitReports, BusDae
         if state.fallen and self.exec_state != ExecutionState.FALLEN:
             self._finish(ExecutionState.FALLEN, "the robot reports a fall")
         self._handle_requests(state)
+        if (self.ready is not None and self.controller is None
+                and self.exec_state not in (ExecutionState.EXECUTING, ExecutionState.FALLEN)):
+            self.hold = self.ready.tick()  # bending to the walking height, soles fixed
+            if self.ready.done:
+                self.ready = None
+                self.log.info("ready: the CoM at the walking height")
         targets = self.hold
         reference = None
         if self.exec_state != ExecutionState.EXECUTING:
@@ -416,6 +429,7 @@ class GaitDaemon(PlanSwitching, StallRecovery, RobotRestart, GaitReports, BusDae
         self.controller = WalkingController(gait_plan, self.config.controller,
                                             state.joint_positions, mid,
                                             heading_rate=self.heading_drift.rate())
+        self.ready = None  # the controller's prepare phase takes the CoM the rest of the way
         self.plan = plan
         self._segments = [(plan, 0)]
         self._progress = -1

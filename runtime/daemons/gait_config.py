@@ -47,6 +47,11 @@ class GaitDaemonConfig:
             "loop stalled: no command for that long): the robot's driver has taken its safe "
             "posture (robot_sim: command_loss.timeout_s); the walk is failed and the joints "
             "held where they come to rest")
+    ready_posture: bool = param(
+        True, doc="(ours) while no plan has come yet, bend to the walking height (the CoM at "
+                  "the MPC's start, soles fixed; runtime.gait.ready), as NAO's walking "
+                  "engines do: from the simulated NAO's spawn posture (1.2 cm higher) the first "
+                  "plan's prepare phase took 0.45 s more before its first step")
     stop_when_planner_lost: bool = param(
         True, doc="the planner's liveliness token gone mid-walk (planner dead, link cut): "
                   "finish the step in progress and stop in double support")
