@@ -426,8 +426,16 @@ class GaitDaemon(PlanSwitching, StallRecovery, RobotRestart, GaitReports, BusDae
             return
         mid = 0.5 * (self.left + self.right)
         mid[3] = mean_angle(float(self.left[3]), float(self.right[3]))
+        # the controller goes on from the joints as commanded, not as measured: those sag
+        # under the robot's weight (position loops), and starting from them dropped the
+        # command by that much at the walk's first period. From the walk-ready posture the
+        # walk starts at once, with that drop in its first double support: in-process
+        # replays of 4 stored plans after 10 s of standing, worst landing 7.1 mm from the
+        # measured joints against 5.9 mm from the command; from the command, the walk-ready
+        # start lands as the upright start did (18 plans: 4.3 against 4.4 mm, mean)
+        start_joints = self.hold if self.hold is not None else state.joint_positions
         self.controller = WalkingController(gait_plan, self.config.controller,
-                                            state.joint_positions, mid,
+                                            start_joints, mid,
                                             heading_rate=self.heading_drift.rate())
         self.ready = None  # the controller's prepare phase takes the CoM the rest of the way
         self.plan = plan
