@@ -426,13 +426,12 @@ class GaitDaemon(PlanSwitching, StallRecovery, RobotRestart, GaitReports, BusDae
             return
         mid = 0.5 * (self.left + self.right)
         mid[3] = mean_angle(float(self.left[3]), float(self.right[3]))
-        # the controller goes on from the joints as commanded, not as measured: those sag
-        # under the robot's weight (position loops), and starting from them dropped the
-        # command by that much at the walk's first period. From the walk-ready posture the
-        # walk starts at once, with that drop in its first double support: in-process
-        # replays of 4 stored plans after 10 s of standing, worst landing 7.1 mm from the
-        # measured joints against 5.9 mm from the command; from the command, the walk-ready
-        # start lands as the upright start did (18 plans: 4.3 against 4.4 mm, mean)
+        # the controller goes on from the joints as commanded, not as measured, so its first
+        # command continues the last one (standing, the two differ by encoder quantisation
+        # and the position loops' error, up to 3e-4 rad). In-process replays of 4 stored
+        # plans from the walk-ready posture: worst landing 5.9 mm from the command, 7.1 mm
+        # from the measured joints; over 18 plans it lands as the upright start did (4.3
+        # against 4.4 mm, mean), a difference within the replays' run-to-run spread
         start_joints = self.hold if self.hold is not None else state.joint_positions
         self.controller = WalkingController(gait_plan, self.config.controller,
                                             start_joints, mid,

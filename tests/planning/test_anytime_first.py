@@ -33,9 +33,9 @@ def _poses(result) -> list[tuple[str, tuple[float, ...]]]:
 @pytest.mark.parametrize("scenario", ["stair-climbing-unknown", "full-width-stairs",
                                       "ordinary-stairs"])
 def test_astar_first_gives_the_same_optimal_plan_without_algorithm_1(scenario):
-    planner, start, goal = _planner(scenario)
+    planner, start, goal = _planner(scenario, "anytime.first=rrt")
     rrt_first = planner.plan(start, goal, seed=0, algorithm="anytime")
-    planner.config.anytime.first = "astar"
+    planner.config.anytime.first = "astar"  # as shipped
     astar_first = planner.plan(start, goal, seed=0, algorithm="anytime")
     assert rrt_first.ok and astar_first.ok
     assert astar_first.stats.optimal == rrt_first.stats.optimal
@@ -44,6 +44,10 @@ def test_astar_first_gives_the_same_optimal_plan_without_algorithm_1(scenario):
     assert astar_first.stats.iterations <= planner.config.anytime.expansions
     assert astar_first.stats.iterations < rrt_first.stats.iterations
     assert planner.check_footsteps(start, astar_first.footsteps) == -1  # R1-R3, capability
+
+
+def test_the_stack_ships_astar_first():
+    assert load_planning(SHIPPED, []).config.anytime.first == "astar"
 
 
 def test_algorithm_1_still_plans_when_the_passes_find_nothing_in_their_budget():

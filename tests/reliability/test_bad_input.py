@@ -190,6 +190,10 @@ def test_infeasible_plans_are_refused_with_the_reason_and_the_robot_stands(tmp_p
 
         threading.Thread(target=robot, daemon=True).start()
         wait_until(lambda: commands and gait.left is not None, 20, "the gait standing")
+        # the walk-ready posture first (the CoM down to the walking height): from then on
+        # the standing robot's command must not change whatever plans it is sent
+        wait_until(lambda: gait.ready is None, 20, "the gait at the walking height")
+        standing_from = len(commands)
         good = plan_from(gait.left, gait.right)
         bad = infeasible_plans(good)
         ids = {name: msgpack.unpackb(p, raw=False)["body"]["plan_id"] for name, p in bad.items()}
@@ -209,8 +213,10 @@ def test_infeasible_plans_are_refused_with_the_reason_and_the_robot_stands(tmp_p
         assert "invalid plan" in reasons["NaN"] and "invalid plan" in reasons["10^4 footsteps"]
         time.sleep(0.5)
         assert gait.stats["plans_accepted"] == 0
-        hold = commands[0].positions
-        assert all(np.array_equal(c.positions, hold) for c in commands), "the robot stood"
+        standing = commands[standing_from:]
+        hold = standing[0].positions
+        assert len(standing) > 50 and all(np.array_equal(c.positions, hold)
+                                          for c in standing), "the robot stood"
         assert gait.rejected_messages() >= len(bad)
         # the same robot then takes the good plan: the refusals were about the plans
         daemons.session.put(keys.plan, encode(good))
