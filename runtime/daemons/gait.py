@@ -58,7 +58,6 @@ from protocol import (
     decode_envelope,
 )
 from protocol.messages import BasePose
-from runtime.angles import mean_angle
 from runtime.daemons.base import BusDaemon
 from runtime.daemons.counters import SharedCounters
 from runtime.daemons.gait_config import GaitDaemonConfig
@@ -74,6 +73,7 @@ from runtime.gait.acceptance import PlanRefused, check_start, validate_plan
 from runtime.gait.balance import HeadingDrift
 from runtime.gait.continuation import continuation_index, plan_stances
 from runtime.gait.controller import WalkingController
+from runtime.gait.plan import stance_midpoint
 from runtime.gait.ready import ReadyPosture
 from runtime.kinematics.ik import WholeBodyIk, urdf_joint_order
 from runtime.kinematics.ik import preload as ik_preload
@@ -327,9 +327,9 @@ class GaitDaemon(PlanSwitching, StallRecovery, RobotRestart, GaitReports, BusDae
         self._estimated_tick = state.tick
         self.ready = None
         if self.config.ready_posture:
-            mid = 0.5 * (self.left + self.right)
-            mid[3] = mean_angle(float(self.left[3]), float(self.right[3]))
-            self.ready = ReadyPosture(params, state.joint_positions, mid, self.left, self.right)
+            self.ready = ReadyPosture(params, state.joint_positions,
+                                      stance_midpoint(self.left, self.right), self.left,
+                                      self.right)
         self.log.info("standing at left %s right %s", np.round(self.left, 3),
                       np.round(self.right, 3))
 
@@ -424,8 +424,7 @@ class GaitDaemon(PlanSwitching, StallRecovery, RobotRestart, GaitReports, BusDae
             self._refuse(plan.plan_id, "busy: the feet moved while the plan was validated",
                          "busy")
             return
-        mid = 0.5 * (self.left + self.right)
-        mid[3] = mean_angle(float(self.left[3]), float(self.right[3]))
+        mid = stance_midpoint(self.left, self.right)
         # the controller goes on from the joints as commanded, not as measured, so its first
         # command continues the last one (standing, the two differ by encoder quantisation
         # and the position loops' error, up to 3e-4 rad). In-process replays of 4 stored

@@ -20,6 +20,7 @@ from runtime.daemons.gait_config import GaitDaemonConfig
 from runtime.estimation import BaseEstimator, EstimatorInputError
 from runtime.estimation.lie import quaternion_of
 from runtime.gait.controller import WalkingController
+from runtime.gait.plan import rest_com
 
 SUPPORT_NAMES = {0: Support.DOUBLE, 1: Support.LEFT, 2: Support.RIGHT}
 LOG_EVERY = 100  # log the 1st, then every 100th refusal of the same kind
@@ -117,9 +118,9 @@ class GaitReports:
             phase = 0.0
         else:
             left, right, support = self.left, self.right, 0
-            mid = 0.5 * (left[:3] + right[:3])
-            com = mid + np.array([0.0, 0.0, self.config.controller.gait.mpc.com_height])
-            com_v, zmp, phase = np.zeros(3), mid, 0.0
+            com = rest_com(left, right, self.config.controller.gait.mpc.com_height)
+            zmp = 0.5 * (left[:3] + right[:3])
+            com_v, phase = np.zeros(3), 0.0
         self.gait_pub.put(GaitState(
             tick=state.tick, plan_id=self.plan.plan_id if self.plan is not None else "",
             step_index=self.step_index(), support=SUPPORT_NAMES[int(support)], phase=phase,

@@ -30,7 +30,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from runtime.angles import mean_angle
 from runtime.config import load_config, param
 from runtime.gait.balance import BalanceEstimate, BalanceEstimator, BalanceParams
 from runtime.gait.foot_estimate import FootEstimator
@@ -38,6 +37,7 @@ from runtime.gait.generator import GaitGenerator, GaitReference
 from runtime.gait.mpc import MpcState
 from runtime.gait.params import SIMULATED_NAO_GAIT, GaitParams
 from runtime.gait.plan import Footstep, FootstepPlan, align_heights
+from runtime.gait.plan import stance_midpoint as stance_midpoint_of
 from runtime.gait.schedule import GaitSchedule
 from runtime.gait.stabilizer import Stabilizer, StabilizerOutput, StabilizerParams
 from runtime.gait.toe_off import ToeOffParams, toe_off_steps, toe_pivot
@@ -154,9 +154,7 @@ class WalkingController:
         self.plan = plan
         dt = params.gait.timing.control_period
         if stance_midpoint is None:
-            mid = 0.5 * (plan.start_left + plan.start_right)
-            mid[3] = mean_angle(float(plan.start_left[3]), float(plan.start_right[3]))
-            stance_midpoint = mid
+            stance_midpoint = stance_midpoint_of(plan.start_left, plan.start_right)
         self.ik = WholeBodyIk(params.kinematics, joint_positions, stance_midpoint, dt)
         self.generator = GaitGenerator(plan, params.gait)
         self.balance = BalanceEstimator(self.ik.model, self.ik.joint_q_index, self.ik.frame, dt,

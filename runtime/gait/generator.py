@@ -13,7 +13,7 @@ import numpy as np
 
 from runtime.gait.mpc import VariableHeightMpc
 from runtime.gait.params import GaitParams
-from runtime.gait.plan import FootstepPlan
+from runtime.gait.plan import FootstepPlan, rest_com
 from runtime.gait.schedule import GaitSchedule
 
 
@@ -52,8 +52,7 @@ class GaitGenerator:
         self.dt = params.timing.control_period
         mpc = params.mpc
         if initial_com is None:
-            mid = 0.5 * (plan.start_left[:3] + plan.start_right[:3])
-            initial_com = mid + np.array([0.0, 0.0, mpc.com_height])
+            initial_com = rest_com(plan.start_left, plan.start_right, mpc.com_height)
         com = np.asarray(initial_com, dtype=np.float64)
         initial = np.column_stack([com, np.zeros(3), com - np.array([0.0, 0.0,
                                                                     mpc.com_height])])

@@ -20,6 +20,7 @@ from protocol import FootstepPlan as PlanMessage
 from protocol.checks import in_range, one_of
 from protocol.errors import InputError, ProtocolError
 from protocol.plan_json import plan_from_document
+from runtime.angles import mean_angle
 from runtime.footsteps import SIDES, Footstep, FootstepPlan
 from runtime.footsteps_wire import plan_from_wire
 
@@ -75,6 +76,20 @@ def load_plan(path: str | os.PathLike[str], *, default_apex: float) -> FootstepP
         raise PlanError(f"not valid JSON ({exc.msg}, line {exc.lineno})",
                         source=source) from None
     return plan_from_dict(document, default_apex=default_apex, source=source)
+
+
+
+def stance_midpoint(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """(x, y, z, yaw) [m, rad] midway between two soles, heading the mean of theirs."""
+    mid = 0.5 * (np.asarray(left, dtype=np.float64) + np.asarray(right, dtype=np.float64))
+    mid[3] = mean_angle(float(left[3]), float(right[3]))
+    return mid
+
+
+def rest_com(left: np.ndarray, right: np.ndarray, com_height: float) -> np.ndarray:
+    """[m] The CoM at rest where the MPC starts: ``com_height`` over the soles' midpoint."""
+    mid = 0.5 * (np.asarray(left[:3], dtype=np.float64) + np.asarray(right[:3], dtype=np.float64))
+    return mid + np.array([0.0, 0.0, com_height])
 
 
 def plan_from_steps(start_left: Iterable[float], start_right: Iterable[float],

@@ -6,10 +6,10 @@ upright Stand is about 3 cm higher), and the walking controller's prepare
 phase took 0.45 s (up to its 1 s cap) to get there after the first plan: the
 robot stood through it while the operator waited for the first step. NAO's
 own walking engines crouch into a walk-ready stance when walking is enabled,
-for the same reason. Here the gait daemon does
-it while it waits: the CoM goes down at the prepare phase's speed over the
-stance midpoint with both soles held where they stand, so a plan finds the CoM
-where the MPC starts and its prepare phase is a few periods.
+for the same reason. Here the gait daemon does it while it waits: the CoM goes
+down at the prepare phase's speed over the stance midpoint with both soles
+held where they stand, so a plan finds the CoM where the MPC starts and its
+prepare phase is a few periods.
 
 Pure: joint angles in, joint targets out, one call per control period (no
 clock, no I/O).
@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from runtime.gait.plan import rest_com
 from runtime.kinematics.ik import WholeBodyIk
 from runtime.swing import smoothstep5
 
@@ -48,8 +49,7 @@ class ReadyPosture:
         self.left = np.asarray(left, dtype=np.float64).copy()
         self.right = np.asarray(right, dtype=np.float64).copy()
         self.com_start = self.ik.com()
-        mid = 0.5 * (self.left[:3] + self.right[:3])
-        self.com_goal = mid + np.array([0.0, 0.0, params.gait.mpc.com_height])
+        self.com_goal = rest_com(self.left, self.right, params.gait.mpc.com_height)
         distance = float(np.linalg.norm(self.com_goal - self.com_start))  # [m]
         self.ticks_total = max(1, int(np.ceil(distance / params.prepare_speed / dt)))
         self.ticks = 0
